@@ -1,0 +1,148 @@
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::Context;
+use clap::{Parser, Subcommand, ValueEnum};
+use spaghetti::simulate::{self, Scheme, SimParams};
+
+#[derive(Parser)]
+#[command(
+    name = "spaghetti",
+    version,
+    about = "The inverse spaghetti problem: simulator and pipeline"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum SchemeArg {
+    Euler,
+    Bdf2,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Simulate the lengthening elastica in dimensionless units, from t* = 1.
+    Simulate {
+        /// Initial uniform curvature at t* = 1 (1/l).
+        #[arg(long, default_value_t = 0.001, allow_hyphen_values = true)]
+        kappa0: f64,
+        /// Last time (l/U).
+        #[arg(long, default_value_t = 70.0)]
+        t_end: f64,
+        /// Time step (l/U).
+        #[arg(long, default_value_t = simulate::DEFAULT_DT)]
+        dt: f64,
+        /// Implicit scheme.
+        #[arg(long, value_enum, default_value = "bdf2")]
+        scheme: SchemeArg,
+        /// Mesh nodes per bending length.
+        #[arg(long, default_value_t = simulate::DEFAULT_RESOLUTION)]
+        resolution: f64,
+        /// zeta_perp / zeta_par.
+        #[arg(long, default_value_t = 2.0)]
+        drag_ratio: f64,
+
+        /// Output CSV: time_star,force_star,energy_star,base_curvature_star,tip_x_star,tip_y_star.
+        #[arg(long, default_value = "sim.csv")]
+        out: PathBuf,
+        /// Also write the centreline at every output step:
+        /// time_star,s_star,x_star,y_star,kappa_star.
+        #[arg(long)]
+        shapes: Option<PathBuf>,
+    },
+}
+
+fn main() -> ExitCode {
+    match run(Cli::parse()) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(cli: Cli) -> anyhow::Result<ExitCode> {
+    match cli.command {
+        Command::Simulate {
+            kappa0,
+            t_end,
+            dt,
+            scheme,
+            resolution,
+            drag_ratio,
+            out,
+            shapes,
+        } => {
+            let scheme = match scheme {
+                SchemeArg::Euler => Scheme::Euler,
+                SchemeArg::Bdf2 => Scheme::Bdf2,
+            };
+
+            let params = SimParams {
+                kappa0,
+                t_end,
+                dt,
+                scheme,
+                resolution,
+                drag_ratio,
+            };
+            let start = std::time::Instant::now();
+            let mut shape_rows: Vec<[f64; 5]> = Vec::new();
+            let records = simulate::simulate(&params, |_, state| {
+                if shapes.is_some() {
+                    for (s, u) in state.s.iter().zip(&state.nodes).rev() {
+                        shape_rows.push([state.time, *s, u[4], u[5], u[1]]);
+                    }
+                }
+            })
+            .context("simulation failed")?;
+            let elapsed = start.elapsed();
+            spaghetti::output::write_csv(
+                &out,
+                &[
+                    "time_star",
+                    "force_star",
+                    "energy_star",
+                    "base_curvature_star",
+                    "tip_x_star",
+                    "tip_y_star",
+                ],
+                records.iter().map(|r| {
+                    [
+                        r.time,
+                        r.force,
+                        r.energy,
+                        r.base_curvature,
+                        r.tip_x,
+                        r.tip_y,
+                    ]
+                }),
+            )?;
+            if let Some(path) = shapes {
+                spaghetti::output::write_csv(
+                    &path,
+                    &["time_star", "s_star", "x_star", "y_star", "kappa_star"],
+                    &shape_rows,
+                )?;
+            }
+            let iters: u32 = records.iter().map(|r| r.newton_iterations).sum();
+            let steps: u32 = records.iter().map(|r| r.substeps).sum();
+            eprintln!("newton iterations {iters}, steps {steps}");
+            let (peak_time, peak_force) = spaghetti::bench::force_peak(&records).unwrap();
+            eprintln!(
+                "simulated t* = 1 to {} in {} steps, {:.3} s; peak force* {:.4} at t* {:.3}; wrote {}",
+                params.t_end,
+                records.len() - 1,
+                elapsed.as_secs_f64(),
+                peak_force,
+                peak_time,
+                out.display()
+            );
+            Ok(ExitCode::SUCCESS)
+        }
+    }
+}
