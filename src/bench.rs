@@ -1,7 +1,6 @@
 //! Benchmarks that print tables of speed against error.
 
 use crate::simulate::StepRecord;
-
 /// The force peak of a simulated history: the largest sample refined by the
 /// parabola through it and its two neighbours, so the peak's value and time
 /// are not limited to the output grid. Returns `(time, force)` (l/U, B/l^2).
@@ -25,4 +24,205 @@ pub fn force_peak(records: &[StepRecord]) -> Option<(f64, f64)> {
     let slope_at_t1 = d01 + curvature * (t1 - t0);
     let dt = -slope_at_t1 / (2.0 * curvature);
     Some((t1 + dt, f1 + slope_at_t1 * dt + curvature * dt * dt))
+}
+
+use crate::simulate::{simulate, Scheme, SimError, SimParams};
+use std::time::Instant;
+
+/// One simulator setting measured against the converged reference, from
+/// t* = 1 to 70 with kappa0 = 0.001.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimBenchRow {
+    /// Time-stepping scheme.
+    pub scheme: Scheme,
+    /// Time step (l/U).
+    pub dt: f64,
+    /// Nodes per bending length.
+    pub resolution: f64,
+    /// Wall time to reach t* = 30 (s).
+    pub wall_30_s: f64,
+    /// Wall time to reach t* = 70 (s).
+    pub wall_70_s: f64,
+    /// Force peak (B/l^2), read between samples.
+    pub peak_force: f64,
+    /// Relative error of the peak force.
+    pub peak_force_rel_err: f64,
+    /// Error of the peak's time (l/U).
+    pub peak_time_err: f64,
+    /// Relative error of the mean force over 13 < t* <= 30.
+    pub plateau_30_rel_err: f64,
+    /// Relative error of the mean force over 30 < t* <= 70.
+    pub plateau_70_rel_err: f64,
+    /// RMS error of the energy curve over the common output times, relative
+    /// to the reference's RMS energy.
+    pub energy_rel_rms_err: f64,
+}
+
+/// A simulated history with its wall times to t* = 30 and to the end (s).
+fn timed(params: &SimParams) -> Result<(Vec<StepRecord>, f64, f64), SimError> {
+    let start = Instant::now();
+    let mut wall_30 = f64::NAN;
+    let records = simulate(params, |r, _| {
+        if wall_30.is_nan() && r.time >= 30.0 - 1e-9 {
+            wall_30 = start.elapsed().as_secs_f64();
+        }
+    })?;
+    Ok((records, wall_30, start.elapsed().as_secs_f64()))
+}
+
+fn mean_force(records: &[StepRecord], lo: f64, hi: f64) -> f64 {
+    let (sum, n) = records
+        .iter()
+        .filter(|r| r.time > lo + 1e-9 && r.time <= hi + 1e-9)
+        .fold((0.0, 0usize), |(s, n), r| (s + r.force, n + 1));
+    sum / n as f64
+}
+
+/// Output times as integer keys, to pair histories with different steps.
+fn time_key(t: f64) -> i64 {
+    (t * 1e6).round() as i64
+}
+
+/// The settings `spaghetti bench sim` measures.
+pub fn sim_grid() -> Vec<SimParams> {
+    let mut grid = Vec::new();
+    for (scheme, dts) in [
+        (Scheme::Euler, &[0.1, 0.05, 0.025, 0.0125][..]),
+        (Scheme::Bdf2, &[0.2, 0.1, 0.05, 0.025][..]),
+    ] {
+        for &dt in dts {
+            for resolution in [10.0, 20.0, 40.0] {
+                grid.push(SimParams {
+                    kappa0: 0.001,
+                    t_end: 70.0,
+                    dt,
+                    scheme,
+                    resolution,
+                    ..SimParams::default()
+                });
+            }
+        }
+    }
+    grid
+}
+
+/// The converged reference: BDF2 at dt = 0.0125 with 80 nodes per bending
+/// length (its own error is some 1e-4 of the peak, from the observed
+/// second-order convergence in dt and in space).
+pub fn sim_reference() -> SimParams {
+    SimParams {
+        kappa0: 0.001,
+        t_end: 70.0,
+        dt: 0.0125,
+        scheme: Scheme::Bdf2,
+        resolution: 80.0,
+        ..SimParams::default()
+    }
+}
+
+/// Run every setting of `grid` against `reference`, calling `progress`
+/// after each.
+pub fn bench_sim(
+    reference: &SimParams,
+    grid: &[SimParams],
+    mut progress: impl FnMut(&SimBenchRow),
+) -> Result<Vec<SimBenchRow>, SimError> {
+    let (ref_records, _, _) = timed(reference)?;
+    let (ref_peak_t, ref_peak_f) = force_peak(&ref_records).unwrap_or((f64::NAN, f64::NAN));
+    let ref_p30 = mean_force(&ref_records, 13.0, 30.0);
+    let ref_p70 = mean_force(&ref_records, 30.0, 70.0);
+    let ref_energy: std::collections::HashMap<i64, f64> = ref_records
+        .iter()
+        .map(|r| (time_key(r.time), r.energy))
+        .collect();
+    let mut rows = Vec::with_capacity(grid.len());
+    for params in grid {
+        let (records, wall_30_s, wall_70_s) = timed(params)?;
+        let (peak_t, peak_f) = force_peak(&records).unwrap_or((f64::NAN, f64::NAN));
+        let (mut err2, mut ref2) = (0.0, 0.0);
+        for r in &records {
+            if let Some(e) = ref_energy.get(&time_key(r.time)) {
+                err2 += (r.energy - e).powi(2);
+                ref2 += e * e;
+            }
+        }
+        let row = SimBenchRow {
+            scheme: params.scheme,
+            dt: params.dt,
+            resolution: params.resolution,
+            wall_30_s,
+            wall_70_s,
+            peak_force: peak_f,
+            peak_force_rel_err: peak_f / ref_peak_f - 1.0,
+            peak_time_err: peak_t - ref_peak_t,
+            plateau_30_rel_err: mean_force(&records, 13.0, 30.0) / ref_p30 - 1.0,
+            plateau_70_rel_err: mean_force(&records, 30.0, 70.0) / ref_p70 - 1.0,
+            energy_rel_rms_err: (err2 / ref2).sqrt(),
+        };
+        progress(&row);
+        rows.push(row);
+    }
+    Ok(rows)
+}
+
+/// Column names of [`SimBenchRow`] as written to CSV.
+pub const SIM_BENCH_HEADER: [&str; 11] = [
+    "scheme",
+    "dt_star",
+    "nodes_per_l",
+    "wall_30_s",
+    "wall_70_s",
+    "peak_force_star",
+    "peak_force_rel_err",
+    "peak_time_err_star",
+    "plateau_13_30_rel_err",
+    "plateau_30_70_rel_err",
+    "energy_rel_rms_err",
+];
+
+impl SimBenchRow {
+    /// The row's fields as CSV strings, in [`SIM_BENCH_HEADER`] order.
+    pub fn csv_fields(&self) -> Vec<String> {
+        let mut v = vec![self.scheme.name().to_string()];
+        v.extend(
+            [
+                self.dt,
+                self.resolution,
+                self.wall_30_s,
+                self.wall_70_s,
+                self.peak_force,
+                self.peak_force_rel_err,
+                self.peak_time_err,
+                self.plateau_30_rel_err,
+                self.plateau_70_rel_err,
+                self.energy_rel_rms_err,
+            ]
+            .iter()
+            .map(|x| x.to_string()),
+        );
+        v
+    }
+
+    /// One line of the printed table.
+    pub fn table_line(&self) -> String {
+        format!(
+            "{:<6} {:>7.4} {:>5} {:>8.3} {:>8.3} {:>9.4} {:>+9.3}% {:>+8.4} {:>+8.3}% {:>+8.3}% {:>8.2e}",
+            self.scheme.name(),
+            self.dt,
+            self.resolution,
+            self.wall_30_s,
+            self.wall_70_s,
+            self.peak_force,
+            100.0 * self.peak_force_rel_err,
+            self.peak_time_err,
+            100.0 * self.plateau_30_rel_err,
+            100.0 * self.plateau_70_rel_err,
+            self.energy_rel_rms_err,
+        )
+    }
+
+    /// Header of the printed table.
+    pub fn table_header() -> &'static str {
+        "scheme      dt  n/l  wall30 s wall70 s      peak  peak err   dt_peak  p13-30 err p30-70 err  E rms err"
+    }
 }

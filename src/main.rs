@@ -22,8 +22,23 @@ enum SchemeArg {
     Bdf2,
 }
 
+#[derive(Clone, Copy, ValueEnum)]
+enum BenchTarget {
+    /// The simulator: scheme, dt and resolution against the converged reference.
+    Sim,
+}
+
 #[derive(Subcommand)]
 enum Command {
+    /// Measure speed against error and print the tables.
+    Bench {
+        /// What to measure.
+        #[arg(value_enum, default_value = "sim")]
+        target: BenchTarget,
+        /// Folder for the CSV tables.
+        #[arg(long, default_value = "bench")]
+        out: PathBuf,
+    },
     /// Simulate the lengthening elastica in dimensionless units, from t* = 1.
     Simulate {
         /// Initial uniform curvature at t* = 1 (1/l).
@@ -67,6 +82,39 @@ fn main() -> ExitCode {
 
 fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
+        Command::Bench {
+            target: BenchTarget::Sim,
+            out,
+        } => {
+            use spaghetti::bench;
+            let reference = bench::sim_reference();
+            eprintln!(
+                "reference: {} dt {} with {} nodes/l, kappa0 = 0.001, t* = 1 to 70 (single thread)",
+                reference.scheme.name(),
+                reference.dt,
+                reference.resolution
+            );
+            println!("{}", bench::SimBenchRow::table_header());
+            let rows = bench::bench_sim(&reference, &bench::sim_grid(), |row| {
+                println!("{}", row.table_line())
+            })
+            .context("benchmark simulation failed")?;
+            let path = out.join("bench_sim.csv");
+            spaghetti::output::write_csv_fields(
+                &path,
+                &bench::SIM_BENCH_HEADER,
+                rows.iter().map(|r| r.csv_fields()),
+            )?;
+            let growth: Vec<f64> = rows.iter().map(|r| r.wall_70_s / r.wall_30_s).collect();
+            let mean_growth = growth.iter().sum::<f64>() / growth.len() as f64;
+            println!(
+                "cost growth t*=30 -> 70: {:.2}x on average (nodes grow like L, so O(L) per step predicts {:.2}x)",
+                mean_growth,
+                (70.0f64.powi(2) - 1.0) / (30.0f64.powi(2) - 1.0)
+            );
+            eprintln!("wrote {}", path.display());
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Simulate {
             kappa0,
             t_end,
@@ -129,17 +177,14 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                     &shape_rows,
                 )?;
             }
-            let iters: u32 = records.iter().map(|r| r.newton_iterations).sum();
+            let iterations: u32 = records.iter().map(|r| r.newton_iterations).sum();
             let steps: u32 = records.iter().map(|r| r.substeps).sum();
-            eprintln!("newton iterations {iters}, steps {steps}");
             let (peak_time, peak_force) = spaghetti::bench::force_peak(&records).unwrap();
             eprintln!(
-                "simulated t* = 1 to {} in {} steps, {:.3} s; peak force* {:.4} at t* {:.3}; wrote {}",
+                "simulated t* = 1 to {} in {:.3} s ({steps} implicit steps, {iterations} Newton iterations); \
+                 peak force* {peak_force:.4} at t* {peak_time:.3}; wrote {}",
                 params.t_end,
-                records.len() - 1,
                 elapsed.as_secs_f64(),
-                peak_force,
-                peak_time,
                 out.display()
             );
             Ok(ExitCode::SUCCESS)

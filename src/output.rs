@@ -53,11 +53,30 @@ where
     I: IntoIterator<Item = R>,
     R: AsRef<[f64]>,
 {
+    write_csv_fields(
+        path,
+        header,
+        rows.into_iter().map(|row| {
+            row.as_ref()
+                .iter()
+                .map(|v| v.to_string())
+                .collect::<Vec<_>>()
+        }),
+    )
+}
+
+/// Write a CSV file atomically from rows of already formatted fields.
+pub fn write_csv_fields<R, I>(path: &Path, header: &[&str], rows: I) -> Result<(), OutputError>
+where
+    I: IntoIterator<Item = R>,
+    R: IntoIterator,
+    R::Item: AsRef<[u8]>,
+{
     write_atomic(path, |w| {
         let mut writer = csv::Writer::from_writer(w);
         writer.write_record(header)?;
         for row in rows {
-            writer.write_record(row.as_ref().iter().map(|v| v.to_string()))?;
+            writer.write_record(row)?;
         }
         writer.flush()?;
         Ok(())

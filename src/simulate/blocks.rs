@@ -72,7 +72,6 @@ fn eliminate<const C: usize>(
     swaps: &mut [u8; N],
     first_column: usize,
 ) -> Result<(), Singular> {
-    let rows = w.len();
     for k in 0..N {
         let mut p = k;
         let mut best = w[k][k].abs();
@@ -98,16 +97,18 @@ fn eliminate<const C: usize>(
             let (upper, lower) = w.split_at_mut(p);
             upper[k][k..].swap_with_slice(&mut lower[0][k..]);
         }
-        let pivot_row = w[k];
-        let pivot = pivot_row[k];
-        for row in w.iter_mut().take(rows).skip(k + 1) {
-            let l = row[k] / pivot;
-            row[k] = l;
-            if l != 0.0 {
-                for j in k + 1..C {
-                    row[j] -= l * pivot_row[j];
-                }
+        // The pivot row with its first k + 1 entries zeroed, so the update
+        // below runs over whole rows (a fixed trip count the compiler
+        // vectorises) without touching the stored multipliers.
+        let mut pivot_row = w[k];
+        let inverse = 1.0 / pivot_row[k];
+        pivot_row[..=k].fill(0.0);
+        for row in w.iter_mut().skip(k + 1) {
+            let l = row[k] * inverse;
+            for (x, p) in row.iter_mut().zip(&pivot_row) {
+                *x -= l * p;
             }
+            row[k] = l;
         }
     }
     Ok(())
@@ -122,24 +123,29 @@ impl BlockSystem {
     /// Factorise by stage-wise Gaussian elimination with partial pivoting,
     /// reusing `lu`'s storage.
     pub fn factorize_into(&self, lu: &mut BlockLu) -> Result<(), Singular> {
-        lu.stages.clear();
+        lu.stages.resize(
+            self.intervals.len(),
+            Stage {
+                w: [[0.0; 2 * N]; ROWS],
+                swaps: [0; N],
+            },
+        );
         let mut carry: [[f64; N]; HALF] = self.first;
-        for (i, (a, b)) in self.intervals.iter().enumerate() {
-            let mut w = [[0.0; 2 * N]; ROWS];
+        for (i, ((a, b), stage)) in self.intervals.iter().zip(&mut lu.stages).enumerate() {
+            let w = &mut stage.w;
             // The carried rows act on this stage's first node only.
             for (r, row) in carry.iter().enumerate() {
                 w[r][..N].copy_from_slice(row);
+                w[r][N..].fill(0.0);
             }
             for r in 0..N {
                 w[HALF + r][..N].copy_from_slice(&a[r]);
                 w[HALF + r][N..].copy_from_slice(&b[r]);
             }
-            let mut swaps = [0u8; N];
-            eliminate(&mut w, &mut swaps, N * i)?;
+            eliminate(w, &mut stage.swaps, N * i)?;
             for r in 0..HALF {
                 carry[r].copy_from_slice(&w[N + r][N..]);
             }
-            lu.stages.push(Stage { w, swaps });
         }
         let mut tail = [[0.0; N]; N];
         tail[..HALF].copy_from_slice(&carry);
