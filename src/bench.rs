@@ -226,3 +226,42 @@ impl SimBenchRow {
         "scheme      dt  n/l  wall30 s wall70 s      peak  peak err   dt_peak  p13-30 err p30-70 err  E rms err"
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn record(time: f64, force: f64) -> StepRecord {
+        StepRecord {
+            time,
+            force,
+            energy: 0.0,
+            base_curvature: 0.0,
+            tip_x: 0.0,
+            tip_y: 0.0,
+            newton_iterations: 0,
+            substeps: 1,
+        }
+    }
+
+    #[test]
+    fn peak_between_samples_of_a_parabola_is_exact() {
+        // f = 5 - 2 (t - 1.37)^2 sampled at unequal steps.
+        let f = |t: f64| 5.0 - 2.0 * (t - 1.37f64).powi(2);
+        let records: Vec<_> = [0.9, 1.1, 1.3, 1.45, 1.7, 2.0]
+            .iter()
+            .map(|&t| record(t, f(t)))
+            .collect();
+        let (t, v) = force_peak(&records).unwrap();
+        assert!(
+            (t - 1.37).abs() < 1e-12 && (v - 5.0).abs() < 1e-12,
+            "{t} {v}"
+        );
+    }
+
+    #[test]
+    fn peak_at_the_end_is_the_last_sample() {
+        let records: Vec<_> = (0..5).map(|i| record(i as f64, i as f64)).collect();
+        assert_eq!(force_peak(&records), Some((4.0, 4.0)));
+    }
+}

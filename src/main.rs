@@ -3,6 +3,7 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use clap::{Parser, Subcommand, ValueEnum};
+use spaghetti::simulate::elastica::{KAPPA, X, Y};
 use spaghetti::simulate::{self, Scheme, SimParams};
 
 #[derive(Parser)]
@@ -129,7 +130,6 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 SchemeArg::Euler => Scheme::Euler,
                 SchemeArg::Bdf2 => Scheme::Bdf2,
             };
-
             let params = SimParams {
                 kappa0,
                 t_end,
@@ -143,7 +143,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             let records = simulate::simulate(&params, |_, state| {
                 if shapes.is_some() {
                     for (s, u) in state.s.iter().zip(&state.nodes).rev() {
-                        shape_rows.push([state.time, *s, u[4], u[5], u[1]]);
+                        shape_rows.push([state.time, *s, u[X], u[Y], u[KAPPA]]);
                     }
                 }
             })
