@@ -6,10 +6,11 @@
 //! This is a banded matrix (8 sub- and super-diagonals); Gaussian elimination
 //! with partial pivoting on it only ever mixes the 9 rows of one stage (the 3
 //! left over from the previous stage and the 6 of the interval), so it is
-//! done stage by stage on fixed 9 x 12 blocks: the same arithmetic as a
-//! banded LU (the same pivots, hence the same stability), without the
-//! structural zeros. Factorising costs about 330 multiply-adds per node and
-//! solving about 110: linear in the number of nodes.
+//! done stage by stage on fixed 9 x 12 blocks: the same pivots as a banded
+//! LU (hence the same stability), on fixed-size arrays instead of a band 25
+//! wide. Factorising costs under 600 multiply-adds per node (whole 12-wide
+//! rows, which vectorise) and solving about 110: linear in the number of
+//! nodes.
 
 // Index loops read as the textbook elimination they implement.
 #![allow(clippy::needless_range_loop)]

@@ -23,8 +23,9 @@
 //! a material node. The discrete material derivative therefore needs no
 //! interpolation of old states, and no old shape beyond the old tip: the
 //! Eulerian form `v_s = x_t cos theta + y_t sin theta + U` with `x_t, y_t` at
-//! fixed s would need both, and at `dt = 0.1` moves the force peak by about
-//! 2 %. The two agree in the continuum.
+//! fixed s would need both, and at `dt = 0.1` it moves the force peak by
+//! about 2 % (as reported for an independent implementation). The two agree
+//! in the continuum.
 //!
 //! The number of nodes grows with `L` at a fixed resolution per bending
 //! length, so a step costs `O(L)`.
@@ -32,12 +33,14 @@
 //! # Time stepping
 //! Backward Euler (the paper's scheme) or variable-step BDF2, which is
 //! started by one backward-Euler step. A step's nonlinear system is solved by
-//! Newton's method, warm-started by extrapolating the last two states along
-//! the material; its Jacobian is banded (8 sub- and super-diagonals), so an
-//! iteration costs `O(nodes)`. A step whose Newton iteration fails is retried
-//! as two half steps, down to [`MAX_SPLITS`] halvings; BDF2 falls back to
-//! backward Euler for a step more than twice as long as its predecessor,
-//! where variable-step BDF2 loses zero-stability.
+//! Newton's method, warm-started by the polynomial (of the scheme's order)
+//! through the last states along the material; its Jacobian is almost block
+//! diagonal ([`blocks`]), so an iteration costs `O(nodes)`. A step whose
+//! Newton iteration fails is retried at half the length, down to
+//! [`MAX_SPLITS`] halvings, and the steps after it lengthen again by at most
+//! a factor 2 each; BDF2 falls back to backward Euler for a step more than
+//! twice as long as its predecessor, where variable-step BDF2 loses
+//! zero-stability.
 //!
 //! # Initial condition
 //! At `t = 1` the beam of length 1 is the circular arc `theta = kappa0 s`.
@@ -383,14 +386,13 @@ fn newton(
         if update <= tolerance || (theta < 0.5 && theta / (1.0 - theta) * update <= tolerance) {
             return Ok(iteration);
         }
-        let contraction = update / last_update;
         last_update = update;
         // A diverging iteration will not come back: give up early so the
         // step can be retried shorter.
         if update > 1e3 * scale {
             break;
         }
-        refresh = contraction > 0.2;
+        refresh = iteration > 1 && theta > 0.2;
     }
     Err(NewtonFailure::MaxIterations {
         iterations: MAX_ITERATIONS,
@@ -398,14 +400,14 @@ fn newton(
     })
 }
 
-/// The time integrator: the recent states and the step-size controller.
+/// The time integrator: the recent states and the length of the next step.
 pub struct Integrator {
     params: SimParams,
     /// Material node spacing (l).
     h: f64,
     /// The current state first, then up to two earlier ones.
     history: VecDeque<BeamState>,
-    /// The step the controller will try next (l/U).
+    /// The step to try next (l/U): dt, or shorter after a failed step.
     next_dt: f64,
     ws: Workspace,
 }
