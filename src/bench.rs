@@ -1,6 +1,10 @@
 //! Benchmarks that print tables of speed against error.
 
-use crate::simulate::StepRecord;
+use std::collections::HashMap;
+use std::time::Instant;
+
+use crate::simulate::{simulate, Scheme, SimError, SimParams, StepRecord};
+
 /// The force peak of a simulated history: the largest sample refined by the
 /// parabola through it and its two neighbours, so the peak's value and time
 /// are not limited to the output grid. Returns `(time, force)` (l/U, B/l^2).
@@ -25,9 +29,6 @@ pub fn force_peak(records: &[StepRecord]) -> Option<(f64, f64)> {
     let dt = -slope_at_t1 / (2.0 * curvature);
     Some((t1 + dt, f1 + slope_at_t1 * dt + curvature * dt * dt))
 }
-
-use crate::simulate::{simulate, Scheme, SimError, SimParams};
-use std::time::Instant;
 
 /// One simulator setting measured against the converged reference, from
 /// t* = 1 to 70 with kappa0 = 0.001.
@@ -131,7 +132,7 @@ pub fn bench_sim(
     let (ref_peak_t, ref_peak_f) = force_peak(&ref_records).unwrap_or((f64::NAN, f64::NAN));
     let ref_p30 = mean_force(&ref_records, 13.0, 30.0);
     let ref_p70 = mean_force(&ref_records, 30.0, 70.0);
-    let ref_energy: std::collections::HashMap<i64, f64> = ref_records
+    let ref_energy: HashMap<i64, f64> = ref_records
         .iter()
         .map(|r| (time_key(r.time), r.energy))
         .collect();
