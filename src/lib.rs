@@ -3,9 +3,13 @@
 //!
 //! The crate holds the built-in simulator ([`simulate`]: a lengthening
 //! elastica with resistive-force drag, solved as a boundary-value problem at
-//! every implicit time step), its benchmark ([`bench`]), and the writers of
-//! its outputs ([`output`]).
+//! every implicit time step), its benchmark ([`bench`]), the recording format
+//! ([`format`]), synthetic campaigns with ground truth ([`synth`]), figures
+//! ([`plot`]) and the writers of outputs ([`output`]).
 
 pub mod bench;
+pub mod format;
 pub mod output;
+pub mod plot;
 pub mod simulate;
+pub mod synth;

@@ -31,6 +31,18 @@ enum BenchTarget {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Write a synthetic campaign, in the recording format, with its truth.
+    Synth {
+        /// The new campaign's folder (must not exist, or be empty).
+        #[arg(long)]
+        out: PathBuf,
+        /// Seed of every random draw.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Rig and campaign parameters (TOML); the defaults are the paper's rig.
+        #[arg(long)]
+        config: Option<PathBuf>,
+    },
     /// Measure speed against error and print the tables.
     Bench {
         /// What to measure.
@@ -83,6 +95,37 @@ fn main() -> ExitCode {
 
 fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
+        Command::Synth { out, seed, config } => {
+            use spaghetti::synth;
+            let cfg = match &config {
+                Some(path) => synth::SynthConfig::load(path)?,
+                None => synth::SynthConfig::default(),
+            };
+            let command = std::env::args().skip(1).collect::<Vec<_>>().join(" ");
+            let progress = indicatif::ProgressBar::new(0).with_style(
+                indicatif::ProgressStyle::with_template(
+                    "{msg:>10} [{bar:40}] {pos}/{len} frames, {eta} left",
+                )
+                .expect("valid template"),
+            );
+            let start = std::time::Instant::now();
+            let truth = synth::write_campaign(
+                &cfg,
+                seed,
+                &format!("spaghetti {command}"),
+                &out,
+                &progress,
+            )?;
+            progress.finish_and_clear();
+            let frames: usize = truth.runs.iter().map(|r| r.frames.len()).sum();
+            eprintln!(
+                "wrote {} runs ({frames} frames) to {} in {:.1} s",
+                truth.runs.len(),
+                out.display(),
+                start.elapsed().as_secs_f64()
+            );
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Bench {
             target: BenchTarget::Sim,
             out,

@@ -1,0 +1,218 @@
+//! The recording format of `../shared/recording-format.md`: the contents of
+//! `setup.toml` and `run.toml`, and the fixed names of the dataset layout.
+//!
+//! These types are what the synthetic-campaign writer serialises and what the
+//! recording reader parses, so the two cannot disagree on a key's name or
+//! unit. Every field carries its unit in its name, as the files do.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+/// `setup.toml`: the rig constants shared by every run of a campaign.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Setup {
+    pub wire: Wire,
+    pub fluid: Fluid,
+    pub camera: Camera,
+    pub daq: Daq,
+}
+
+/// `[wire]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Wire {
+    /// Wire diameter (mm).
+    pub diameter_mm: f64,
+    /// Bending rigidity B (N mm^2).
+    pub bending_rigidity_n_mm2: f64,
+    /// Length fed before the motor stops (mm).
+    pub extrusion_length_mm: f64,
+}
+
+/// `[fluid]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Fluid {
+    /// Dynamic viscosity (Pa s).
+    pub viscosity_pa_s: f64,
+    /// Density (kg/m^3).
+    pub density_kg_m3: f64,
+}
+
+/// `[camera]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Camera {
+    /// Frames per second (1/s); frame k's exposure is centred on video time k / fps.
+    pub fps: f64,
+    /// Exposure (s); frame k integrates light over k/fps -/+ exposure_s / 2.
+    /// Absent means 1 / fps.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub exposure_s: Option<f64>,
+    /// The views, front first by convention (the file names them).
+    pub view: Vec<View>,
+    /// The sync LED.
+    pub led: Led,
+}
+
+impl Camera {
+    /// The exposure (s): `exposure_s`, or one frame period when absent.
+    pub fn exposure(&self) -> f64 {
+        self.exposure_s.unwrap_or(1.0 / self.fps)
+    }
+}
+
+/// `[[camera.view]]`: one view of the wire, a rectangle of the frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct View {
+    /// `front` (the x-y plane) or `mirror` (the x-z plane).
+    pub name: String,
+    /// `[col, row, width, height]` in the full frame (px).
+    pub roi: [u32; 4],
+    /// `[col, row]` of the nozzle outlet (px, pixel centres, sub-pixel).
+    pub nozzle_px: [f64; 2],
+    /// Scale along rows and columns alike (mm/px).
+    pub mm_per_px: f64,
+    /// `false`: lateral = +(col - nozzle_col) * mm_per_px; `true`: the minus sign.
+    pub mirrored: bool,
+}
+
+impl View {
+    /// Beam-axis coordinate x (mm) of a row (px).
+    pub fn x_mm(&self, row: f64) -> f64 {
+        (row - self.nozzle_px[1]) * self.mm_per_px
+    }
+    /// Lateral coordinate (mm: y in the front view, z in the mirror) of a column (px).
+    pub fn lateral_mm(&self, col: f64) -> f64 {
+        let sign = if self.mirrored { -1.0 } else { 1.0 };
+        sign * (col - self.nozzle_px[0]) * self.mm_per_px
+    }
+    /// Row (px) of the beam-axis coordinate `x_mm`.
+    pub fn row(&self, x_mm: f64) -> f64 {
+        self.nozzle_px[1] + x_mm / self.mm_per_px
+    }
+    /// Column (px) of the lateral coordinate `lateral_mm`.
+    pub fn col(&self, lateral_mm: f64) -> f64 {
+        let sign = if self.mirrored { -1.0 } else { 1.0 };
+        self.nozzle_px[0] + sign * lateral_mm / self.mm_per_px
+    }
+}
+
+/// `[camera.led]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Led {
+    /// `[col, row, width, height]` of the LED's spot in the full frame (px).
+    pub roi: [u32; 4],
+}
+
+/// `[daq]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Daq {
+    /// Sample rate (1/s).
+    pub rate_hz: f64,
+    /// ADC resolution (bits): counts run from 0 to 2^bits - 1.
+    pub bits: u32,
+    /// Load-cell scale (N per count, after taring).
+    pub load_n_per_count: f64,
+}
+
+/// `run.toml`: one run's settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunSettings {
+    /// The speed the motor was set to (mm/s).
+    pub nominal_speed_mm_s: f64,
+    /// Repeat number at this speed.
+    pub repeat: u32,
+    /// Free text.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub notes: Option<String>,
+}
+
+/// The header of `daq.csv`.
+pub const DAQ_HEADER: [&str; 3] = ["time_s", "load_count", "led_count"];
+
+/// The file names of a dataset, relative to its root.
+pub mod layout {
+    use super::*;
+
+    /// `<dataset>/setup.toml`.
+    pub fn setup(dataset: &Path) -> PathBuf {
+        dataset.join("setup.toml")
+    }
+    /// `<dataset>/runs`.
+    pub fn runs(dataset: &Path) -> PathBuf {
+        dataset.join("runs")
+    }
+    /// `<dataset>/runs/<id>`.
+    pub fn run_dir(dataset: &Path, run_id: &str) -> PathBuf {
+        runs(dataset).join(run_id)
+    }
+    /// `<run>/run.toml`.
+    pub fn run_settings(run_dir: &Path) -> PathBuf {
+        run_dir.join("run.toml")
+    }
+    /// `<run>/daq.csv`.
+    pub fn daq(run_dir: &Path) -> PathBuf {
+        run_dir.join("daq.csv")
+    }
+    /// `<run>/frames`.
+    pub fn frames(run_dir: &Path) -> PathBuf {
+        run_dir.join("frames")
+    }
+    /// `<run>/frames/frame_NNNNNN.png`.
+    pub fn frame(run_dir: &Path, index: usize) -> PathBuf {
+        frames(run_dir).join(frame_name(index))
+    }
+    /// `frame_NNNNNN.png`: six digits, from 000000.
+    pub fn frame_name(index: usize) -> String {
+        format!("frame_{index:06}.png")
+    }
+    /// Whether `id` is a valid run id: `[A-Za-z0-9_-]+`.
+    pub fn is_run_id(id: &str) -> bool {
+        !id.is_empty()
+            && id
+                .bytes()
+                .all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-')
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn front() -> View {
+        View {
+            name: "front".into(),
+            roi: [0, 0, 240, 640],
+            nozzle_px: [120.0, 20.0],
+            mm_per_px: 0.40,
+            mirrored: false,
+        }
+    }
+
+    #[test]
+    fn view_coordinates_follow_the_format() {
+        let v = front();
+        // x = (row - nozzle_row) * mm_per_px, y = +(col - nozzle_col) * mm_per_px
+        assert!((v.x_mm(45.0) - 10.0).abs() < 1e-12);
+        assert!((v.lateral_mm(125.0) - 2.0).abs() < 1e-12);
+        let m = View {
+            mirrored: true,
+            nozzle_px: [361.5, 24.0],
+            mm_per_px: 0.43,
+            ..v.clone()
+        };
+        assert!((m.lateral_mm(371.5) + 4.3).abs() < 1e-12);
+        for (x, y) in [(0.0, 0.0), (3.7, -1.25), (200.0, 31.0)] {
+            assert!((v.x_mm(v.row(x)) - x).abs() < 1e-12);
+            assert!((m.lateral_mm(m.col(y)) - y).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn run_ids() {
+        assert!(layout::is_run_id("u090_r1-b"));
+        assert!(!layout::is_run_id(""));
+        assert!(!layout::is_run_id("a b"));
+        assert!(!layout::is_run_id("../x"));
+        assert_eq!(layout::frame_name(12), "frame_000012.png");
+    }
+}

@@ -1,0 +1,264 @@
+//! Figures, drawn with `plotters` into memory and written as PNG atomically.
+//!
+//! The font (DejaVu Sans, Bitstream Vera licence, beside this file) is built
+//! into the binary, so a figure looks the same on a machine without fonts.
+
+use std::path::Path;
+use std::sync::Once;
+
+use plotters::prelude::*;
+
+use crate::format::View;
+use crate::synth::truth::Truth;
+
+/// Why a figure could not be made.
+#[derive(Debug, thiserror::Error)]
+pub enum PlotError {
+    #[error("cannot draw {path}: {message}")]
+    Draw { path: String, message: String },
+    #[error(transparent)]
+    Output(#[from] crate::output::OutputError),
+}
+
+static FONT: Once = Once::new();
+
+fn register_font() {
+    FONT.call_once(|| {
+        // The bytes are a valid font; failure here is a build defect.
+        plotters::style::register_font(
+            "sans-serif",
+            FontStyle::Normal,
+            include_bytes!("DejaVuSans.ttf"),
+        )
+        .map_err(|_| "invalid font")
+        .expect("the built-in font parses");
+    });
+}
+
+/// One curve of a panel.
+pub struct Series {
+    pub label: Option<String>,
+    pub colour: RGBColor,
+    pub points: Vec<(f64, f64)>,
+}
+
+/// One panel: axes and curves.
+pub struct Panel {
+    pub title: String,
+    pub x_label: String,
+    pub y_label: String,
+    pub series: Vec<Series>,
+}
+
+/// Colour `i` of `n`, from dark blue to yellow (viridis-like).
+pub fn ramp_colour(i: usize, n: usize) -> RGBColor {
+    let t = if n > 1 {
+        i as f64 / (n - 1) as f64
+    } else {
+        0.0
+    };
+    // Hand-picked stops of matplotlib's viridis.
+    let stops = [
+        (68.0, 1.0, 84.0),
+        (59.0, 82.0, 139.0),
+        (33.0, 145.0, 140.0),
+        (94.0, 201.0, 98.0),
+        (220.0, 200.0, 30.0),
+    ];
+    let x = t * (stops.len() - 1) as f64;
+    let k = (x.floor() as usize).min(stops.len() - 2);
+    let w = x - k as f64;
+    let (a, b) = (stops[k], stops[k + 1]);
+    let mix = |p: f64, q: f64| (p + w * (q - p)).round() as u8;
+    RGBColor(mix(a.0, b.0), mix(a.1, b.1), mix(a.2, b.2))
+}
+
+/// Draw panels side by side into a PNG of `size` (px).
+pub fn panels(path: &Path, size: (u32, u32), panels: &[Panel]) -> Result<(), PlotError> {
+    register_font();
+    let fail = |e: &dyn std::fmt::Display| PlotError::Draw {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    };
+    let (w, h) = size;
+    let mut buffer = vec![0u8; (w * h * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut buffer, size).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| fail(&e))?;
+        let areas = root.split_evenly((1, panels.len().max(1)));
+        for (panel, area) in panels.iter().zip(&areas) {
+            let points = panel.series.iter().flat_map(|s| s.points.iter());
+            let (mut x0, mut x1, mut y0, mut y1) = (
+                f64::INFINITY,
+                f64::NEG_INFINITY,
+                f64::INFINITY,
+                f64::NEG_INFINITY,
+            );
+            for &(x, y) in points.filter(|p| p.0.is_finite() && p.1.is_finite()) {
+                x0 = x0.min(x);
+                x1 = x1.max(x);
+                y0 = y0.min(y);
+                y1 = y1.max(y);
+            }
+            if x0 >= x1 {
+                (x0, x1) = (0.0, 1.0);
+            }
+            if y0 >= y1 {
+                (y0, y1) = (y0.min(0.0), y0.max(0.0) + 1.0);
+            }
+            let pad = 0.04 * (y1 - y0);
+            let mut chart = ChartBuilder::on(area)
+                .caption(&panel.title, ("sans-serif", 20))
+                .margin(12)
+                .x_label_area_size(40)
+                .y_label_area_size(60)
+                .build_cartesian_2d(x0..x1, (y0 - pad)..(y1 + pad))
+                .map_err(|e| fail(&e))?;
+            chart
+                .configure_mesh()
+                .x_desc(panel.x_label.as_str())
+                .y_desc(panel.y_label.as_str())
+                .label_style(("sans-serif", 14))
+                .draw()
+                .map_err(|e| fail(&e))?;
+            let mut labelled = false;
+            for s in &panel.series {
+                let colour = s.colour;
+                let drawn = chart
+                    .draw_series(LineSeries::new(
+                        s.points.iter().copied(),
+                        colour.stroke_width(2),
+                    ))
+                    .map_err(|e| fail(&e))?;
+                if let Some(label) = &s.label {
+                    labelled = true;
+                    drawn.label(label.as_str()).legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(3))
+                    });
+                }
+            }
+            if labelled {
+                chart
+                    .configure_series_labels()
+                    .background_style(WHITE.mix(0.85))
+                    .border_style(BLACK)
+                    .label_font(("sans-serif", 13))
+                    .position(SeriesLabelPosition::UpperLeft)
+                    .draw()
+                    .map_err(|e| fail(&e))?;
+            }
+        }
+        root.present().map_err(|e| fail(&e))?;
+    }
+    let img = image::RgbImage::from_raw(w, h, buffer).ok_or_else(|| fail(&"buffer size"))?;
+    write_png_image(path, &image::DynamicImage::ImageRgb8(img))
+}
+
+/// Write any image as PNG, atomically.
+pub fn write_png_image(path: &Path, img: &image::DynamicImage) -> Result<(), PlotError> {
+    let mut bytes = std::io::Cursor::new(Vec::new());
+    img.write_to(&mut bytes, image::ImageFormat::Png)
+        .map_err(|e| PlotError::Draw {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        })?;
+    crate::output::write_atomic(path, |w| w.write_all(bytes.get_ref()))?;
+    Ok(())
+}
+
+/// The truth of a campaign: force and energy against time, one curve per
+/// run from time zero to the motor's stop, coloured by speed.
+pub fn truth_curves(truth: &Truth, path: &Path) -> Result<(), PlotError> {
+    let mut speeds: Vec<f64> = truth.runs.iter().map(|r| r.nominal_speed_mm_s).collect();
+    speeds.sort_by(f64::total_cmp);
+    speeds.dedup();
+    let mut force = Vec::new();
+    let mut energy = Vec::new();
+    for run in &truth.runs {
+        let i = speeds
+            .iter()
+            .position(|&u| u == run.nominal_speed_mm_s)
+            .unwrap_or(0);
+        let colour = ramp_colour(i, speeds.len());
+        let frames: Vec<_> = run
+            .frames
+            .iter()
+            .filter(|f| f.time_s >= 0.0 && f.time_s <= run.stop_time_s)
+            .collect();
+        // One label per speed: on its first repeat.
+        let first = truth
+            .runs
+            .iter()
+            .find(|r| r.nominal_speed_mm_s == run.nominal_speed_mm_s)
+            .map(|r| &r.run_id)
+            == Some(&run.run_id);
+        let label = first.then(|| format!("{:.0} mm/s", run.nominal_speed_mm_s));
+        force.push(Series {
+            label: label.clone(),
+            colour,
+            points: frames.iter().map(|f| (f.time_s, f.force_n)).collect(),
+        });
+        energy.push(Series {
+            label,
+            colour,
+            points: frames.iter().map(|f| (f.time_s, f.energy_n_mm)).collect(),
+        });
+    }
+    panels(
+        path,
+        (1200, 480),
+        &[
+            Panel {
+                title: "true extrusion force".into(),
+                x_label: "time (s)".into(),
+                y_label: "force (N)".into(),
+                series: force,
+            },
+            Panel {
+                title: "true bending energy".into(),
+                x_label: "time (s)".into(),
+                y_label: "energy (N mm)".into(),
+                series: energy,
+            },
+        ],
+    )
+}
+
+/// Each view of a frame cropped to its ROI, scaled `scale` times (nearest
+/// pixel), as recorded (top) and contrast-stretched to its own grey range
+/// (bottom), side by side.
+pub fn view_strip(
+    frame: &image::GrayImage,
+    views: &[View],
+    scale: u32,
+    path: &Path,
+) -> Result<(), PlotError> {
+    let gap = 4 * scale;
+    let width: u32 = views.iter().map(|v| v.roi[2] * scale + gap).sum::<u32>() - gap;
+    let height: u32 = views.iter().map(|v| v.roi[3]).max().unwrap_or(0) * scale * 2 + gap;
+    let mut out = image::GrayImage::from_pixel(width.max(1), height.max(1), image::Luma([255]));
+    let mut x0 = 0;
+    for v in views {
+        let [c0, r0, w, h] = v.roi;
+        let crop = image::imageops::crop_imm(frame, c0, r0, w, h).to_image();
+        let (lo, hi) = crop
+            .pixels()
+            .fold((255u8, 0u8), |(lo, hi), p| (lo.min(p[0]), hi.max(p[0])));
+        let span = f64::from(hi.saturating_sub(lo).max(1));
+        for (x, y, p) in crop.enumerate_pixels() {
+            let stretched = ((f64::from(p[0] - lo)) / span * 255.0).round() as u8;
+            for dy in 0..scale {
+                for dx in 0..scale {
+                    out.put_pixel(x0 + x * scale + dx, y * scale + dy, *p);
+                    out.put_pixel(
+                        x0 + x * scale + dx,
+                        h * scale + gap + y * scale + dy,
+                        image::Luma([stretched]),
+                    );
+                }
+            }
+        }
+        x0 += w * scale + gap;
+    }
+    write_png_image(path, &image::DynamicImage::ImageLuma8(out))
+}
