@@ -8,8 +8,14 @@
 //! ([`plot`]) and the writers of outputs ([`output`]).
 
 pub mod bench;
+pub mod force;
 pub mod format;
+pub mod geometry;
+pub mod measure;
 pub mod output;
 pub mod plot;
+pub mod recording;
 pub mod simulate;
+pub mod sync;
 pub mod synth;
+pub mod vision;

@@ -443,14 +443,14 @@ fn same_seed_same_campaign_whatever_the_threads() {
     for rel in [
         "truth.json",
         "setup.toml",
-        "runs/u360_r1/daq.csv",
-        "runs/u360_r1/frames/frame_000012.png",
+        "runs/u360_r01/daq.csv",
+        "runs/u360_r01/frames/frame_000012.png",
     ] {
         assert_eq!(bytes(&a, rel), bytes(&b, rel), "{rel}");
     }
     assert_ne!(
-        bytes(&a, "runs/u360_r1/daq.csv"),
-        bytes(&c, "runs/u360_r1/daq.csv")
+        bytes(&a, "runs/u360_r01/daq.csv"),
+        bytes(&c, "runs/u360_r01/daq.csv")
     );
 }
 

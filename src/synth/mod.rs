@@ -229,7 +229,7 @@ pub struct RenderConfig {
 impl Default for RenderConfig {
     fn default() -> Self {
         Self {
-            brightness: 200.0,
+            brightness: 215.0,
             illumination_slope_range: [0.08, 0.16],
             blur_sigma_px_range: [0.8, 1.1],
             noise_sigma_range: [2.0, 3.0],
@@ -563,7 +563,7 @@ pub fn plan_runs(cfg: &SynthConfig, seed: u64) -> Vec<RunPlan> {
                 .collect();
             plans.push(RunPlan {
                 index,
-                run_id: format!("u{:03.0}_r{repeat}", nominal),
+                run_id: format!("u{:03.0}_r{repeat:02}", nominal),
                 nominal_speed_mm_s: nominal,
                 repeat,
                 speed_mm_s: speed,

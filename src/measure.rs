@@ -1,0 +1,481 @@
+//! One run, from its files to typed time series: for every frame from time
+//! zero until the motor stops, its time on the common clock, the load-cell
+//! force, each view's centreline in mm, and the extruded length.
+//!
+//! The frames are streamed in chunks (decoded in parallel, each decoded
+//! once): the frames before the LED lights build the background; from the
+//! first lit frame on, every frame is traced. Memory holds one chunk.
+
+use rayon::prelude::*;
+
+use crate::force;
+use crate::format::layout;
+use crate::geometry;
+use crate::recording::{self, Dataset, Frame, FrameNote, RecordingError};
+use crate::sync::{self, DaqEdge, SyncError, VideoEdge};
+use crate::vision::{self, BackgroundSum, TraceSettings, ViewSpec, ViewTrace};
+
+/// Why a run cannot be measured.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    #[error(transparent)]
+    Recording(#[from] RecordingError),
+    #[error("{path}: {source}")]
+    Sync {
+        path: std::path::PathBuf,
+        #[source]
+        source: SyncError,
+    },
+    #[error("{0}")]
+    Unusable(String),
+}
+
+/// Settings of the measurement.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MeasureSettings {
+    pub trace: TraceSettings,
+    /// Frames decoded together (bounded memory).
+    pub chunk_frames: usize,
+    /// Grid spacing for pairing the views (mm).
+    pub pairing_step_mm: f64,
+    /// Shortest extruded length the speed fit uses (mm).
+    pub speed_fit_min_length_mm: f64,
+}
+
+impl Default for MeasureSettings {
+    fn default() -> Self {
+        Self {
+            trace: TraceSettings::default(),
+            chunk_frames: 16,
+            pairing_step_mm: 2.0,
+            speed_fit_min_length_mm: 50.0,
+        }
+    }
+}
+
+/// Why a frame's measurement is incomplete (the `flag` column).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Flag {
+    /// A row crosses the wire twice: the row-wise trace is not the centreline.
+    Overhang,
+    /// Some rows cross the wire too obliquely to trace: the centreline has holes.
+    Flat,
+    /// The wire touches a view's side: part of it is out of sight.
+    LeavesRoi,
+    /// No wire connected to the nozzle in some view.
+    NoWire,
+    /// An all-white or all-black view.
+    Unusable,
+    /// No DAQ sample near the frame's time.
+    NoForce,
+}
+
+impl Flag {
+    pub fn name(self) -> &'static str {
+        match self {
+            Flag::Overhang => "overhang",
+            Flag::Flat => "flat_wire",
+            Flag::LeavesRoi => "leaves_roi",
+            Flag::NoWire => "no_wire",
+            Flag::Unusable => "unusable_frame",
+            Flag::NoForce => "no_force",
+        }
+    }
+}
+
+/// One frame's measurement.
+#[derive(Debug, Clone)]
+pub struct FrameMeasurement {
+    pub index: usize,
+    /// Run time of the exposure's centre (s).
+    pub time_s: f64,
+    /// Load-cell force averaged over the exposure (N).
+    pub force_n: Option<f64>,
+    /// Per view (setup order): the trace in pixels.
+    pub traces: Vec<ViewTrace>,
+    /// Per view: `[x, lateral]` (mm) from the nozzle `[0, 0]` down.
+    pub centreline_mm: Vec<Vec<[f64; 2]>>,
+    /// Extruded length from the 3-D centreline (mm).
+    pub length_mm: Option<f64>,
+    pub flags: Vec<Flag>,
+}
+
+impl FrameMeasurement {
+    /// The flags as the `flag` column writes them: names joined by `;`.
+    pub fn flag_text(&self) -> String {
+        self.flags
+            .iter()
+            .map(|f| f.name())
+            .collect::<Vec<_>>()
+            .join(";")
+    }
+}
+
+/// Where the stop came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StopSource {
+    Force,
+    Video,
+    Nominal,
+}
+
+/// One run's measurement.
+#[derive(Debug, Clone)]
+pub struct RunMeasurement {
+    pub run_id: String,
+    pub nominal_speed_mm_s: f64,
+    pub repeat: u32,
+    pub warnings: Vec<String>,
+    pub daq_edge: DaqEdge,
+    pub video_edge: VideoEdge,
+    /// DAQ time minus video time of the switch-on (s).
+    pub sync_offset_s: f64,
+    pub tare_count: f64,
+    /// Run time of the motor's stop (s).
+    pub stop_time_s: f64,
+    pub stop_source: StopSource,
+    /// Extrusion speed fitted to the measured lengths (mm/s), if enough frames.
+    pub measured_speed_mm_s: Option<f64>,
+    /// Frames from time zero to the stop.
+    pub frames: Vec<FrameMeasurement>,
+    /// Frames decoded.
+    pub frames_decoded: usize,
+}
+
+/// Mean brightness of the LED's ROI.
+fn led_mean(frame: &Frame, roi: [u32; 4]) -> f64 {
+    let [c, r, w, h] = roi;
+    let mut sum = 0.0;
+    for y in r..r + h {
+        let start = (y * frame.width + c) as usize;
+        sum += frame.pixels[start..start + w as usize]
+            .iter()
+            .map(|&p| f64::from(p))
+            .sum::<f64>();
+    }
+    sum / f64::from(w * h)
+}
+
+/// How much brighter than the dark LED a frame must be to count as lit
+/// while streaming (grey levels); the exact switch-on comes afterwards
+/// from all frames.
+const LIT_STEP: f64 = 3.0;
+
+/// Measure one run.
+pub fn measure_run(
+    dataset: &Dataset,
+    run_id: &str,
+    settings: &MeasureSettings,
+    progress: &(dyn Fn(usize) + Sync),
+) -> Result<RunMeasurement, RunError> {
+    let setup = &dataset.setup;
+    let files = recording::open_run(dataset, run_id)?;
+    let mut warnings = files.warnings.clone();
+    let fps = setup.camera.fps;
+    let exposure = setup.camera.exposure();
+    let daq_path = layout::daq(&files.dir);
+    let (log, daq_warnings) =
+        recording::read_daq(&daq_path, setup.daq.bits, setup.daq.rate_hz, 1.0 / fps)?;
+    warnings.extend(daq_warnings);
+    let daq_edge =
+        sync::daq_edge(&log.time_s, &log.led_count).map_err(|source| RunError::Sync {
+            path: daq_path.clone(),
+            source,
+        })?;
+    let tare = force::tare(&log, daq_edge.time_s).ok_or_else(|| {
+        RunError::Unusable(format!(
+            "{}: fewer than 10 samples before the LED switches on: no baseline to tare from",
+            daq_path.display()
+        ))
+    })?;
+
+    let specs: Vec<ViewSpec> = setup
+        .camera
+        .view
+        .iter()
+        .map(|v| ViewSpec::new(v, setup.camera.led.roi))
+        .collect();
+    let mut background = BackgroundSum::new(&specs);
+    let mut ready: Option<Vec<Vec<f32>>> = None;
+    let mut means = Vec::with_capacity(files.frame_count);
+    let mut dark_means: Vec<f64> = Vec::new();
+    let mut traces: Vec<Option<Vec<ViewTrace>>> = vec![None; files.frame_count];
+    let mut size: Option<(u32, u32)> = None;
+    let mut colour_warned = false;
+    let chunk = settings.chunk_frames.max(1);
+    for start in (0..files.frame_count).step_by(chunk) {
+        let end = (start + chunk).min(files.frame_count);
+        let decoded: Vec<Result<(Frame, FrameNote), RecordingError>> = (start..end)
+            .into_par_iter()
+            .map(|k| recording::read_frame(&files.dir, k))
+            .collect();
+        let mut frames = Vec::with_capacity(decoded.len());
+        for (k, result) in (start..end).zip(decoded) {
+            let (frame, note) = result?;
+            match size {
+                None => {
+                    recording::check_rois(
+                        &layout::setup(&dataset.root),
+                        setup,
+                        frame.width,
+                        frame.height,
+                    )?;
+                    size = Some((frame.width, frame.height));
+                }
+                Some((w, h)) if (w, h) != (frame.width, frame.height) => {
+                    return Err(RecordingError::Frame {
+                        path: layout::frame(&files.dir, k),
+                        frame: k,
+                        message: format!(
+                            "{}x{} px, but frame 0 is {w}x{h}",
+                            frame.width, frame.height
+                        ),
+                    }
+                    .into())
+                }
+                _ => {}
+            }
+            if note == FrameNote::Colour && !colour_warned {
+                warnings.push(format!(
+                    "frame {k} and maybe others: colour PNG, converted to grey"
+                ));
+                colour_warned = true;
+            }
+            means.push(led_mean(&frame, setup.camera.led.roi));
+            frames.push((k, frame));
+        }
+        // Frames before the LED lights hold no wire: they are the background.
+        let mut to_trace = Vec::new();
+        for (k, frame) in frames {
+            if ready.is_none() {
+                let dark = median(&dark_means);
+                let lit = !dark_means.is_empty() && means[k] > dark + LIT_STEP;
+                if !lit {
+                    dark_means.push(means[k]);
+                    background.add(&frame, &specs);
+                    continue;
+                }
+                if background.count() < 2 {
+                    return Err(RunError::Unusable(format!(
+                        "{}: the LED is lit from frame {k}: fewer than 2 frames before it to build the background from",
+                        files.dir.join("frames").display()
+                    )));
+                }
+                ready = Some(background.mean());
+            }
+            to_trace.push((k, frame));
+        }
+        if let Some(bg) = &ready {
+            let traced: Vec<(usize, Vec<ViewTrace>)> = to_trace
+                .par_iter()
+                .map(|(k, frame)| {
+                    let t = specs
+                        .iter()
+                        .zip(bg)
+                        .map(|(spec, b)| vision::trace_view(frame, b, spec, &settings.trace))
+                        .collect();
+                    (*k, t)
+                })
+                .collect();
+            for (k, t) in traced {
+                traces[k] = Some(t);
+            }
+        }
+        progress(end - start);
+    }
+    let video_edge = sync::video_edge(&means, fps, exposure).map_err(|source| RunError::Sync {
+        path: layout::frames(&files.dir),
+        source,
+    })?;
+    let sync_offset_s = daq_edge.time_s - video_edge.time_s;
+
+    // Every frame from time zero on, with its force and its centreline.
+    let n_per_count = setup.daq.load_n_per_count;
+    let mut all: Vec<FrameMeasurement> = Vec::new();
+    for (k, trace) in traces.into_iter().enumerate() {
+        let time_s = k as f64 / fps - video_edge.time_s;
+        if time_s < 0.0 {
+            continue;
+        }
+        let daq_t = time_s + daq_edge.time_s;
+        let force_n = force::mean_force(
+            &log,
+            tare,
+            n_per_count,
+            daq_t - exposure / 2.0,
+            daq_t + exposure / 2.0,
+        );
+        let traces = trace.unwrap_or_default();
+        all.push(frame_measurement(
+            k, time_s, force_n, traces, setup, settings,
+        ));
+    }
+
+    // The stop: from the force's drop, checked against the video.
+    let nominal_stop = setup.wire.extrusion_length_mm / files.settings.nominal_speed_mm_s;
+    let min_drop = 10.0 * n_per_count;
+    let (stop_time_s, stop_source) = match force::stop_from_force(
+        &log,
+        tare,
+        n_per_count,
+        daq_edge.time_s,
+        min_drop,
+    ) {
+        Some(t) => (t - daq_edge.time_s, StopSource::Force),
+        None => match stop_from_video(&all, fps) {
+            Some(t) => {
+                warnings.push("no force drop at the motor's stop in daq.csv: stop taken where the wire stops growing".into());
+                (t, StopSource::Video)
+            }
+            None => {
+                warnings.push(format!(
+                    "no stop found in daq.csv or the video: taken as extrusion length / nominal speed = {nominal_stop:.3} s"
+                ));
+                (nominal_stop, StopSource::Nominal)
+            }
+        },
+    };
+    if (stop_time_s / nominal_stop - 1.0).abs() > 0.2 {
+        warnings.push(format!(
+            "the motor stops at {stop_time_s:.3} s, not near extrusion length / nominal speed = {nominal_stop:.3} s"
+        ));
+    }
+    let frames: Vec<FrameMeasurement> = all
+        .into_iter()
+        .filter(|f| f.time_s <= stop_time_s)
+        .collect();
+    let measured_speed_mm_s = fit_speed(&frames, settings.speed_fit_min_length_mm);
+    Ok(RunMeasurement {
+        run_id: run_id.to_string(),
+        nominal_speed_mm_s: files.settings.nominal_speed_mm_s,
+        repeat: files.settings.repeat,
+        warnings,
+        daq_edge,
+        video_edge,
+        sync_offset_s,
+        tare_count: tare,
+        stop_time_s,
+        stop_source,
+        measured_speed_mm_s,
+        frames,
+        frames_decoded: files.frame_count,
+    })
+}
+
+fn median(v: &[f64]) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    s[s.len() / 2]
+}
+
+fn frame_measurement(
+    index: usize,
+    time_s: f64,
+    force_n: Option<f64>,
+    traces: Vec<ViewTrace>,
+    setup: &crate::format::Setup,
+    settings: &MeasureSettings,
+) -> FrameMeasurement {
+    let mut flags = Vec::new();
+    if force_n.is_none() {
+        flags.push(Flag::NoForce);
+    }
+    for t in &traces {
+        for (on, flag) in [
+            (t.overhang, Flag::Overhang),
+            (t.flat, Flag::Flat),
+            (t.leaves_roi, Flag::LeavesRoi),
+            (t.no_wire, Flag::NoWire),
+            (t.unusable, Flag::Unusable),
+        ] {
+            if on && !flags.contains(&flag) {
+                flags.push(flag);
+            }
+        }
+    }
+    flags.sort();
+    let centreline_mm: Vec<Vec<[f64; 2]>> = traces
+        .iter()
+        .zip(&setup.camera.view)
+        .map(|(t, v)| {
+            let mut pts = t.points.clone();
+            if let Some(tip) = t.tip_px {
+                pts.push(tip);
+            }
+            geometry::to_mm(v, &pts)
+        })
+        .collect();
+    let measurable = traces.len() == 2
+        && !flags.iter().any(|f| {
+            matches!(
+                f,
+                Flag::Overhang | Flag::Flat | Flag::LeavesRoi | Flag::Unusable
+            )
+        })
+        && traces.iter().all(|t| t.tip_px.is_some());
+    let front = setup
+        .camera
+        .view
+        .iter()
+        .position(|v| v.name == "front")
+        .unwrap_or(0);
+    let length_mm = measurable.then(|| {
+        geometry::extruded_length(
+            &centreline_mm[front],
+            &centreline_mm[1 - front],
+            settings.pairing_step_mm,
+        )
+    });
+    FrameMeasurement {
+        index,
+        time_s,
+        force_n,
+        traces,
+        centreline_mm,
+        length_mm,
+        flags,
+    }
+}
+
+/// The stop from the video: the first frame after which the wire stopped
+/// growing (by less than a tenth of the mean growth per frame).
+fn stop_from_video(frames: &[FrameMeasurement], fps: f64) -> Option<f64> {
+    let lengths: Vec<(f64, f64)> = frames
+        .iter()
+        .filter_map(|f| Some((f.time_s, f.length_mm?)))
+        .collect();
+    if lengths.len() < 4 {
+        return None;
+    }
+    let (t_max, l_max) = *lengths.iter().max_by(|a, b| a.1.total_cmp(&b.1))?;
+    let growth = l_max / t_max.max(1.0 / fps) / fps;
+    let first_flat = lengths
+        .windows(2)
+        .find(|w| w[1].1 - w[0].1 < 0.1 * growth && w[0].1 > 0.5 * l_max)?;
+    (first_flat[1].0 < lengths.last()?.0 + 1e-9).then_some(first_flat[0].0)
+}
+
+/// Least-squares slope of length against time (mm/s) over frames longer
+/// than `min_length_mm`, before the stop.
+fn fit_speed(frames: &[FrameMeasurement], min_length_mm: f64) -> Option<f64> {
+    let pts: Vec<(f64, f64)> = frames
+        .iter()
+        .filter_map(|f| Some((f.time_s, f.length_mm?)))
+        .filter(|p| p.1 >= min_length_mm)
+        .collect();
+    if pts.len() < 3 {
+        return None;
+    }
+    let n = pts.len() as f64;
+    let (mt, ml) = (
+        pts.iter().map(|p| p.0).sum::<f64>() / n,
+        pts.iter().map(|p| p.1).sum::<f64>() / n,
+    );
+    let stt: f64 = pts.iter().map(|p| (p.0 - mt).powi(2)).sum();
+    let stl: f64 = pts.iter().map(|p| (p.0 - mt) * (p.1 - ml)).sum();
+    (stt > 0.0).then(|| stl / stt)
+}

@@ -1,0 +1,494 @@
+//! Reading a recording exactly as `../shared/recording-format.md` lays it
+//! out: `setup.toml`, and per run `run.toml`, `daq.csv` and the frames.
+//! Every error names the file and the line, key or frame; what is odd but
+//! usable becomes a warning the run carries to its summary.
+
+use std::path::{Path, PathBuf};
+
+use serde::de::DeserializeOwned;
+
+use crate::format::{layout, RunSettings, Setup, DAQ_HEADER};
+
+/// Why a recording cannot be read.
+#[derive(Debug, thiserror::Error)]
+pub enum RecordingError {
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{path}: {message}")]
+    Invalid { path: PathBuf, message: String },
+    #[error("{path}, line {line}: {message}")]
+    Line {
+        path: PathBuf,
+        line: u64,
+        message: String,
+    },
+    #[error("{path} (frame {frame}): {message}")]
+    Frame {
+        path: PathBuf,
+        frame: usize,
+        message: String,
+    },
+}
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> RecordingError + '_ {
+    move |source| RecordingError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+fn invalid(path: &Path, message: impl Into<String>) -> RecordingError {
+    RecordingError::Invalid {
+        path: path.to_path_buf(),
+        message: message.into(),
+    }
+}
+
+/// Parse a TOML file into `T`; keys `T` does not know are returned as
+/// warnings (labs add their own notes), not refused.
+fn read_toml<T: DeserializeOwned>(path: &Path) -> Result<(T, Vec<String>), RecordingError> {
+    let text = std::fs::read_to_string(path).map_err(io(path))?;
+    let mut unknown = Vec::new();
+    let value = serde_ignored::deserialize(toml::Deserializer::new(&text), |key| {
+        unknown.push(key.to_string())
+    })
+    .map_err(|e: toml::de::Error| invalid(path, e.to_string().trim_end().replace('\n', " ")))?;
+    let name = path
+        .file_name()
+        .map_or_else(String::new, |n| n.to_string_lossy().into_owned());
+    let warnings = unknown
+        .into_iter()
+        .map(|key| format!("{name}: unknown key `{key}` ignored"))
+        .collect();
+    Ok((value, warnings))
+}
+
+/// Check the rig constants: positive where they must be.
+fn validate_setup(path: &Path, s: &Setup) -> Result<(), RecordingError> {
+    let positive = [
+        ("wire.diameter_mm", s.wire.diameter_mm),
+        ("wire.bending_rigidity_n_mm2", s.wire.bending_rigidity_n_mm2),
+        ("wire.extrusion_length_mm", s.wire.extrusion_length_mm),
+        ("camera.fps", s.camera.fps),
+        ("camera.exposure_s", s.camera.exposure()),
+        ("daq.rate_hz", s.daq.rate_hz),
+        ("daq.load_n_per_count", s.daq.load_n_per_count),
+    ];
+    for (key, value) in positive {
+        if !(value.is_finite() && value > 0.0) {
+            return Err(invalid(
+                path,
+                format!("`{key}` = {value}: must be a positive number"),
+            ));
+        }
+    }
+    if s.camera.exposure() > 1.0 / s.camera.fps + 1e-12 {
+        return Err(invalid(
+            path,
+            format!(
+                "`camera.exposure_s` = {}: longer than the frame period 1 / fps = {}",
+                s.camera.exposure(),
+                1.0 / s.camera.fps
+            ),
+        ));
+    }
+    if !(1..=24).contains(&s.daq.bits) {
+        return Err(invalid(
+            path,
+            format!("`daq.bits` = {}: must be 1 to 24", s.daq.bits),
+        ));
+    }
+    let names: Vec<&str> = s.camera.view.iter().map(|v| v.name.as_str()).collect();
+    if names != ["front", "mirror"] && names != ["mirror", "front"] {
+        return Err(invalid(
+            path,
+            format!("`camera.view`: expected a `front` and a `mirror` view, found {names:?}"),
+        ));
+    }
+    for v in &s.camera.view {
+        if !(v.mm_per_px.is_finite() && v.mm_per_px > 0.0) {
+            return Err(invalid(
+                path,
+                format!(
+                    "view `{}`: `mm_per_px` = {}: must be positive",
+                    v.name, v.mm_per_px
+                ),
+            ));
+        }
+        let [c0, r0, w, h] = v.roi.map(f64::from);
+        let [c, r] = v.nozzle_px;
+        if w < 1.0
+            || h < 1.0
+            || !(c0 - 0.5 <= c && c <= c0 + w - 0.5 && r0 - 0.5 <= r && r <= r0 + h - 0.5)
+        {
+            return Err(invalid(
+                path,
+                format!(
+                    "view `{}`: nozzle_px {:?} is not inside its roi {:?}",
+                    v.name, v.nozzle_px, v.roi
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// An opened dataset: its rig constants and its runs.
+#[derive(Debug, Clone)]
+pub struct Dataset {
+    pub root: PathBuf,
+    pub setup: Setup,
+    /// Warnings about setup.toml, for every run's summary.
+    pub setup_warnings: Vec<String>,
+    /// Run ids, sorted.
+    pub run_ids: Vec<String>,
+}
+
+impl Dataset {
+    /// Read `setup.toml` and list `runs/`.
+    pub fn open(root: &Path) -> Result<Self, RecordingError> {
+        let setup_path = layout::setup(root);
+        let (setup, setup_warnings): (Setup, _) = read_toml(&setup_path)?;
+        validate_setup(&setup_path, &setup)?;
+        let runs = layout::runs(root);
+        let mut run_ids = Vec::new();
+        for entry in std::fs::read_dir(&runs).map_err(io(&runs))? {
+            let entry = entry.map_err(io(&runs))?;
+            if !entry.file_type().map_err(io(&runs))?.is_dir() {
+                continue;
+            }
+            let name = entry.file_name().to_string_lossy().into_owned();
+            if layout::is_run_id(&name) {
+                run_ids.push(name);
+            }
+        }
+        run_ids.sort();
+        if run_ids.is_empty() {
+            return Err(invalid(&runs, "no run folders (names of [A-Za-z0-9_-]+)"));
+        }
+        Ok(Self {
+            root: root.to_path_buf(),
+            setup,
+            setup_warnings,
+            run_ids,
+        })
+    }
+
+    /// The folder of run `id`.
+    pub fn run_dir(&self, id: &str) -> PathBuf {
+        layout::run_dir(&self.root, id)
+    }
+}
+
+/// A run's settings and files.
+#[derive(Debug, Clone)]
+pub struct RunFiles {
+    pub id: String,
+    pub dir: PathBuf,
+    pub settings: RunSettings,
+    /// Number of frames, numbered 0..count without gaps.
+    pub frame_count: usize,
+    pub warnings: Vec<String>,
+}
+
+/// Read `run.toml` and check the frames' numbering.
+pub fn open_run(dataset: &Dataset, id: &str) -> Result<RunFiles, RecordingError> {
+    let dir = dataset.run_dir(id);
+    let path = layout::run_settings(&dir);
+    let (settings, warnings): (RunSettings, _) = read_toml(&path)?;
+    if !(settings.nominal_speed_mm_s.is_finite() && settings.nominal_speed_mm_s > 0.0) {
+        return Err(invalid(
+            &path,
+            format!(
+                "`nominal_speed_mm_s` = {}: must be a positive speed",
+                settings.nominal_speed_mm_s
+            ),
+        ));
+    }
+    let frames = layout::frames(&dir);
+    let mut indices = Vec::new();
+    for entry in std::fs::read_dir(&frames).map_err(io(&frames))? {
+        let name = entry
+            .map_err(io(&frames))?
+            .file_name()
+            .to_string_lossy()
+            .into_owned();
+        if let Some(k) = name
+            .strip_prefix("frame_")
+            .and_then(|s| s.strip_suffix(".png"))
+            .filter(|s| s.len() == 6)
+            .and_then(|s| s.parse::<usize>().ok())
+        {
+            indices.push(k);
+        }
+    }
+    indices.sort_unstable();
+    if indices.is_empty() {
+        return Err(invalid(&frames, "no frames (frame_000000.png, ...)"));
+    }
+    if let Some(missing) = indices
+        .iter()
+        .enumerate()
+        .find(|(i, k)| i != *k)
+        .map(|(i, _)| i)
+    {
+        return Err(RecordingError::Frame {
+            path: layout::frame(&dir, missing),
+            frame: missing,
+            message: format!(
+                "missing: frames must be numbered from 000000 without gaps ({} found, last {})",
+                indices.len(),
+                indices.last().copied().unwrap_or(0)
+            ),
+        });
+    }
+    Ok(RunFiles {
+        id: id.to_string(),
+        dir,
+        settings,
+        frame_count: indices.len(),
+        warnings,
+    })
+}
+
+/// The DAQ log: one entry per sample, on the DAQ's clock.
+#[derive(Debug, Clone, Default)]
+pub struct DaqLog {
+    /// DAQ time (s).
+    pub time_s: Vec<f64>,
+    /// Raw load-cell counts.
+    pub load_count: Vec<f64>,
+    /// Raw LED drive counts.
+    pub led_count: Vec<f64>,
+}
+
+/// Read `daq.csv`, streamed, checking every line: numbers, time strictly
+/// increasing, counts inside the ADC's range. A truncated last line is
+/// dropped with a warning; a gap longer than `max_gap_s` is an error, a
+/// shorter one a warning.
+pub fn read_daq(
+    path: &Path,
+    bits: u32,
+    rate_hz: f64,
+    max_gap_s: f64,
+) -> Result<(DaqLog, Vec<String>), RecordingError> {
+    let file = std::fs::File::open(path).map_err(io(path))?;
+    let mut reader = csv::ReaderBuilder::new()
+        .has_headers(true)
+        .flexible(true)
+        .from_reader(std::io::BufReader::new(file));
+    let header = reader
+        .headers()
+        .map_err(|e| invalid(path, format!("cannot read the header: {e}")))?
+        .clone();
+    if header.is_empty() || (header.len() == 1 && header[0].is_empty()) {
+        return Err(invalid(
+            path,
+            "empty file: expected the header `time_s,load_count,led_count`",
+        ));
+    }
+    let names: Vec<&str> = header.iter().map(str::trim).collect();
+    if names != DAQ_HEADER {
+        return Err(RecordingError::Line {
+            path: path.to_path_buf(),
+            line: 1,
+            message: format!(
+                "header is `{}`, expected `{}`",
+                names.join(","),
+                DAQ_HEADER.join(",")
+            ),
+        });
+    }
+    let max = f64::from(((1u64 << bits) - 1) as u32);
+    let mut log = DaqLog::default();
+    let mut warnings = Vec::new();
+    let mut records = reader.records().peekable();
+    let line_err = |line: u64, message: String| RecordingError::Line {
+        path: path.to_path_buf(),
+        line,
+        message,
+    };
+    let mut gaps = 0usize;
+    while let Some(record) = records.next() {
+        let last = records.peek().is_none();
+        let record = record.map_err(|e| invalid(path, e.to_string()))?;
+        let line = record.position().map_or(0, |p| p.line());
+        let values = match parse_daq_fields(&record) {
+            Ok(values) => values,
+            Err(_) if last => {
+                warnings.push(format!("daq.csv: truncated last line {line} dropped"));
+                break;
+            }
+            Err(message) => return Err(line_err(line, message)),
+        };
+        let [t, load, led] = values;
+        for (name, v) in [("load_count", load), ("led_count", led)] {
+            if v < 0.0 || v > max {
+                return Err(line_err(
+                    line,
+                    format!("`{name}` = {v} is outside the {bits}-bit ADC's range 0..={max}"),
+                ));
+            }
+        }
+        if let Some(&previous) = log.time_s.last() {
+            if t <= previous {
+                return Err(line_err(
+                    line,
+                    format!("time_s = {t} does not increase (previous sample {previous})"),
+                ));
+            }
+            let step = t - previous;
+            if step > 1.5 / rate_hz {
+                if step > max_gap_s {
+                    return Err(line_err(
+                        line,
+                        format!("a gap of {step:.4} s in the samples, longer than a frame period ({max_gap_s:.4} s)"),
+                    ));
+                }
+                gaps += 1;
+                if gaps == 1 {
+                    warnings.push(format!(
+                        "daq.csv: a gap of {step:.4} s in the samples before line {line}"
+                    ));
+                }
+            }
+        }
+        log.time_s.push(t);
+        log.load_count.push(load);
+        log.led_count.push(led);
+    }
+    if gaps > 1 {
+        warnings.push(format!("daq.csv: {gaps} gaps in the samples in all"));
+    }
+    if log.time_s.len() < 10 {
+        return Err(invalid(
+            path,
+            format!("only {} samples: a DAQ log needs a baseline, the LED's switch-on and the extrusion", log.time_s.len()),
+        ));
+    }
+    Ok((log, warnings))
+}
+
+/// The three numbers of a DAQ line, or what is wrong with it.
+fn parse_daq_fields(record: &csv::StringRecord) -> Result<[f64; 3], String> {
+    if record.len() != 3 {
+        return Err(format!("expected 3 fields, found {}", record.len()));
+    }
+    let mut values = [0.0; 3];
+    for (i, field) in record.iter().enumerate() {
+        values[i] = field
+            .trim()
+            .parse::<f64>()
+            .ok()
+            .filter(|v| v.is_finite())
+            .ok_or_else(|| format!("`{}` is `{field}`, not a number", DAQ_HEADER[i]))?;
+    }
+    Ok(values)
+}
+
+/// One decoded frame in grey levels on the 8-bit scale (0..255, a 16-bit
+/// frame divided by 257), row-major.
+#[derive(Debug, Clone)]
+pub struct Frame {
+    pub width: u32,
+    pub height: u32,
+    pub pixels: Vec<f32>,
+}
+
+/// What decoding a frame found worth saying.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FrameNote {
+    /// 8- or 16-bit greyscale, as the format says.
+    Grey,
+    /// A colour frame, converted to its luma.
+    Colour,
+}
+
+/// Read and decode frame `index` of a run.
+pub fn read_frame(run_dir: &Path, index: usize) -> Result<(Frame, FrameNote), RecordingError> {
+    let path = layout::frame(run_dir, index);
+    let bytes = std::fs::read(&path).map_err(io(&path))?;
+    decode_frame(&bytes, &path, index)
+}
+
+/// Decode a PNG's bytes.
+pub fn decode_frame(
+    bytes: &[u8],
+    path: &Path,
+    index: usize,
+) -> Result<(Frame, FrameNote), RecordingError> {
+    let img = image::load_from_memory_with_format(bytes, image::ImageFormat::Png).map_err(|e| {
+        RecordingError::Frame {
+            path: path.to_path_buf(),
+            frame: index,
+            message: format!("cannot decode the PNG: {e}"),
+        }
+    })?;
+    let (width, height) = (img.width(), img.height());
+    let (pixels, note) = match img {
+        image::DynamicImage::ImageLuma8(g) => (
+            g.into_raw().into_iter().map(f32::from).collect(),
+            FrameNote::Grey,
+        ),
+        image::DynamicImage::ImageLuma16(g) => (
+            g.into_raw()
+                .into_iter()
+                .map(|v| f32::from(v) / 257.0)
+                .collect(),
+            FrameNote::Grey,
+        ),
+        other => {
+            let grey = other.to_luma16();
+            (
+                grey.into_raw()
+                    .into_iter()
+                    .map(|v| f32::from(v) / 257.0)
+                    .collect(),
+                FrameNote::Colour,
+            )
+        }
+    };
+    Ok((
+        Frame {
+            width,
+            height,
+            pixels,
+        },
+        note,
+    ))
+}
+
+/// Check that every view's and the LED's ROI lies inside a frame of this size.
+pub fn check_rois(
+    setup_path: &Path,
+    setup: &Setup,
+    width: u32,
+    height: u32,
+) -> Result<(), RecordingError> {
+    let inside = |[c, r, w, h]: [u32; 4]| c + w <= width && r + h <= height;
+    for v in &setup.camera.view {
+        if !inside(v.roi) {
+            return Err(invalid(
+                setup_path,
+                format!(
+                    "view `{}`: roi {:?} lies outside the {width}x{height} frames",
+                    v.name, v.roi
+                ),
+            ));
+        }
+    }
+    if !inside(setup.camera.led.roi) {
+        return Err(invalid(
+            setup_path,
+            format!(
+                "camera.led roi {:?} lies outside the {width}x{height} frames",
+                setup.camera.led.roi
+            ),
+        ));
+    }
+    Ok(())
+}

@@ -1,0 +1,250 @@
+//! Aligning the DAQ log and the video on the sync LED.
+//!
+//! Run time zero is the LED's switch-on. In the DAQ log it is the edge of
+//! `led_count`; in the video, the LED's ROI brightens from the frame whose
+//! exposure holds the switch-on, and that frame is lit for the fraction of
+//! its exposure after the switch, which places the switch-on inside it.
+
+/// Why the LED cannot be found.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SyncError {
+    #[error("daq.csv: the LED never switches on (led_count spans only {span} counts)")]
+    DaqNeverOn { span: f64 },
+    #[error("daq.csv: the LED is already on at the first sample (line 2): no baseline before the switch-on")]
+    DaqOnAtStart,
+    #[error(
+        "daq.csv: the LED switches on {count} times (lines {lines:?}); a run has one switch-on"
+    )]
+    DaqSwitchesAgain { count: usize, lines: Vec<usize> },
+    #[error(
+        "frames: no frame shows the LED on (its ROI brightens by {span:.1} grey levels at most)"
+    )]
+    VideoNeverOn { span: f64 },
+    #[error("frames: the LED is already on in frame 0: the video must start before the switch-on")]
+    VideoOnAtStart,
+    #[error("frames: the LED switches on {count} times (frames {frames:?})")]
+    VideoSwitchesAgain { count: usize, frames: Vec<usize> },
+}
+
+/// Levels of a two-state signal: robust low and high (5th and 95th percentiles).
+fn levels(values: &[f64]) -> (f64, f64) {
+    let mut sorted = values.to_vec();
+    sorted.sort_by(f64::total_cmp);
+    let at = |q: f64| sorted[((sorted.len() - 1) as f64 * q).round() as usize];
+    (at(0.05), at(0.95))
+}
+
+/// Indices where `values` rises through `mid`, with hysteresis: a rise
+/// counts after the signal has been below `low_band`.
+fn rises(values: &[f64], mid: f64, band: f64) -> Vec<usize> {
+    let mut out = Vec::new();
+    let mut armed = false;
+    for (i, &v) in values.iter().enumerate() {
+        if v < mid - band {
+            armed = true;
+        } else if armed && v > mid {
+            out.push(i);
+            armed = false;
+        }
+    }
+    out
+}
+
+/// The LED's switch-on in the DAQ log.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DaqEdge {
+    /// DAQ time of the switch-on (s): the middle of the two samples around the edge.
+    pub time_s: f64,
+    /// Index of the first sample above half way.
+    pub sample: usize,
+}
+
+/// Find the switch-on in `led_count` sampled at `time_s`.
+pub fn daq_edge(time_s: &[f64], led_count: &[f64]) -> Result<DaqEdge, SyncError> {
+    let (lo, hi) = levels(led_count);
+    let span = hi - lo;
+    // Whole counts and a little noise: a real switch spans tens of counts.
+    if span < 10.0 {
+        return Err(SyncError::DaqNeverOn { span });
+    }
+    let mid = 0.5 * (lo + hi);
+    if led_count[0] > mid {
+        return Err(SyncError::DaqOnAtStart);
+    }
+    let up = rises(led_count, mid, 0.25 * span);
+    if up.len() > 1 {
+        return Err(SyncError::DaqSwitchesAgain {
+            count: up.len(),
+            // File lines: the header is line 1.
+            lines: up.iter().map(|i| i + 2).collect(),
+        });
+    }
+    let i = up[0];
+    // The switch happened between samples i-1 and i; without a model of the
+    // drive's rise the best estimate is their middle.
+    Ok(DaqEdge {
+        time_s: 0.5 * (time_s[i - 1] + time_s[i]),
+        sample: i,
+    })
+}
+
+/// The LED's switch-on in the video.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VideoEdge {
+    /// Video time of the switch-on (s).
+    pub time_s: f64,
+    /// The first frame whose exposure saw the LED lit.
+    pub first_lit_frame: usize,
+    /// Fraction of that frame's exposure the LED was lit (1 when the switch
+    /// fell in the dark gap before it).
+    pub lit_fraction: f64,
+    /// Whether the switch fell between two exposures (placed at the gap's middle).
+    pub in_gap: bool,
+    /// LED ROI brightness off and on (grey levels).
+    pub levels: (f64, f64),
+}
+
+/// Lit fraction below which a frame counts as dark: four times the noise of
+/// a 100-pixel mean at 3 grey levels, over a 50-level switch.
+const DARK_FRACTION: f64 = 0.02;
+
+/// Find the switch-on from the LED ROI's mean brightness per frame, frame
+/// k's exposure being centred on k / fps and lasting `exposure_s`.
+pub fn video_edge(means: &[f64], fps: f64, exposure_s: f64) -> Result<VideoEdge, SyncError> {
+    let (lo, hi) = levels(means);
+    let span = hi - lo;
+    if span < 5.0 || means.len() < 2 {
+        return Err(SyncError::VideoNeverOn { span });
+    }
+    let mid = 0.5 * (lo + hi);
+    let up = rises(means, mid, 0.25 * span);
+    if means[0] > mid {
+        return Err(SyncError::VideoOnAtStart);
+    }
+    if up.len() > 1 {
+        return Err(SyncError::VideoSwitchesAgain {
+            count: up.len(),
+            frames: up,
+        });
+    }
+    let k = up[0];
+    // Dark and lit levels from the frames clear of the switch.
+    let median = |v: &[f64]| {
+        let mut s = v.to_vec();
+        s.sort_by(f64::total_cmp);
+        if s.is_empty() {
+            f64::NAN
+        } else {
+            s[s.len() / 2]
+        }
+    };
+    let dark = if k >= 2 {
+        median(&means[..k - 1])
+    } else {
+        means[0].min(lo)
+    };
+    let lit = if k + 1 < means.len() {
+        median(&means[k + 1..])
+    } else {
+        hi
+    };
+    let fraction = |m: f64| ((m - dark) / (lit - dark)).clamp(0.0, 1.0);
+    let half = 0.5 * exposure_s;
+    let period = 1.0 / fps;
+    let centre = |j: usize| j as f64 * period;
+    // The frame before the first one past half way may hold the switch-on
+    // in its last part; otherwise the first frame past half way does, or
+    // the switch fell in the gap before it.
+    let before = fraction(means[k - 1]);
+    let (frame, f, in_gap) = if before > DARK_FRACTION {
+        (k - 1, before, false)
+    } else {
+        let f = fraction(means[k]);
+        (k, f, f > 1.0 - DARK_FRACTION && exposure_s < period)
+    };
+    let time_s = if in_gap {
+        0.5 * ((centre(frame) - half) + (centre(frame - 1) + half))
+    } else {
+        centre(frame) + half - f * exposure_s
+    };
+    Ok(VideoEdge {
+        time_s,
+        first_lit_frame: frame,
+        lit_fraction: if in_gap { 1.0 } else { f },
+        in_gap,
+        levels: (dark, lit),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// LED ROI means of an ideal camera: dark 40, lit 100.
+    fn ideal(on: f64, fps: f64, exposure: f64, n: usize) -> Vec<f64> {
+        (0..n)
+            .map(|k| {
+                let (a, b) = (
+                    k as f64 / fps - exposure / 2.0,
+                    k as f64 / fps + exposure / 2.0,
+                );
+                let lit = (b - a.max(on)).clamp(0.0, exposure) / exposure;
+                40.0 + 60.0 * lit
+            })
+            .collect()
+    }
+
+    #[test]
+    fn switch_inside_an_exposure_is_placed_exactly() {
+        for on in [0.2917, 0.3001, 0.3101, 0.3330] {
+            let means = ideal(on, 30.0, 0.03, 30);
+            let e = video_edge(&means, 30.0, 0.03).unwrap();
+            assert!((e.time_s - on).abs() < 1e-9, "{on}: {e:?}");
+            assert!(!e.in_gap);
+        }
+    }
+
+    #[test]
+    fn switch_in_the_gap_is_placed_at_its_middle() {
+        // Exposures of 20 ms at 30 fps leave 13.3 ms gaps: frame 9 ends at
+        // 0.31 s, frame 10 opens at 0.32333 s.
+        let means = ideal(0.315, 30.0, 0.02, 30);
+        let e = video_edge(&means, 30.0, 0.02).unwrap();
+        assert!(e.in_gap);
+        assert_eq!(e.first_lit_frame, 10);
+        assert!((e.time_s - 0.5 * (0.31 + 10.0 / 30.0 - 0.01)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn daq_edge_and_its_failures() {
+        let t: Vec<f64> = (0..100).map(|i| i as f64 * 1e-3).collect();
+        let led: Vec<f64> = (0..100)
+            .map(|i| if i < 40 { 30.0 } else { 800.0 })
+            .collect();
+        let e = daq_edge(&t, &led).unwrap();
+        assert_eq!(e.sample, 40);
+        assert!((e.time_s - 0.0395).abs() < 1e-12);
+        let flat = vec![30.0; 100];
+        assert!(matches!(
+            daq_edge(&t, &flat),
+            Err(SyncError::DaqNeverOn { .. })
+        ));
+        let twice: Vec<f64> = (0..100)
+            .map(|i| {
+                if (20..40).contains(&i) || i >= 70 {
+                    800.0
+                } else {
+                    30.0
+                }
+            })
+            .collect();
+        let err = daq_edge(&t, &twice).unwrap_err();
+        assert_eq!(
+            err,
+            SyncError::DaqSwitchesAgain {
+                count: 2,
+                lines: vec![22, 72]
+            }
+        );
+    }
+}

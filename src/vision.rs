@@ -1,0 +1,507 @@
+//! The wire's centreline in one view of one frame.
+//!
+//! The tank is backlit and the wire dark, and everything else that is dark
+//! (nozzle, tank edge, dust) stays put while the wire moves. So each view is
+//! divided by its background, the mean of the frames before the LED
+//! switches on (the wire is not out yet): what is left is the fraction of
+//! light the wire stops, with the uneven lighting and the static clutter
+//! gone. That darkness is smoothed lightly (a Gaussian of about a pixel,
+//! along and across the wire alike), thresholded at a multiple of its own
+//! noise, and only the pixels connected to the nozzle's outlet are the wire.
+//! Each row of the wire then gives its lateral position: the darkest pixel,
+//! refined to sub-pixel precision by a fit through it and its neighbours. A
+//! row crossed twice by the wire (an overhang) is flagged, not traced.
+
+use imageproc::region_labelling::{connected_components, Connectivity};
+
+use crate::format::View;
+use crate::recording::Frame;
+
+/// How the row's darkest pixel is refined.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Subpixel {
+    /// The darkest pixel itself.
+    Pixel,
+    /// The vertex of the parabola through it and its two neighbours.
+    Parabola,
+    /// The same on the logarithm: exact for a Gaussian profile.
+    Gaussian,
+}
+
+/// Settings of the tracer.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TraceSettings {
+    /// Gaussian smoothing across rows, i.e. along a hanging wire (px); 0 for none.
+    pub smoothing_px: f32,
+    /// Gaussian smoothing along rows, i.e. across a hanging wire (px); 0 for none.
+    pub smoothing_across_px: f32,
+    /// Threshold over the darkness's noise (standard deviations).
+    pub threshold_sigma: f32,
+    pub subpixel: Subpixel,
+    /// Half-width (rows) of the local quadratic fit of column against row
+    /// that smooths the per-row positions along the wire; 0 for none. It
+    /// shrinks where the wire is steep (col changing fast with row).
+    pub fit_half_rows: usize,
+    /// A row whose wire is wider than this (px) crosses the wire too
+    /// obliquely for a row-wise position: it is left out and flagged.
+    pub max_run_px: usize,
+}
+
+impl Default for TraceSettings {
+    fn default() -> Self {
+        Self {
+            smoothing_px: 1.0,
+            smoothing_across_px: 1.0,
+            threshold_sigma: 4.0,
+            subpixel: Subpixel::Gaussian,
+            fit_half_rows: 12,
+            max_run_px: 12,
+        }
+    }
+}
+
+/// A view's geometry in the frame and what to ignore in it.
+#[derive(Debug, Clone)]
+pub struct ViewSpec {
+    pub view: View,
+    /// Pixels of the ROI (row-major) to ignore: the LED and the nozzle's rows.
+    pub ignore: Vec<bool>,
+}
+
+impl ViewSpec {
+    /// The view, ignoring the LED's ROI where it overlaps and every row at
+    /// or above the nozzle's outlet.
+    pub fn new(view: &View, led_roi: [u32; 4]) -> Self {
+        let [c0, r0, w, h] = view.roi;
+        let [lc, lr, lw, lh] = led_roi;
+        let first = first_row(view);
+        let mut ignore = vec![false; (w * h) as usize];
+        for r in 0..h {
+            for c in 0..w {
+                let (fc, fr) = (c0 + c, r0 + r);
+                let in_led = fc + 2 >= lc && fc < lc + lw + 2 && fr + 2 >= lr && fr < lr + lh + 2;
+                ignore[(r * w + c) as usize] = in_led || i64::from(fr) < first;
+            }
+        }
+        Self {
+            view: view.clone(),
+            ignore,
+        }
+    }
+}
+
+/// The first pixel row strictly below the nozzle's outlet.
+pub fn first_row(view: &View) -> i64 {
+    view.nozzle_px[1].floor() as i64 + 1
+}
+
+/// Crop a view's ROI out of a frame.
+pub fn crop(frame: &Frame, view: &View) -> Vec<f32> {
+    let [c0, r0, w, h] = view.roi;
+    let mut out = Vec::with_capacity((w * h) as usize);
+    for r in r0..r0 + h {
+        let start = (r * frame.width + c0) as usize;
+        out.extend_from_slice(&frame.pixels[start..start + w as usize]);
+    }
+    out
+}
+
+/// A mean background per view, accumulated frame by frame.
+#[derive(Debug, Clone)]
+pub struct BackgroundSum {
+    sums: Vec<Vec<f64>>,
+    count: usize,
+}
+
+impl BackgroundSum {
+    pub fn new(views: &[ViewSpec]) -> Self {
+        Self {
+            sums: views
+                .iter()
+                .map(|v| vec![0.0; (v.view.roi[2] * v.view.roi[3]) as usize])
+                .collect(),
+            count: 0,
+        }
+    }
+    /// Add a frame known to hold no wire.
+    pub fn add(&mut self, frame: &Frame, views: &[ViewSpec]) {
+        for (sum, v) in self.sums.iter_mut().zip(views) {
+            for (s, p) in sum.iter_mut().zip(crop(frame, &v.view)) {
+                *s += f64::from(p);
+            }
+        }
+        self.count += 1;
+    }
+    /// Frames added so far.
+    pub fn count(&self) -> usize {
+        self.count
+    }
+    /// The mean, per view (grey levels), floored at one grey level.
+    pub fn mean(&self) -> Vec<Vec<f32>> {
+        let n = self.count.max(1) as f64;
+        self.sums
+            .iter()
+            .map(|s| s.iter().map(|v| (v / n).max(1.0) as f32).collect())
+            .collect()
+    }
+}
+
+/// One view's trace in one frame.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ViewTrace {
+    /// `[col, row]` of the centreline in each traced row (px, full frame),
+    /// from the nozzle down; rows the wire crosses twice are left out.
+    pub points: Vec<[f64; 2]>,
+    /// `[col, row]` of the tip (px), when found.
+    pub tip_px: Option<[f64; 2]>,
+    /// Some row is crossed twice by the wire.
+    pub overhang: bool,
+    /// Some row crosses the wire too obliquely to trace (wider than `max_run_px`).
+    pub flat: bool,
+    /// The wire touches the ROI's left or right border.
+    pub leaves_roi: bool,
+    /// Nothing connected to the nozzle is dark enough to be wire.
+    pub no_wire: bool,
+    /// The frame is flat (all white or all black): nothing can be traced.
+    pub unusable: bool,
+}
+
+/// Median of a sample of `values` (every `step`-th).
+fn sampled_median(values: &[f32], step: usize) -> f32 {
+    let mut s: Vec<f32> = values.iter().step_by(step.max(1)).copied().collect();
+    if s.is_empty() {
+        return 0.0;
+    }
+    let mid = s.len() / 2;
+    *s.select_nth_unstable_by(mid, f32::total_cmp).1
+}
+
+/// Trace the wire in one view.
+pub fn trace_view(
+    frame: &Frame,
+    background: &[f32],
+    spec: &ViewSpec,
+    settings: &TraceSettings,
+) -> ViewTrace {
+    let view = &spec.view;
+    let [c0, r0, w, h] = view.roi;
+    let (wu, hu) = (w as usize, h as usize);
+    let pixels = crop(frame, view);
+    let (lo, hi) = pixels
+        .iter()
+        .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &p| {
+            (a.min(p), b.max(p))
+        });
+    if hi - lo < 1.0 {
+        return ViewTrace {
+            unusable: true,
+            ..Default::default()
+        };
+    }
+    // Darkness: the fraction of light stopped, after the frame's overall
+    // gain (flicker) is divided out.
+    let ratio: Vec<f32> = pixels.iter().zip(background).map(|(p, b)| p / b).collect();
+    let gain = sampled_median(&ratio, 3);
+    if gain < 0.05 {
+        return ViewTrace {
+            unusable: true,
+            ..Default::default()
+        };
+    }
+    let dark: Vec<f32> = ratio
+        .iter()
+        .zip(&spec.ignore)
+        .map(|(q, &skip)| if skip { 0.0 } else { 1.0 - q / gain })
+        .collect();
+    let smooth = if settings.smoothing_px > 0.0 || settings.smoothing_across_px > 0.0 {
+        let img = image::ImageBuffer::<image::Luma<f32>, Vec<f32>>::from_raw(w, h, dark)
+            .expect("buffer has the ROI's size");
+        let across = gaussian_kernel(settings.smoothing_across_px);
+        let along = gaussian_kernel(settings.smoothing_px);
+        imageproc::filter::separable_filter(&img, &across, &along).into_raw()
+    } else {
+        dark
+    };
+    // The darkness's noise, robustly: the wire covers a few % of the view.
+    let considered: Vec<f32> = smooth
+        .iter()
+        .zip(&spec.ignore)
+        .filter(|(_, &skip)| !skip)
+        .map(|(d, _)| *d)
+        .collect();
+    let centre = sampled_median(&considered, 2);
+    let deviations: Vec<f32> = considered.iter().map(|d| (d - centre).abs()).collect();
+    let sigma = 1.4826 * sampled_median(&deviations, 2);
+    let threshold = centre + settings.threshold_sigma * sigma.max(1e-4);
+
+    let mask = image::GrayImage::from_fn(w, h, |c, r| {
+        image::Luma([u8::from(smooth[(r * w + c) as usize] > threshold)])
+    });
+    let labels = connected_components(&mask, Connectivity::Eight, image::Luma([0u8]));
+    // The wire is what touches the outlet: the first rows below the
+    // nozzle, within a few pixels of its column.
+    let first = (first_row(view) - i64::from(r0)).max(0) as u32;
+    let nozzle_col = view.nozzle_px[0] - f64::from(c0);
+    let mut wire_labels: Vec<u32> = Vec::new();
+    for r in first..(first + 4).min(h) {
+        for c in 0..w {
+            let l = labels.get_pixel(c, r)[0];
+            if l != 0 && (f64::from(c) - nozzle_col).abs() <= 4.0 && !wire_labels.contains(&l) {
+                wire_labels.push(l);
+            }
+        }
+    }
+    if wire_labels.is_empty() {
+        return ViewTrace {
+            no_wire: true,
+            ..Default::default()
+        };
+    }
+    let is_wire = |c: u32, r: u32| wire_labels.contains(&labels.get_pixel(c, r)[0]);
+
+    let mut trace = ViewTrace::default();
+    let mut peaks: Vec<(usize, f32, f64)> = Vec::new(); // (row, peak darkness, col)
+    let mut last_row = first as usize;
+    for r in first as usize..hu {
+        let row = &smooth[r * wu..(r + 1) * wu];
+        // Runs of wire pixels in this row.
+        let mut runs: Vec<(usize, usize)> = Vec::new();
+        for c in 0..wu {
+            if is_wire(c as u32, r as u32) {
+                match runs.last_mut() {
+                    Some((_, end)) if *end + 2 >= c => *end = c,
+                    _ => runs.push((c, c)),
+                }
+            }
+        }
+        if runs.is_empty() {
+            continue;
+        }
+        last_row = r;
+        if runs.iter().any(|&(a, b)| a == 0 || b == wu - 1) {
+            trace.leaves_roi = true;
+        }
+        if runs.len() > 1 {
+            trace.overhang = true;
+            continue;
+        }
+        let (a, b) = runs[0];
+        if b - a + 1 > settings.max_run_px {
+            trace.flat = true;
+            continue;
+        }
+        let (best, peak) = (a..=b)
+            .map(|c| (c, row[c]))
+            .max_by(|x, y| x.1.total_cmp(&y.1))
+            .expect("a run is not empty");
+        let col = best as f64 + refine(row, best, settings.subpixel);
+        peaks.push((r, peak, col));
+        trace
+            .points
+            .push([col + f64::from(c0), r as f64 + f64::from(r0)]);
+    }
+    trace.tip_px =
+        tip(&smooth, wu, hu, &peaks, last_row).map(|[c, r]| [c + f64::from(c0), r + f64::from(r0)]);
+    if settings.fit_half_rows > 0 {
+        trace.points = local_quadratic(&trace.points, settings.fit_half_rows);
+    }
+    // Rows past the tip hold only its blur.
+    if let Some([_, tip_row]) = trace.tip_px {
+        trace.points.retain(|p| p[1] <= tip_row);
+    }
+    trace
+}
+
+/// Smooth per-row positions `[col, row]` along the wire: each column is
+/// replaced by the value at its row of the least-squares quadratic through
+/// the rows within `half` of it (fewer at the ends, and never across a gap
+/// in the rows). A quadratic follows the wire's curvature without bias, so
+/// only the noise is averaged.
+pub fn local_quadratic(points: &[[f64; 2]], half: usize) -> Vec<[f64; 2]> {
+    let mut out = points.to_vec();
+    // Runs of consecutive rows.
+    let mut start = 0;
+    while start < points.len() {
+        let mut end = start + 1;
+        while end < points.len() && (points[end][1] - points[end - 1][1] - 1.0).abs() < 1e-9 {
+            end += 1;
+        }
+        let run = &points[start..end];
+        for (i, p) in run.iter().enumerate() {
+            // Steep wire: col changes fast with row, and a quadratic in row
+            // fits it over fewer rows.
+            let (l, r) = (i.saturating_sub(2), (i + 2).min(run.len() - 1));
+            let slope = if r > l {
+                (run[r][0] - run[l][0]) / (r - l) as f64
+            } else {
+                0.0
+            };
+            let half = ((half as f64 / (1.0 + slope * slope)).round() as usize).max(2);
+            let (a, b) = (i.saturating_sub(half), (i + half + 1).min(run.len()));
+            if b - a < 5 {
+                continue;
+            }
+            // Normal equations of a 3-parameter fit on centred rows: at most
+            // 2 * half + 1 points a pixel apart, well conditioned.
+            let (mut s, mut m) = ([0.0f64; 5], [0.0f64; 3]);
+            for q in &run[a..b] {
+                let x = q[1] - p[1];
+                let mut xp = 1.0;
+                for k in 0..5 {
+                    s[k] += xp;
+                    if k < 3 {
+                        m[k] += xp * q[0];
+                    }
+                    xp *= x;
+                }
+            }
+            let mat = nalgebra::Matrix3::new(s[0], s[1], s[2], s[1], s[2], s[3], s[2], s[3], s[4]);
+            if let Some(coef) = mat.lu().solve(&nalgebra::Vector3::new(m[0], m[1], m[2])) {
+                out[start + i][0] = coef[0];
+            }
+        }
+        start = end;
+    }
+    out
+}
+
+/// Offset (px) of the refined extremum from pixel `i` of `row`.
+fn refine(row: &[f32], i: usize, method: Subpixel) -> f64 {
+    if method == Subpixel::Pixel || i == 0 || i + 1 >= row.len() {
+        return 0.0;
+    }
+    let (mut a, mut b, mut c) = (
+        f64::from(row[i - 1]),
+        f64::from(row[i]),
+        f64::from(row[i + 1]),
+    );
+    if method == Subpixel::Gaussian {
+        if a <= 0.0 || b <= 0.0 || c <= 0.0 {
+            return refine(row, i, Subpixel::Parabola);
+        }
+        (a, b, c) = (a.ln(), b.ln(), c.ln());
+    }
+    let denom = a - 2.0 * b + c;
+    if denom >= 0.0 {
+        return 0.0;
+    }
+    (0.5 * (a - c) / denom).clamp(-0.5, 0.5)
+}
+
+/// The tip: where the darkness along the wire's last rows falls to half
+/// its level upstream (a blurred line ends at its half level). The level
+/// is taken far enough up the wire to be clear of the blur of a tip that
+/// ran along its own axis during the exposure.
+fn tip(
+    smooth: &[f32],
+    w: usize,
+    h: usize,
+    peaks: &[(usize, f32, f64)],
+    last_row: usize,
+) -> Option<[f64; 2]> {
+    let n = peaks.len();
+    if n < 8 {
+        return None;
+    }
+    let upper = &peaks[n.saturating_sub(TIP_LEVEL_FROM).min(n / 2)
+        ..n.saturating_sub(TIP_LEVEL_TO).max(n / 2 + 1)];
+    let mut levels: Vec<f32> = upper.iter().map(|p| p.1).collect();
+    levels.sort_by(f32::total_cmp);
+    let half = 0.5 * levels[levels.len() / 2];
+    let &(r_last, _, c_last) = peaks.last()?;
+    // Below the traced rows, continue the last column.
+    let value = |r: usize| -> f32 {
+        if r >= h {
+            return 0.0;
+        }
+        if let Some(p) = peaks.iter().rev().find(|p| p.0 == r) {
+            return p.1;
+        }
+        smooth[r * w + (c_last.round() as usize).min(w - 1)]
+    };
+    // The last row at or above half level, walking down from upstream.
+    let end = r_last.max(last_row) + 3;
+    let start = peaks[n.saturating_sub(TIP_LEVEL_TO)].0;
+    let mut r = start;
+    while r < end && value(r + 1) >= half {
+        r += 1;
+    }
+    // A moving tip's end is a long ramp: fit a line to the ramp's rows
+    // between 20 and 80 % of the level, so that the noise of every row
+    // averages out; a sharp tip leaves two or three rows, where the fit is
+    // the interpolation between them.
+    let (hi, lo) = (1.6 * half, 0.4 * half);
+    let mut a = r;
+    while a > start && value(a) < hi && value(a - 1) < hi {
+        a -= 1;
+    }
+    let mut b = r + 1;
+    while b < end + 3 && value(b + 1) > lo {
+        b += 1;
+    }
+    let ramp: Vec<(f64, f64)> = (a..=b)
+        .map(|q| (q as f64, f64::from(value(q))))
+        .filter(|&(_, v)| v > f64::from(lo) && v < f64::from(hi))
+        .collect();
+    if ramp.len() >= 3 {
+        let k = ramp.len() as f64;
+        let (mq, mv) = (
+            ramp.iter().map(|p| p.0).sum::<f64>() / k,
+            ramp.iter().map(|p| p.1).sum::<f64>() / k,
+        );
+        let sqq: f64 = ramp.iter().map(|p| (p.0 - mq).powi(2)).sum();
+        let sqv: f64 = ramp.iter().map(|p| (p.0 - mq) * (p.1 - mv)).sum();
+        let slope = sqv / sqq;
+        if slope < 0.0 {
+            let crossing = mq + (f64::from(half) - mv) / slope;
+            if (crossing - r as f64).abs() <= 2.0 {
+                return Some([c_last, crossing]);
+            }
+        }
+    }
+    let (above, below) = (f64::from(value(r)), f64::from(value(r + 1)));
+    let frac = if above > below {
+        ((above - f64::from(half)) / (above - below)).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    Some([c_last, r as f64 + frac])
+}
+
+/// The tip's level comes from the rows this far (from..to) above the last.
+const TIP_LEVEL_FROM: usize = 40;
+const TIP_LEVEL_TO: usize = 16;
+
+/// A normalised Gaussian kernel of standard deviation `sigma` (px), to 3 sigma.
+fn gaussian_kernel(sigma: f32) -> Vec<f32> {
+    if sigma <= 0.0 {
+        return vec![1.0];
+    }
+    let radius = (3.0 * sigma).ceil() as i32;
+    let k: Vec<f32> = (-radius..=radius)
+        .map(|i| (-(i as f32).powi(2) / (2.0 * sigma * sigma)).exp())
+        .collect();
+    let sum: f32 = k.iter().sum();
+    k.iter().map(|v| v / sum).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn refinement_finds_a_sampled_gaussian_peak() {
+        for centre in [10.0, 10.2, 10.37, 9.6] {
+            let row: Vec<f32> = (0..20)
+                .map(|c| (-(c as f64 - centre).powi(2) / (2.0 * 1.3f64.powi(2))).exp() as f32)
+                .collect();
+            let i = centre.round() as usize;
+            let g = i as f64 + refine(&row, i, Subpixel::Gaussian);
+            assert!((g - centre).abs() < 1e-5, "{g} vs {centre}");
+            let p = i as f64 + refine(&row, i, Subpixel::Parabola);
+            assert!((p - centre).abs() < 0.05, "{p} vs {centre}");
+        }
+    }
+}

@@ -1,0 +1,277 @@
+//! Reading recordings against the synthetic truth: LED sync, the load-cell
+//! force, the centreline in both views, the tip, the extruded length and
+//! the speed, and overhangs flagged.
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use spaghetti::measure::{self, Flag, MeasureSettings, RunMeasurement};
+use spaghetti::recording::Dataset;
+use spaghetti::synth::{self, truth::Truth, SynthConfig};
+
+struct Campaign {
+    _dir: tempfile::TempDir,
+    root: PathBuf,
+    truth: Truth,
+    runs: Vec<RunMeasurement>,
+}
+
+fn truth_of<'a>(truth: &'a Truth, id: &str) -> &'a synth::truth::RunTruth {
+    truth
+        .runs
+        .iter()
+        .find(|r| r.run_id == id)
+        .expect("every run has its truth")
+}
+
+fn make(cfg: &SynthConfig, seed: u64) -> Campaign {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("campaign");
+    let truth =
+        synth::write_campaign(cfg, seed, "test", &root, &indicatif::ProgressBar::hidden()).unwrap();
+    let runs = measure_all(&root);
+    Campaign {
+        _dir: dir,
+        root,
+        truth,
+        runs,
+    }
+}
+
+fn measure_all(root: &Path) -> Vec<RunMeasurement> {
+    let dataset = Dataset::open(root).unwrap();
+    dataset
+        .run_ids
+        .iter()
+        .map(|id| measure::measure_run(&dataset, id, &MeasureSettings::default(), &|_| {}).unwrap())
+        .collect()
+}
+
+/// The paper's rig at its slowest and fastest speeds.
+fn paper() -> &'static Campaign {
+    static C: OnceLock<Campaign> = OnceLock::new();
+    C.get_or_init(|| {
+        let mut cfg = SynthConfig::default();
+        cfg.campaign.speeds_mm_s = vec![90.0, 360.0];
+        cfg.campaign.repeats = 1;
+        make(&cfg, 21)
+    })
+}
+
+#[test]
+fn sync_offset_within_a_seventh_of_a_frame() {
+    // Many short runs: the switch falls inside exposures and in the gaps.
+    let mut cfg = SynthConfig::default();
+    cfg.campaign.speeds_mm_s = vec![360.0];
+    cfg.campaign.repeats = 12;
+    cfg.rig.extrusion_length_mm = 40.0;
+    let c = make(&cfg, 3);
+    let period = 1.0 / cfg.camera.fps;
+    let mut in_gap = 0;
+    let mut worst: f64 = 0.0;
+    for m in &c.runs {
+        let t = truth_of(&c.truth, &m.run_id);
+        let error = (m.sync_offset_s - t.sync_offset_s).abs() / period;
+        worst = worst.max(error);
+        in_gap += usize::from(m.video_edge.in_gap);
+        assert!(
+            error < 0.15,
+            "run {}: sync offset off by {error:.3} frame periods",
+            t.run_id
+        );
+        // The DAQ edge to within a sample.
+        assert!((m.daq_edge.time_s - t.led_daq_time_s).abs() < 1e-3);
+    }
+    eprintln!(
+        "sync: worst error {worst:.3} frame periods, {in_gap} of {} switches in a gap",
+        c.runs.len()
+    );
+    assert!(
+        in_gap >= 1 && in_gap < c.runs.len(),
+        "both cases are exercised"
+    );
+}
+
+#[test]
+fn force_within_two_counts_after_the_ramp() {
+    let c = paper();
+    let n_per_count = 0.002;
+    for (m, t) in c.runs.iter().zip(&c.truth.runs) {
+        assert!((m.tare_count - t.tare_count).abs() < 0.3);
+        let mut worst: f64 = 0.0;
+        for f in m.frames.iter().filter(|f| f.time_s > 5.0 * t.motor_tau_s) {
+            let truth = &t.frames[f.index];
+            let error = (f.force_n.unwrap() - truth.force_exposure_n).abs() / n_per_count;
+            worst = worst.max(error);
+        }
+        eprintln!("run {}: force error at most {worst:.2} counts", t.run_id);
+        assert!(worst < 2.0, "run {}: {worst} counts", t.run_id);
+        // The stop from the force's drop, to a DAQ sample or two.
+        assert!(
+            (m.stop_time_s - t.stop_time_s).abs() < 3e-3,
+            "stop {} vs {}",
+            m.stop_time_s,
+            t.stop_time_s
+        );
+        // Every frame from time zero to the stop, and none after.
+        let expected = t
+            .frames
+            .iter()
+            .filter(|f| f.time_s >= 0.0 && f.time_s <= t.stop_time_s)
+            .count();
+        assert_eq!(m.frames.len(), expected);
+    }
+}
+
+/// Errors (px) of every traced row against the true centreline, with
+/// whether the wire is steeper than 45 degrees there: the distance from the
+/// traced point to the true curve, i.e. the column error times the cosine
+/// of the wire's angle to the rows' normal (the column error itself where
+/// the wire hangs straight down).
+fn centreline_errors(m: &RunMeasurement, t: &synth::truth::RunTruth) -> Vec<(f64, bool)> {
+    let mut out = Vec::new();
+    for f in &m.frames {
+        let truth = &t.frames[f.index];
+        for (trace, view) in f.traces.iter().zip(&truth.views) {
+            for &[col, row] in &trace.points {
+                let i = (row.round() as i64 - view.first_row) as usize;
+                let Some(Some(c)) = view.cols.get(i) else {
+                    continue;
+                };
+                let at = |j: usize| view.cols.get(j).copied().flatten();
+                let slope = match (i.checked_sub(1).and_then(at), at(i + 1)) {
+                    (Some(a), Some(b)) => (b - a) / 2.0,
+                    _ => 0.0,
+                };
+                out.push(((col - c) / (1.0 + slope * slope).sqrt(), slope.abs() > 1.0));
+            }
+        }
+    }
+    out
+}
+
+fn rms(v: impl Iterator<Item = f64>) -> (f64, usize) {
+    let (mut s, mut n) = (0.0, 0);
+    for x in v {
+        s += x * x;
+        n += 1;
+    }
+    ((s / n.max(1) as f64).sqrt(), n)
+}
+
+#[test]
+fn centreline_within_a_twentieth_of_a_pixel() {
+    let c = paper();
+    for (m, t) in c.runs.iter().zip(&c.truth.runs) {
+        let errors = centreline_errors(m, t);
+        let (all, n) = rms(errors.iter().map(|e| e.0));
+        let (steep, n_steep) = rms(errors.iter().filter(|e| e.1).map(|e| e.0));
+        let worst = errors.iter().map(|e| e.0.abs()).fold(0.0, f64::max);
+        eprintln!(
+            "run {}: centreline RMS {all:.4} px over {n} rows, steep {steep:.4} px over {n_steep}, worst {worst:.3} px",
+            t.run_id
+        );
+        assert!(n > 1000);
+        assert!(all < 0.05, "run {}: RMS {all}", t.run_id);
+        if n_steep > 20 {
+            assert!(steep < 0.15, "run {}: steep RMS {steep}", t.run_id);
+        }
+        // Nothing else is ever taken for the wire: no row is off by more
+        // than a pixel and a half.
+        assert!(worst < 1.5, "run {}: worst row {worst} px", t.run_id);
+    }
+}
+
+#[test]
+fn tip_length_and_speed() {
+    let c = paper();
+    for (m, t) in c.runs.iter().zip(&c.truth.runs) {
+        let (mut worst_tip, mut worst_length): (f64, f64) = (0.0, 0.0);
+        for f in &m.frames {
+            let truth = &t.frames[f.index];
+            if truth.length_mm < 5.0 {
+                continue;
+            }
+            for (trace, view) in f.traces.iter().zip(&truth.views) {
+                let tip = trace.tip_px.expect("a tip once the wire is out");
+                worst_tip = worst_tip.max((tip[1] - view.tip_px[1]).abs());
+            }
+            if truth.length_mm > 50.0 {
+                let l = f.length_mm.expect("a length");
+                worst_length = worst_length.max((l / truth.length_mm - 1.0).abs());
+            }
+        }
+        let speed = m.measured_speed_mm_s.unwrap();
+        let speed_error = speed / t.speed_mm_s - 1.0;
+        eprintln!(
+            "run {}: tip row within {worst_tip:.2} px, length within {:.3} %, speed {speed:.2} mm/s ({:+.3} %, nominal {})",
+            t.run_id,
+            100.0 * worst_length,
+            100.0 * speed_error,
+            t.nominal_speed_mm_s
+        );
+        assert!(worst_tip < 1.0, "run {}: tip {worst_tip} px", t.run_id);
+        assert!(
+            worst_length < 0.01,
+            "run {}: length {worst_length}",
+            t.run_id
+        );
+        assert!(
+            speed_error.abs() < 0.01,
+            "run {}: speed {speed} vs {}",
+            t.run_id,
+            t.speed_mm_s
+        );
+    }
+}
+
+#[test]
+fn overhanging_wire_is_flagged() {
+    // Fast and long: past about 14 bending lengths the tip curls up and a
+    // row crosses the wire twice.
+    let mut cfg = SynthConfig::default();
+    cfg.campaign.speeds_mm_s = vec![360.0];
+    cfg.campaign.repeats = 1;
+    cfg.campaign.kappa0_range = [0.02, 0.02];
+    cfg.rig.extrusion_length_mm = 330.0;
+    cfg.camera.width = 400;
+    cfg.camera.view[0].roi = [0, 0, 200, 322];
+    cfg.camera.view[0].nozzle_px = [99.6, 7.3];
+    cfg.camera.view[1].roi = [200, 0, 200, 322];
+    cfg.camera.view[1].nozzle_px = [299.3, 9.8];
+    cfg.camera.led_roi = [382, 2, 12, 12];
+    // A short exposure: the tracer's accuracy, not the motion's smear.
+    cfg.camera.exposure_s = 0.004;
+    let c = make(&cfg, 4);
+    let (m, t) = (&c.runs[0], &c.truth.runs[0]);
+    let mut overhanging = 0;
+    for f in &m.frames {
+        let truth = &t.frames[f.index];
+        let true_overhang = truth.views.iter().any(|v| v.overhang);
+        let flagged = f.flags.contains(&Flag::Overhang);
+        if f.flags.contains(&Flag::Flat) {
+            assert!(f.length_mm.is_none());
+        }
+        if true_overhang {
+            overhanging += 1;
+            assert!(flagged, "frame {}: overhang not flagged", f.index);
+            assert!(
+                f.length_mm.is_none(),
+                "frame {}: an overhang has no row-wise length",
+                f.index
+            );
+        }
+    }
+    eprintln!("{overhanging} overhanging frames, all flagged");
+    assert!(overhanging >= 3);
+    // Before the overhang the wire lies steeper than 45 degrees on many
+    // rows: there the row-wise trace is less precise, but still within
+    // 0.15 px.
+    let errors = centreline_errors(m, t);
+    let (steep, n_steep) = rms(errors.iter().filter(|e| e.1).map(|e| e.0));
+    let (all, n) = rms(errors.iter().map(|e| e.0));
+    eprintln!("long fast run: centreline RMS {all:.4} px over {n} rows, steep {steep:.4} px over {n_steep}");
+    assert!(n_steep > 100, "{n_steep} steep rows");
+    assert!(steep < 0.15, "steep rows: RMS {steep} px");
+    let _ = &c.root;
+}
