@@ -8,13 +8,21 @@
 //! ([`plot`]) and the writers of outputs ([`output`]).
 
 pub mod bench;
+pub mod compare;
+pub mod energy;
+pub mod fit;
 pub mod force;
 pub mod format;
+pub mod friction;
 pub mod geometry;
+pub mod master;
 pub mod measure;
+pub mod modes;
 pub mod output;
+pub mod pipeline;
 pub mod plot;
 pub mod recording;
+pub mod report;
 pub mod simulate;
 pub mod sync;
 pub mod synth;

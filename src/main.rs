@@ -31,6 +31,34 @@ enum BenchTarget {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Process a campaign: friction, scaling, master curves, model, report.
+    Run {
+        /// Pipeline settings (TOML).
+        #[arg(long, default_value = "pipeline.toml")]
+        config: PathBuf,
+        /// The campaign (overrides the config's `data`).
+        #[arg(long)]
+        data: Option<PathBuf>,
+        /// The output folder (overrides the config's `out`).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// The paper's trichocyst estimate: bending rigidity from a critical
+    /// length, or the critical length from a rigidity.
+    Predict {
+        /// Critical length (um).
+        #[arg(long)]
+        critical_length_um: Option<f64>,
+        /// Bending rigidity (N um^2), for the inverse.
+        #[arg(long)]
+        rigidity_n_um2: Option<f64>,
+        /// zeta U (N/um).
+        #[arg(long)]
+        zeta_u_n_per_um: f64,
+        /// L_cr / l: the paper's measured 7.
+        #[arg(long, default_value_t = 7.0)]
+        critical_ratio: f64,
+    },
     /// Write a synthetic campaign, in the recording format, with its truth.
     Synth {
         /// The new campaign's folder (must not exist, or be empty).
@@ -95,6 +123,63 @@ fn main() -> ExitCode {
 
 fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
+        Command::Run { config, data, out } => {
+            use spaghetti::pipeline::PipelineConfig;
+            let mut cfg = if config.exists() || config != std::path::Path::new("pipeline.toml") {
+                PipelineConfig::load(&config)?
+            } else {
+                PipelineConfig::default()
+            };
+            if let Some(d) = data {
+                cfg.data = d;
+            }
+            if let Some(o) = out {
+                cfg.out = o;
+            }
+            let progress = indicatif::ProgressBar::new(0).with_style(
+                indicatif::ProgressStyle::with_template(
+                    "{msg:>10} [{bar:40}] {pos}/{len} frames, {eta} left",
+                )
+                .expect("valid template"),
+            );
+            let start = std::time::Instant::now();
+            let counts = spaghetti::report::run(&cfg, &progress)?;
+            progress.finish_and_clear();
+            eprintln!(
+                "{} of {} runs processed in {:.1} s; outputs in {}",
+                counts.ok,
+                counts.ok + counts.failed,
+                start.elapsed().as_secs_f64(),
+                cfg.out.display()
+            );
+            Ok(if counts.ok == 0 {
+                ExitCode::from(1)
+            } else if counts.failed > 0 {
+                ExitCode::from(2)
+            } else {
+                ExitCode::SUCCESS
+            })
+        }
+        Command::Predict {
+            critical_length_um,
+            rigidity_n_um2,
+            zeta_u_n_per_um,
+            critical_ratio,
+        } => {
+            use spaghetti::compare;
+            match (critical_length_um, rigidity_n_um2) {
+                (Some(l), None) => println!(
+                    "bending rigidity B = (L / c)^3 zeta U = {:.4e} N um^2  (L = {l} um, c = {critical_ratio}, zeta U = {zeta_u_n_per_um:e} N/um)",
+                    compare::rigidity_for(l, zeta_u_n_per_um, critical_ratio)
+                ),
+                (None, Some(b)) => println!(
+                    "critical length L = c (B / (zeta U))^(1/3) = {:.4} um  (B = {b:e} N um^2, c = {critical_ratio}, zeta U = {zeta_u_n_per_um:e} N/um)",
+                    compare::critical_length_for(b, zeta_u_n_per_um, critical_ratio)
+                ),
+                _ => anyhow::bail!("give exactly one of --critical-length-um and --rigidity-n-um2"),
+            }
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Synth { out, seed, config } => {
             use spaghetti::synth;
             let cfg = match &config {

@@ -141,6 +141,9 @@ pub struct RunMeasurement {
     pub frames: Vec<FrameMeasurement>,
     /// Frames decoded.
     pub frames_decoded: usize,
+    /// The load-cell force at the DAQ's rate: `(run time (s), force (N))`
+    /// from time zero to the stop.
+    pub force_series: Vec<(f64, f64)>,
 }
 
 /// Mean brightness of the LED's ROI.
@@ -346,6 +349,13 @@ pub fn measure_run(
         .filter(|f| f.time_s <= stop_time_s)
         .collect();
     let measured_speed_mm_s = fit_speed(&frames, settings.speed_fit_min_length_mm);
+    let force_series = log
+        .time_s
+        .iter()
+        .zip(&log.load_count)
+        .map(|(t, c)| (t - daq_edge.time_s, (c - tare) * n_per_count))
+        .filter(|(t, _)| (0.0..=stop_time_s).contains(t))
+        .collect();
     Ok(RunMeasurement {
         run_id: run_id.to_string(),
         nominal_speed_mm_s: files.settings.nominal_speed_mm_s,
@@ -360,6 +370,7 @@ pub fn measure_run(
         measured_speed_mm_s,
         frames,
         frames_decoded: files.frame_count,
+        force_series,
     })
 }
 

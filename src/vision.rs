@@ -152,8 +152,13 @@ impl BackgroundSum {
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct ViewTrace {
     /// `[col, row]` of the centreline in each traced row (px, full frame),
-    /// from the nozzle down; rows the wire crosses twice are left out.
+    /// from the nozzle down, smoothed along the wire by the local quadratic
+    /// fit; rows the wire crosses twice are left out.
     pub points: Vec<[f64; 2]>,
+    /// The same before the smoothing along the wire: each row on its own,
+    /// so its errors are independent from row to row (what the mode fit's
+    /// choice of the number of modes assumes).
+    pub raw_points: Vec<[f64; 2]>,
     /// `[col, row]` of the tip (px), when found.
     pub tip_px: Option<[f64; 2]>,
     /// Some row is crossed twice by the wire.
@@ -304,12 +309,14 @@ pub fn trace_view(
     }
     trace.tip_px =
         tip(&smooth, wu, hu, &peaks, last_row).map(|[c, r]| [c + f64::from(c0), r + f64::from(r0)]);
+    trace.raw_points = trace.points.clone();
     if settings.fit_half_rows > 0 {
         trace.points = local_quadratic(&trace.points, settings.fit_half_rows);
     }
     // Rows past the tip hold only its blur.
     if let Some([_, tip_row]) = trace.tip_px {
         trace.points.retain(|p| p[1] <= tip_row);
+        trace.raw_points.retain(|p| p[1] <= tip_row);
     }
     trace
 }

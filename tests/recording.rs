@@ -194,7 +194,7 @@ fn tip_length_and_speed() {
             }
             for (trace, view) in f.traces.iter().zip(&truth.views) {
                 let tip = trace.tip_px.expect("a tip once the wire is out");
-                worst_tip = worst_tip.max((tip[1] - view.tip_px[1]).abs());
+                worst_tip = worst_tip.max((tip[1] - view.tip_px.unwrap()[1]).abs());
             }
             if truth.length_mm > 50.0 {
                 let l = f.length_mm.expect("a length");

@@ -331,7 +331,7 @@ fn darkest_pixels_lie_on_the_true_centreline() {
                     let Some(col) = *col else { continue };
                     let row = view.first_row + i as i64;
                     // Stay clear of the nozzle and the blurred tip.
-                    if i < 4 || row as f64 > view.tip_px[1] - 4.0 {
+                    if i < 4 || row as f64 > view.tip_px.unwrap()[1] - 4.0 {
                         continue;
                     }
                     // Where the wire sweeps sideways over more than a pixel

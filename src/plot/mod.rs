@@ -39,6 +39,8 @@ fn register_font() {
 pub struct Series {
     pub label: Option<String>,
     pub colour: RGBColor,
+    /// Line width (px).
+    pub width: u32,
     pub points: Vec<(f64, f64)>,
 }
 
@@ -73,84 +75,172 @@ pub fn ramp_colour(i: usize, n: usize) -> RGBColor {
     RGBColor(mix(a.0, b.0), mix(a.1, b.1), mix(a.2, b.2))
 }
 
-/// Draw panels side by side into a PNG of `size` (px).
-pub fn panels(path: &Path, size: (u32, u32), panels: &[Panel]) -> Result<(), PlotError> {
+/// A figure that can be drawn on any plotters backend: PNG and SVG alike.
+pub trait Figure {
+    /// Size (px).
+    fn size(&self) -> (u32, u32);
+    /// Draw on `root`.
+    fn draw<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, plotters::coord::Shift>,
+    ) -> Result<(), String>;
+}
+
+/// Panels of line plots side by side.
+pub struct Panels {
+    pub size: (u32, u32),
+    pub panels: Vec<Panel>,
+}
+
+fn range_of(series: &[Series]) -> (f64, f64, f64, f64) {
+    let (mut x0, mut x1, mut y0, mut y1) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
+    for &(x, y) in series
+        .iter()
+        .flat_map(|s| s.points.iter())
+        .filter(|p| p.0.is_finite() && p.1.is_finite())
+    {
+        x0 = x0.min(x);
+        x1 = x1.max(x);
+        y0 = y0.min(y);
+        y1 = y1.max(y);
+    }
+    if x0 >= x1 {
+        (x0, x1) = (
+            if x0.is_finite() { x0 } else { 0.0 },
+            if x0.is_finite() { x0 + 1.0 } else { 1.0 },
+        );
+    }
+    if y0 >= y1 {
+        (y0, y1) = (
+            if y0.is_finite() { y0.min(0.0) } else { 0.0 },
+            if y0.is_finite() {
+                y0.max(0.0) + 1.0
+            } else {
+                1.0
+            },
+        );
+    }
+    let pad = 0.04 * (y1 - y0);
+    (x0, x1, y0 - pad, y1 + pad)
+}
+
+/// Draw one line panel on `area`.
+pub fn draw_panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    panel: &Panel,
+) -> Result<(), String> {
+    let e = |e: &dyn std::fmt::Display| e.to_string();
+    let (x0, x1, y0, y1) = range_of(&panel.series);
+    let mut chart = ChartBuilder::on(area)
+        .caption(&panel.title, ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(64)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(|x| e(&x))?;
+    chart
+        .configure_mesh()
+        .x_desc(panel.x_label.as_str())
+        .y_desc(panel.y_label.as_str())
+        .label_style(("sans-serif", 14))
+        .draw()
+        .map_err(|x| e(&x))?;
+    let mut labelled = false;
+    for s in &panel.series {
+        let colour = s.colour;
+        let drawn = chart
+            .draw_series(LineSeries::new(
+                s.points.iter().copied(),
+                colour.stroke_width(s.width.max(1)),
+            ))
+            .map_err(|x| e(&x))?;
+        if let Some(label) = &s.label {
+            labelled = true;
+            drawn.label(label.as_str()).legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(3))
+            });
+        }
+    }
+    if labelled {
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 13))
+            .position(SeriesLabelPosition::UpperLeft)
+            .draw()
+            .map_err(|x| e(&x))?;
+    }
+    Ok(())
+}
+
+impl Figure for Panels {
+    fn size(&self) -> (u32, u32) {
+        self.size
+    }
+    fn draw<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, plotters::coord::Shift>,
+    ) -> Result<(), String> {
+        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        let areas = root.split_evenly((1, self.panels.len().max(1)));
+        for (panel, area) in self.panels.iter().zip(&areas) {
+            draw_panel(area, panel)?;
+        }
+        Ok(())
+    }
+}
+
+/// Write `figure` as `<stem>.png` and `<stem>.svg`, atomically.
+pub fn save<F: Figure>(figure: &F, stem: &Path) -> Result<(), PlotError> {
     register_font();
-    let fail = |e: &dyn std::fmt::Display| PlotError::Draw {
+    let png = stem.with_extension("png");
+    let fail = |path: &Path, message: String| PlotError::Draw {
         path: path.display().to_string(),
-        message: e.to_string(),
+        message,
+    };
+    let (w, h) = figure.size();
+    let mut buffer = vec![0u8; (w * h * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut buffer, (w, h)).into_drawing_area();
+        figure.draw(&root).map_err(|m| fail(&png, m))?;
+        root.present().map_err(|e| fail(&png, e.to_string()))?;
+    }
+    let img =
+        image::RgbImage::from_raw(w, h, buffer).ok_or_else(|| fail(&png, "buffer size".into()))?;
+    write_png_image(&png, &image::DynamicImage::ImageRgb8(img))?;
+    let svg_path = stem.with_extension("svg");
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (w, h)).into_drawing_area();
+        figure.draw(&root).map_err(|m| fail(&svg_path, m))?;
+        root.present().map_err(|e| fail(&svg_path, e.to_string()))?;
+    }
+    crate::output::write_atomic(&svg_path, |out| out.write_all(svg.as_bytes()))?;
+    Ok(())
+}
+
+/// Draw panels side by side into a PNG of `size` (px).
+pub fn panels(path: &Path, size: (u32, u32), panels: Vec<Panel>) -> Result<(), PlotError> {
+    register_font();
+    let fig = Panels { size, panels };
+    let fail = |message: String| PlotError::Draw {
+        path: path.display().to_string(),
+        message,
     };
     let (w, h) = size;
     let mut buffer = vec![0u8; (w * h * 3) as usize];
     {
         let root = BitMapBackend::with_buffer(&mut buffer, size).into_drawing_area();
-        root.fill(&WHITE).map_err(|e| fail(&e))?;
-        let areas = root.split_evenly((1, panels.len().max(1)));
-        for (panel, area) in panels.iter().zip(&areas) {
-            let points = panel.series.iter().flat_map(|s| s.points.iter());
-            let (mut x0, mut x1, mut y0, mut y1) = (
-                f64::INFINITY,
-                f64::NEG_INFINITY,
-                f64::INFINITY,
-                f64::NEG_INFINITY,
-            );
-            for &(x, y) in points.filter(|p| p.0.is_finite() && p.1.is_finite()) {
-                x0 = x0.min(x);
-                x1 = x1.max(x);
-                y0 = y0.min(y);
-                y1 = y1.max(y);
-            }
-            if x0 >= x1 {
-                (x0, x1) = (0.0, 1.0);
-            }
-            if y0 >= y1 {
-                (y0, y1) = (y0.min(0.0), y0.max(0.0) + 1.0);
-            }
-            let pad = 0.04 * (y1 - y0);
-            let mut chart = ChartBuilder::on(area)
-                .caption(&panel.title, ("sans-serif", 20))
-                .margin(12)
-                .x_label_area_size(40)
-                .y_label_area_size(60)
-                .build_cartesian_2d(x0..x1, (y0 - pad)..(y1 + pad))
-                .map_err(|e| fail(&e))?;
-            chart
-                .configure_mesh()
-                .x_desc(panel.x_label.as_str())
-                .y_desc(panel.y_label.as_str())
-                .label_style(("sans-serif", 14))
-                .draw()
-                .map_err(|e| fail(&e))?;
-            let mut labelled = false;
-            for s in &panel.series {
-                let colour = s.colour;
-                let drawn = chart
-                    .draw_series(LineSeries::new(
-                        s.points.iter().copied(),
-                        colour.stroke_width(2),
-                    ))
-                    .map_err(|e| fail(&e))?;
-                if let Some(label) = &s.label {
-                    labelled = true;
-                    drawn.label(label.as_str()).legend(move |(x, y)| {
-                        PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(3))
-                    });
-                }
-            }
-            if labelled {
-                chart
-                    .configure_series_labels()
-                    .background_style(WHITE.mix(0.85))
-                    .border_style(BLACK)
-                    .label_font(("sans-serif", 13))
-                    .position(SeriesLabelPosition::UpperLeft)
-                    .draw()
-                    .map_err(|e| fail(&e))?;
-            }
-        }
-        root.present().map_err(|e| fail(&e))?;
+        fig.draw(&root).map_err(fail)?;
+        root.present().map_err(|e| fail(e.to_string()))?;
     }
-    let img = image::RgbImage::from_raw(w, h, buffer).ok_or_else(|| fail(&"buffer size"))?;
+    let img = image::RgbImage::from_raw(w, h, buffer).ok_or_else(|| fail("buffer size".into()))?;
     write_png_image(path, &image::DynamicImage::ImageRgb8(img))
 }
 
@@ -196,18 +286,20 @@ pub fn truth_curves(truth: &Truth, path: &Path) -> Result<(), PlotError> {
         force.push(Series {
             label: label.clone(),
             colour,
+            width: 2,
             points: frames.iter().map(|f| (f.time_s, f.force_n)).collect(),
         });
         energy.push(Series {
             label,
             colour,
+            width: 2,
             points: frames.iter().map(|f| (f.time_s, f.energy_n_mm)).collect(),
         });
     }
     panels(
         path,
         (1200, 480),
-        &[
+        vec![
             Panel {
                 title: "true extrusion force".into(),
                 x_label: "time (s)".into(),

@@ -751,7 +751,7 @@ fn frame(
             for c in truth.cols.iter_mut().flatten() {
                 *c = round_to(*c, 1e-3);
             }
-            truth.tip_px = truth.tip_px.map(|x| round_to(x, 1e-4));
+            truth.tip_px = truth.tip_px.map(|p| p.map(|x| round_to(x, 1e-4)));
             truth
         })
         .collect();

@@ -92,8 +92,8 @@ pub struct ViewTruth {
     pub cols: Vec<Option<f64>>,
     /// Whether some row is crossed more than once.
     pub overhang: bool,
-    /// Tip `[col, row]` (px).
-    pub tip_px: [f64; 2],
+    /// Tip `[col, row]` (px); `None` before the wire comes out.
+    pub tip_px: Option<[f64; 2]>,
 }
 
 impl ViewTruth {
@@ -101,7 +101,7 @@ impl ViewTruth {
     /// from the nozzle to the tip) below the nozzle row `nozzle_row`.
     pub fn from_projection(pts: &[[f64; 2]], nozzle_row: f64) -> Self {
         let first_row = nozzle_row.floor() as i64 + 1;
-        let tip_px = pts.last().copied().unwrap_or([f64::NAN, nozzle_row]);
+        let tip_px = pts.last().copied();
         let lowest = pts.iter().map(|p| p[1]).fold(f64::NEG_INFINITY, f64::max);
         let n_rows = if lowest >= first_row as f64 {
             (lowest.floor() as i64 - first_row + 1) as usize

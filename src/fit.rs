@@ -1,0 +1,225 @@
+//! Least-squares fits of a view's centreline on cantilever modes.
+//!
+//! The lateral deflection `w(x)` (mm) on `[0, x_T]` is `sum a_n phi_n(x /
+//! x_T)`: the modes vanish with their slope at the nozzle (the clamp) and
+//! have no curvature at the tip, as the wire does. The fit is solved by a
+//! Householder QR of the design matrix (never the normal equations, whose
+//! condition number is the square), and the number of modes is chosen per
+//! frame by generalised cross-validation, `GCV(N) = m RSS / (m - N)^2`,
+//! among the counts the frame supports (at least 8 traced rows per mode),
+//! so a short wire gets few modes and a bent one up to ten.
+
+use nalgebra::{DMatrix, DVector};
+
+use crate::modes::{self, Mode, MAX_MODES};
+
+/// A fitted view.
+#[derive(Debug, Clone)]
+pub struct ModeFit {
+    /// Visible length x_T (mm): the fit's domain is `[0, x_T]`.
+    pub x_tip_mm: f64,
+    /// Mode amplitudes (mm).
+    pub amplitudes: Vec<f64>,
+    modes: Vec<Mode>,
+    /// RMS residual (mm).
+    pub rms_mm: f64,
+    /// Points fitted.
+    pub points: usize,
+}
+
+/// Rows of data per mode a fit needs.
+pub const ROWS_PER_MODE: usize = 8;
+
+/// How the number of modes is chosen.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ModeChoice {
+    /// Generalised cross-validation, up to `max_modes`.
+    Gcv,
+    /// The Bayesian information criterion `m' ln(RSS / m) + N ln m'`, up to
+    /// `max_modes`, with `m'` the effective number of independent rows:
+    /// neighbouring rows' errors are correlated (the tracer smooths over a
+    /// pixel or two), with lag-one correlation `rho` measured on the
+    /// residuals of the largest fit, and `m' = m (1 - rho) / (1 + rho)`.
+    /// Counting correlated rows as independent keeps modes of noise.
+    Bic,
+    /// Exactly `max_modes` (fewer if the frame has too few rows).
+    Fixed,
+}
+
+impl ModeFit {
+    /// Number of modes used.
+    pub fn modes(&self) -> usize {
+        self.amplitudes.len()
+    }
+
+    /// `[w, dw/dx, d2w/dx2]` (mm, 1, 1/mm) at `x` (mm).
+    pub fn eval(&self, x_mm: f64) -> [f64; 3] {
+        let xi = x_mm / self.x_tip_mm;
+        let mut out = [0.0; 3];
+        for (a, mode) in self.amplitudes.iter().zip(&self.modes) {
+            let [p, d, c] = mode.eval(xi);
+            out[0] += a * p;
+            out[1] += a * d / self.x_tip_mm;
+            out[2] += a * c / self.x_tip_mm.powi(2);
+        }
+        out
+    }
+}
+
+/// Nested least squares of `w` on the first `n` columns of `design`, for
+/// every `n`, from one Householder QR: with `A = QR`, the fit on the first
+/// `n` columns solves the leading `n x n` triangle of `R` against the first
+/// `n` entries of `Q^T w`, and its residual is the rest of `Q^T w` plus the
+/// part of `w` outside the columns' span.
+struct NestedFits {
+    r: DMatrix<f64>,
+    qtw: DVector<f64>,
+    outside: f64,
+}
+
+impl NestedFits {
+    fn new(design: DMatrix<f64>, w: &DVector<f64>) -> Self {
+        let qr = design.qr();
+        let q = qr.q();
+        let qtw = q.transpose() * w;
+        let outside = (w - &q * &qtw).norm_squared();
+        Self {
+            r: qr.r(),
+            qtw,
+            outside,
+        }
+    }
+
+    /// Amplitudes and residual sum of squares on the first `n` columns; `None`
+    /// when those columns are not independent on the points.
+    fn solve(&self, n: usize) -> Option<(Vec<f64>, f64)> {
+        let mut x = vec![0.0; n];
+        let scale = self.r[(0, 0)].abs();
+        for i in (0..n).rev() {
+            let s = self.qtw[i] - (i + 1..n).map(|j| self.r[(i, j)] * x[j]).sum::<f64>();
+            let pivot = self.r[(i, i)];
+            if pivot.is_nan() || pivot.abs() <= 1e-10 * scale {
+                return None;
+            }
+            x[i] = s / pivot;
+        }
+        let rss = self.outside + self.qtw.rows(n, self.qtw.len() - n).norm_squared();
+        Some((x, rss))
+    }
+}
+
+/// Fit `points` (`[x, w]`, mm; the nozzle `[0, 0]` may be among them) on
+/// `[0, x_tip_mm]`, with up to `max_modes` modes chosen by `choice`.
+/// `None` when there are too few points for one mode.
+pub fn fit_modes(
+    points: &[[f64; 2]],
+    x_tip_mm: f64,
+    max_modes: usize,
+    choice: ModeChoice,
+) -> Option<ModeFit> {
+    let data: Vec<[f64; 2]> = points
+        .iter()
+        .copied()
+        .filter(|p| p[0] > 0.0 && p[0] <= x_tip_mm * (1.0 + 1e-9))
+        .collect();
+    let m = data.len();
+    let most = max_modes.min(MAX_MODES).min(m / ROWS_PER_MODE);
+    if most == 0 || x_tip_mm.is_nan() || x_tip_mm <= 0.0 {
+        return None;
+    }
+    let all = modes::modes(most);
+    let design = DMatrix::from_fn(m, most, |i, j| all[j].eval(data[i][0] / x_tip_mm)[0]);
+    let w = DVector::from_iterator(m, data.iter().map(|p| p[1]));
+    let candidates: Vec<usize> = match choice {
+        ModeChoice::Gcv | ModeChoice::Bic => (1..=most).collect(),
+        ModeChoice::Fixed => vec![most],
+    };
+    let fits = NestedFits::new(design.clone(), &w);
+    // Effective sample size from the largest fit's residuals.
+    let m_eff = match fits.solve(most) {
+        Some((amps, _)) if choice == ModeChoice::Bic => {
+            let r = &w - &design * DVector::from_column_slice(&amps);
+            let num: f64 = r.as_slice().windows(2).map(|p| p[0] * p[1]).sum();
+            let den: f64 = r.norm_squared();
+            let rho = if den > 0.0 {
+                (num / den).clamp(0.0, 0.95)
+            } else {
+                0.0
+            };
+            (m as f64 * (1.0 - rho) / (1.0 + rho)).max(most as f64 + 2.0)
+        }
+        _ => m as f64,
+    };
+    let mut best: Option<(f64, Vec<f64>, f64)> = None;
+    for n in candidates {
+        let Some((amps, rss)) = fits.solve(n) else {
+            continue;
+        };
+        let score = match choice {
+            ModeChoice::Bic => m_eff * (rss.max(1e-300) / m as f64).ln() + n as f64 * m_eff.ln(),
+            _ => m as f64 * rss / ((m - n) as f64).powi(2),
+        };
+        if best.as_ref().is_none_or(|b| score < b.0) {
+            best = Some((score, amps, rss));
+        }
+    }
+    let (_, amplitudes, rss) = best?;
+    let n = amplitudes.len();
+    Some(ModeFit {
+        x_tip_mm,
+        amplitudes,
+        modes: all[..n].to_vec(),
+        rms_mm: (rss / m as f64).sqrt(),
+        points: m,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_combination_of_modes_is_fitted_exactly() {
+        let all = modes::modes(6);
+        let amps = [0.8, -0.3, 0.12, 0.05, -0.02, 0.01];
+        let x_tip = 150.0;
+        let points: Vec<[f64; 2]> = (1..=200)
+            .map(|i| {
+                let x = i as f64 * 0.75;
+                let w: f64 = amps
+                    .iter()
+                    .zip(&all)
+                    .map(|(a, m)| a * m.eval(x / x_tip)[0])
+                    .sum();
+                [x, w]
+            })
+            .collect();
+        let fit = fit_modes(&points, x_tip, 6, ModeChoice::Fixed).unwrap();
+        for (a, b) in fit.amplitudes.iter().zip(amps) {
+            assert!((a - b).abs() < 1e-10, "{a} vs {b}");
+        }
+        assert!(fit.rms_mm < 1e-10);
+        // GCV keeps what the data holds: all six, and nothing from a seventh.
+        let gcv = fit_modes(&points, x_tip, 10, ModeChoice::Gcv).unwrap();
+        assert!(gcv.modes() >= 6);
+        let curvature = gcv.eval(60.0)[2];
+        let exact: f64 = amps
+            .iter()
+            .zip(&all)
+            .map(|(a, m)| a * m.eval(0.4)[2])
+            .sum::<f64>()
+            / x_tip.powi(2);
+        assert!((curvature - exact).abs() < 1e-9 * exact.abs().max(1e-6));
+    }
+
+    #[test]
+    fn a_short_wire_gets_few_modes() {
+        let points: Vec<[f64; 2]> = (1..=20)
+            .map(|i| [i as f64 * 0.7, 1e-3 * (i as f64).powi(2)])
+            .collect();
+        let fit = fit_modes(&points, 14.0, 10, ModeChoice::Gcv).unwrap();
+        assert!(fit.modes() <= 2);
+        assert!(fit_modes(&points[..5], 3.5, 10, ModeChoice::Gcv).is_none());
+    }
+}

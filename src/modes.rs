@@ -1,0 +1,241 @@
+//! Clamped-free (cantilever) beam modes on [0, 1].
+//!
+//! `phi_n(xi) = cosh(b xi) - cos(b xi) - sigma_n (sinh(b xi) - sin(b xi))`,
+//! `sigma_n = (cosh b + cos b) / (sinh b + sin b)`, `b = beta_n` the n-th
+//! root of `1 + cos(b) cosh(b) = 0`. They vanish with their slope at 0 (the
+//! clamp), have zero curvature and shear at 1 (the free tip), and are
+//! orthonormal on [0, 1].
+//!
+//! Written as above, `cosh` and `sigma sinh` are each about `e^b / 2`
+//! (5e12 at n = 10) and cancel to a number of order one: about 12 digits
+//! are lost. Here the growing exponentials are combined first:
+//! `cosh x - sigma sinh x = (1 - sigma) e^x / 2 + (1 + sigma) e^-x / 2`, and
+//! `(1 - sigma) = (sin b - cos b - e^-b) / (sinh b + sin b)` has no
+//! cancellation, so `(1 - sigma) e^(b xi)` is computed as
+//! `(sin b - cos b - e^-b) * 2 e^(b (xi - 1)) / (1 - e^(-2b) + 2 e^-b sin b)`,
+//! every factor of order one.
+
+/// Most modes the pipeline fits.
+pub const MAX_MODES: usize = 10;
+
+/// The n-th root (n from 1) of `1 + cos(b) cosh(b) = 0`, to machine precision.
+pub fn beta(n: usize) -> f64 {
+    assert!(n >= 1, "modes are numbered from 1");
+    // cos b + 1 / cosh b = 0 has the same roots and no overflow; Newton
+    // from the asymptote (2n - 1) pi / 2.
+    let mut b = (2 * n - 1) as f64 * std::f64::consts::FRAC_PI_2;
+    if n == 1 {
+        b = 1.875;
+    }
+    for _ in 0..50 {
+        let f = b.cos() + 1.0 / b.cosh();
+        let df = -b.sin() - b.sinh() / b.cosh().powi(2);
+        let step = f / df;
+        b -= step;
+        if step.abs() <= 1e-16 * b {
+            break;
+        }
+    }
+    b
+}
+
+/// The first [`MAX_MODES`] eigenvalues.
+pub fn betas() -> [f64; MAX_MODES] {
+    std::array::from_fn(|i| beta(i + 1))
+}
+
+/// One mode, ready to evaluate.
+#[derive(Debug, Clone, Copy)]
+pub struct Mode {
+    pub beta: f64,
+    sigma: f64,
+    /// `(sin b - cos b - e^-b) / (1 - e^-2b + 2 e^-b sin b)`: (1 - sigma) e^b / 2.
+    grow: f64,
+}
+
+impl Mode {
+    pub fn new(n: usize) -> Self {
+        let b = beta(n);
+        let e = (-b).exp();
+        let sigma = (b.cosh() + b.cos()) / (b.sinh() + b.sin());
+        let grow = (b.sin() - b.cos() - e) / (1.0 - e * e + 2.0 * e * b.sin());
+        Self {
+            beta: b,
+            sigma,
+            grow,
+        }
+    }
+
+    /// `[phi, dphi/dxi, d2phi/dxi2]` at `xi`, stably.
+    pub fn eval(&self, xi: f64) -> [f64; 3] {
+        let (b, s) = (self.beta, self.sigma);
+        let bx = b * xi;
+        // (1 - sigma) e^(b xi) / 2 and (1 + sigma) e^(-b xi) / 2.
+        let up = self.grow * (b * (xi - 1.0)).exp();
+        let down = 0.5 * (1.0 + s) * (-bx).exp();
+        let (sin, cos) = bx.sin_cos();
+        [
+            up + down - cos + s * sin,
+            b * (up - down + sin + s * cos),
+            b * b * (up + down + cos - s * sin),
+        ]
+    }
+
+    /// The textbook form, for comparison only: loses ~12 digits at n = 10.
+    pub fn eval_textbook(&self, xi: f64) -> f64 {
+        let bx = self.beta * xi;
+        bx.cosh() - bx.cos() - self.sigma * (bx.sinh() - bx.sin())
+    }
+}
+
+/// The first `n` modes.
+pub fn modes(n: usize) -> Vec<Mode> {
+    (1..=n).map(Mode::new).collect()
+}
+
+/// Gauss-Legendre nodes and weights on [-1, 1] (Newton on the Legendre
+/// polynomial from Chebyshev guesses; exact for polynomials of degree 2n-1).
+pub fn gauss_legendre(n: usize) -> Vec<(f64, f64)> {
+    let mut out = Vec::with_capacity(n);
+    for i in 0..n {
+        let mut x = (std::f64::consts::PI * (i as f64 + 0.75) / (n as f64 + 0.5)).cos();
+        let mut dp = 1.0;
+        for _ in 0..100 {
+            // P_n(x) and its derivative by the three-term recurrence.
+            let (mut p0, mut p1) = (1.0, x);
+            for k in 2..=n {
+                let p2 = ((2 * k - 1) as f64 * x * p1 - (k - 1) as f64 * p0) / k as f64;
+                p0 = p1;
+                p1 = p2;
+            }
+            let p = if n == 0 { 1.0 } else { p1 };
+            let pm1 = if n == 1 { 1.0 } else { p0 };
+            dp = n as f64 * (x * p - pm1) / (x * x - 1.0);
+            let step = p / dp;
+            x -= step;
+            if step.abs() < 1e-16 {
+                break;
+            }
+        }
+        out.push((x, 2.0 / ((1.0 - x * x) * dp * dp)));
+    }
+    out.sort_by(|a, b| a.0.total_cmp(&b.0));
+    out
+}
+
+/// Composite Gauss-Legendre rule on [a, b]: `panels` panels of `order` points.
+pub fn composite_gauss(a: f64, b: f64, panels: usize, order: usize) -> Vec<(f64, f64)> {
+    let rule = gauss_legendre(order);
+    let h = (b - a) / panels as f64;
+    (0..panels)
+        .flat_map(|p| {
+            let mid = a + (p as f64 + 0.5) * h;
+            rule.iter()
+                .map(move |&(x, w)| (mid + 0.5 * h * x, 0.5 * h * w))
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn eigenvalues_to_machine_precision() {
+        let known = [
+            (1, 1.875_104_068_711_961_1),
+            (2, 4.694_091_132_974_175),
+            (3, 7.854_757_438_237_613),
+            (4, 10.995_540_734_875_467),
+            (10, 29.845_130_209_102_816),
+        ];
+        for (n, b) in known {
+            assert!(
+                (beta(n) - b).abs() <= 1e-12 * b,
+                "beta_{n} = {} vs {b}",
+                beta(n)
+            );
+        }
+        // (2n - 1) pi / 2 is only the asymptote: 4 % off at n = 1.
+        assert!((beta(1) / std::f64::consts::FRAC_PI_2 - 1.0).abs() > 0.15);
+        for n in 1..=10 {
+            let b = beta(n);
+            assert!((1.0 + b.cos() * b.cosh()).abs() < 1e-9 * b.cosh());
+        }
+    }
+
+    #[test]
+    fn stable_modes_are_orthonormal_and_the_textbook_form_is_not() {
+        let quad = composite_gauss(0.0, 1.0, 20, 10);
+        let m = modes(10);
+        for i in 0..10 {
+            for j in 0..10 {
+                let dot: f64 = quad
+                    .iter()
+                    .map(|&(x, w)| w * m[i].eval(x)[0] * m[j].eval(x)[0])
+                    .sum();
+                let expected = if i == j { 1.0 } else { 0.0 };
+                assert!(
+                    (dot - expected).abs() < 1e-10,
+                    "<phi_{}, phi_{}> = {dot}",
+                    i + 1,
+                    j + 1
+                );
+            }
+        }
+        // The textbook form at the tip of mode 10 (where |phi| = 2) is off
+        // by many orders more than the stable one.
+        let tip_stable = m[9].eval(1.0)[0];
+        assert!((tip_stable.abs() - 2.0).abs() < 1e-12, "{tip_stable}");
+        let worst = (0..=1000)
+            .map(|i| i as f64 / 1000.0)
+            .map(|x| (m[9].eval_textbook(x) - m[9].eval(x)[0]).abs())
+            .fold(0.0, f64::max);
+        eprintln!("textbook form, mode 10: worst difference {worst:e}");
+        assert!(worst > 1e-6, "textbook {worst}");
+        let norm_textbook: f64 = quad
+            .iter()
+            .map(|&(x, w)| w * m[9].eval_textbook(x).powi(2))
+            .sum();
+        assert!(
+            (norm_textbook - 1.0).abs() > 1e-8,
+            "textbook norm {norm_textbook}"
+        );
+    }
+
+    #[test]
+    fn boundary_conditions_and_derivatives() {
+        for mode in modes(10) {
+            let [p0, d0, _] = mode.eval(0.0);
+            let [_, _, c1] = mode.eval(1.0);
+            assert!(p0.abs() < 1e-12 && d0.abs() < 1e-12 * mode.beta);
+            assert!(c1.abs() < 1e-9 * mode.beta.powi(2));
+            // Derivatives against central differences.
+            let (x, h) = (0.37, 1e-5);
+            let [p, d, c] = mode.eval(x);
+            let fd1 = (mode.eval(x + h)[0] - mode.eval(x - h)[0]) / (2.0 * h);
+            let fd2 = (mode.eval(x + h)[0] - 2.0 * p + mode.eval(x - h)[0]) / (h * h);
+            assert!((d - fd1).abs() < 1e-6 * mode.beta, "{d} vs {fd1}");
+            assert!((c - fd2).abs() < 1e-3 * mode.beta.powi(2), "{c} vs {fd2}");
+            // phi'''' = beta^4 phi: the beam equation.
+            let fd4 = (mode.eval(x + 2e-3)[2] - 2.0 * c + mode.eval(x - 2e-3)[2]) / 4e-6;
+            assert!((fd4 - mode.beta.powi(4) * p).abs() < 1e-3 * mode.beta.powi(4));
+        }
+    }
+
+    #[test]
+    fn gauss_legendre_is_exact_to_degree_2n_minus_1() {
+        for n in [1, 2, 5, 10] {
+            let rule = gauss_legendre(n);
+            for k in 0..2 * n {
+                let q: f64 = rule.iter().map(|&(x, w)| w * x.powi(k as i32)).sum();
+                let exact = if k % 2 == 1 {
+                    0.0
+                } else {
+                    2.0 / (k as f64 + 1.0)
+                };
+                assert!((q - exact).abs() < 1e-13, "n {n} k {k}: {q} vs {exact}");
+            }
+        }
+    }
+}
