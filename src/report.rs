@@ -365,7 +365,21 @@ pub fn run(
         run_figures(&dir, p, setup).map_err(err)?;
     }
     write_summary(&out.join("summary.csv"), &outcomes, &processed, "").map_err(err)?;
-    write_master_csv(&out.join("master_curves.csv"), &masters).map_err(err)?;
+    // The repeats at each speed, on the dimensionless axes.
+    let (speeds, _) = speed_colours(&processed);
+    let per_speed: Vec<(String, Master)> = speeds
+        .iter()
+        .flat_map(|&u| {
+            let at: Vec<&Processed> = processed.iter().filter(|p| p.run.measurement.nominal_speed_mm_s == u).collect();
+            let f: Vec<Curve> = at.iter().map(|p| p.force_star()).collect();
+            let e: Vec<Curve> = at.iter().map(|p| p.energy_star()).collect();
+            [
+                (format!("force_star_vs_time_star_at_{u}_mm_s"), master::master(&f, &grid_star)),
+                (format!("energy_star_vs_time_star_at_{u}_mm_s"), master::master(&e, &grid_star)),
+            ]
+        })
+        .collect();
+    write_master_csv(&out.join("master_curves.csv"), &masters, &per_speed).map_err(err)?;
     let figures = out.join("figures");
     master_figures(
         &figures,
@@ -486,17 +500,24 @@ fn write_summary(
     output::write_csv_fields(path, &SUMMARY_HEADER, rows)
 }
 
-fn write_master_csv(path: &Path, masters: &[Master; 4]) -> Result<(), OutputError> {
+/// `master_curves.csv`: `curve,x,mean,std,runs`, the mean and spread
+/// across all runs (dimensional: x in s, force in N, energy in N mm;
+/// dimensionless: `_star`), then across the repeats at each speed.
+fn write_master_csv(path: &Path, masters: &[Master; 4], per_speed: &[(String, Master)]) -> Result<(), OutputError> {
     let names = [
         "force_n_vs_time_s",
         "force_star_vs_time_star",
         "energy_n_mm_vs_time_s",
         "energy_star_vs_time_star",
     ];
-    let rows = masters.iter().zip(names).flat_map(|(m, name)| {
+    let all = masters
+        .iter()
+        .zip(names.map(String::from))
+        .chain(per_speed.iter().map(|(n, m)| (m, n.clone())));
+    let rows = all.flat_map(|(m, name)| {
         (0..m.grid.len()).map(move |i| {
             vec![
-                name.to_string(),
+                name.clone(),
                 num(m.grid[i]),
                 num(m.mean[i]),
                 num(m.std[i]),
