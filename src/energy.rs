@@ -71,14 +71,23 @@ mod tests {
         let (a, l, b) = (0.5, 200.0, 22.0);
         for n in [1, 3, 6] {
             let mode = crate::modes::Mode::new(n);
-            let pts: Vec<[f64; 2]> = (1..=300).map(|i| i as f64 * l / 300.0).map(|x| [x, a * mode.eval(x / l)[0]]).collect();
+            let pts: Vec<[f64; 2]> = (1..=300)
+                .map(|i| i as f64 * l / 300.0)
+                .map(|x| [x, a * mode.eval(x / l)[0]])
+                .collect();
             let flat: Vec<[f64; 2]> = pts.iter().map(|p| [p[0], 0.0]).collect();
             let front = crate::fit::fit_modes(&pts, l, 10, crate::fit::ModeChoice::Bic).unwrap();
             let mirror = crate::fit::fit_modes(&flat, l, 10, crate::fit::ModeChoice::Bic).unwrap();
             let e = energies(&front, &mirror, b);
             let exact = 0.5 * b * a * a * mode.beta.powi(4) / l.powi(3);
-            assert!((e.energy_paper_n_mm / exact - 1.0).abs() < 1e-9, "mode {n}: {} vs {exact}", e.energy_paper_n_mm);
-            assert!(e.energy_n_mm < e.energy_paper_n_mm && e.energy_n_mm > 0.99 * e.energy_paper_n_mm);
+            assert!(
+                (e.energy_paper_n_mm / exact - 1.0).abs() < 1e-9,
+                "mode {n}: {} vs {exact}",
+                e.energy_paper_n_mm
+            );
+            assert!(
+                e.energy_n_mm < e.energy_paper_n_mm && e.energy_n_mm > 0.99 * e.energy_paper_n_mm
+            );
         }
     }
 

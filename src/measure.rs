@@ -160,6 +160,9 @@ fn led_mean(frame: &Frame, roi: [u32; 4]) -> f64 {
     sum / f64::from(w * h)
 }
 
+/// A frame whose grey levels span less than this is flat (all white or black).
+const FLAT_FRAME: f32 = 2.0;
+
 /// How much brighter than the dark LED a frame must be to count as lit
 /// while streaming (grey levels); the exact switch-on comes afterwards
 /// from all frames.
@@ -206,6 +209,7 @@ pub fn measure_run(
     let mut traces: Vec<Option<Vec<ViewTrace>>> = vec![None; files.frame_count];
     let mut size: Option<(u32, u32)> = None;
     let mut colour_warned = false;
+    let mut flat_frames = Vec::new();
     let chunk = settings.chunk_frames.max(1);
     for start in (0..files.frame_count).step_by(chunk) {
         let end = (start + chunk).min(files.frame_count);
@@ -244,6 +248,27 @@ pub fn measure_run(
                     "frame {k} and maybe others: colour PNG, converted to grey"
                 ));
                 colour_warned = true;
+            }
+            // An all-white or all-black frame (a dropped or saturated
+            // frame) says nothing: not about the LED, not about the
+            // background, not about the wire.
+            let (lo, hi) = frame
+                .pixels
+                .iter()
+                .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &p| {
+                    (a.min(p), b.max(p))
+                });
+            if hi - lo < FLAT_FRAME {
+                means.push(f64::NAN);
+                traces[k] = Some(vec![
+                    ViewTrace {
+                        unusable: true,
+                        ..Default::default()
+                    };
+                    specs.len()
+                ]);
+                flat_frames.push(k);
+                continue;
             }
             means.push(led_mean(&frame, setup.camera.led.roi));
             frames.push((k, frame));
@@ -286,6 +311,26 @@ pub fn measure_run(
             }
         }
         progress(end - start);
+    }
+    if !flat_frames.is_empty() {
+        warnings.push(format!(
+            "{} all-white or all-black frame(s) flagged unusable: {:?}",
+            flat_frames.len(),
+            &flat_frames[..flat_frames.len().min(10)]
+        ));
+    }
+    // A flat frame's LED brightness is its neighbour's (the one before).
+    let mut last = f64::NAN;
+    for m in means.iter_mut() {
+        if m.is_nan() {
+            *m = last;
+        } else {
+            last = *m;
+        }
+    }
+    if let Some(first) = means.iter().position(|m| !m.is_nan()) {
+        let v = means[first];
+        means[..first].iter_mut().for_each(|m| *m = v);
     }
     let video_edge = sync::video_edge(&means, fps, exposure).map_err(|source| RunError::Sync {
         path: layout::frames(&files.dir),

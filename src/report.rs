@@ -199,6 +199,20 @@ pub fn run(
     pipeline::check_out_folder(&cfg.data, &cfg.out)?;
     let dataset = Dataset::open(&cfg.data)?;
     let setup = &dataset.setup;
+    // The ROIs must lie inside the frames: checked on the first readable
+    // frame, before any work (a run whose frames differ fails on its own).
+    if let Some((frame, _)) = dataset
+        .run_ids
+        .iter()
+        .find_map(|id| crate::recording::read_frame(&dataset.run_dir(id), 0).ok())
+    {
+        crate::recording::check_rois(
+            &crate::format::layout::setup(&dataset.root),
+            setup,
+            frame.width,
+            frame.height,
+        )?;
+    }
     let b = setup.wire.bending_rigidity_n_mm2;
     let mut times = StageTimes::default();
 
@@ -370,12 +384,21 @@ pub fn run(
     let per_speed: Vec<(String, Master)> = speeds
         .iter()
         .flat_map(|&u| {
-            let at: Vec<&Processed> = processed.iter().filter(|p| p.run.measurement.nominal_speed_mm_s == u).collect();
+            let at: Vec<&Processed> = processed
+                .iter()
+                .filter(|p| p.run.measurement.nominal_speed_mm_s == u)
+                .collect();
             let f: Vec<Curve> = at.iter().map(|p| p.force_star()).collect();
             let e: Vec<Curve> = at.iter().map(|p| p.energy_star()).collect();
             [
-                (format!("force_star_vs_time_star_at_{u}_mm_s"), master::master(&f, &grid_star)),
-                (format!("energy_star_vs_time_star_at_{u}_mm_s"), master::master(&e, &grid_star)),
+                (
+                    format!("force_star_vs_time_star_at_{u}_mm_s"),
+                    master::master(&f, &grid_star),
+                ),
+                (
+                    format!("energy_star_vs_time_star_at_{u}_mm_s"),
+                    master::master(&e, &grid_star),
+                ),
             ]
         })
         .collect();
@@ -503,7 +526,11 @@ fn write_summary(
 /// `master_curves.csv`: `curve,x,mean,std,runs`, the mean and spread
 /// across all runs (dimensional: x in s, force in N, energy in N mm;
 /// dimensionless: `_star`), then across the repeats at each speed.
-fn write_master_csv(path: &Path, masters: &[Master; 4], per_speed: &[(String, Master)]) -> Result<(), OutputError> {
+fn write_master_csv(
+    path: &Path,
+    masters: &[Master; 4],
+    per_speed: &[(String, Master)],
+) -> Result<(), OutputError> {
     let names = [
         "force_n_vs_time_s",
         "force_star_vs_time_star",

@@ -113,7 +113,7 @@ const DARK_FRACTION: f64 = 0.02;
 pub fn video_edge(means: &[f64], fps: f64, exposure_s: f64) -> Result<VideoEdge, SyncError> {
     let (lo, hi) = levels(means);
     let span = hi - lo;
-    if span < 5.0 || means.len() < 2 {
+    if span.is_nan() || span < 5.0 || means.len() < 2 {
         return Err(SyncError::VideoNeverOn { span });
     }
     let mid = 0.5 * (lo + hi);

@@ -19,7 +19,8 @@ fn data_samples() -> PathBuf {
 }
 
 fn truth() -> Truth {
-    serde_json::from_str(&std::fs::read_to_string(data_samples().join("truth.json")).unwrap()).unwrap()
+    serde_json::from_str(&std::fs::read_to_string(data_samples().join("truth.json")).unwrap())
+        .unwrap()
 }
 
 /// `spaghetti run` on data-samples with the default pipeline.toml, once.
@@ -27,7 +28,9 @@ fn outputs() -> &'static (tempfile::TempDir, report::Counts) {
     static OUT: OnceLock<(tempfile::TempDir, report::Counts)> = OnceLock::new();
     OUT.get_or_init(|| {
         let dir = tempfile::tempdir().unwrap();
-        let mut cfg = PipelineConfig::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("pipeline.toml")).unwrap();
+        let mut cfg =
+            PipelineConfig::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("pipeline.toml"))
+                .unwrap();
         cfg.out = dir.path().join("out");
         let counts = report::run(&cfg, &indicatif::ProgressBar::hidden()).unwrap();
         (dir, counts)
@@ -41,13 +44,18 @@ fn out_dir() -> PathBuf {
 fn csv_rows(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
     let mut r = csv::Reader::from_path(path).unwrap();
     let header = r.headers().unwrap().iter().map(String::from).collect();
-    let rows = r.records().map(|x| x.unwrap().iter().map(String::from).collect()).collect();
+    let rows = r
+        .records()
+        .map(|x| x.unwrap().iter().map(String::from).collect())
+        .collect();
     (header, rows)
 }
 
 #[test]
 fn friction_within_two_percent_and_inside_its_interval() {
-    let f: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out_dir().join("friction.json")).unwrap()).unwrap();
+    let f: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out_dir().join("friction.json")).unwrap())
+            .unwrap();
     let zeta = f["zeta_pa_s"].as_f64().unwrap();
     let truth = truth().zeta_pa_s;
     let interval = &f["fit"]["interval_95_pa_s"];
@@ -56,7 +64,12 @@ fn friction_within_two_percent_and_inside_its_interval() {
     assert!((zeta / truth - 1.0).abs() < 0.02, "{zeta} vs {truth}");
     assert!(lo <= truth && truth <= hi, "{truth} outside {lo}..{hi}");
     // Fitted from the slowest runs only.
-    let runs: Vec<&str> = f["runs"].as_array().unwrap().iter().map(|v| v.as_str().unwrap()).collect();
+    let runs: Vec<&str> = f["runs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_str().unwrap())
+        .collect();
     assert_eq!(runs, ["u090_r01", "u090_r02"]);
 }
 
@@ -86,7 +99,11 @@ fn every_run_processed_and_critical_lengths_within_half_a_length() {
         match (t.critical_length_star, measured) {
             (Some(a), Some(b)) => {
                 buckled += 1;
-                assert!((a - b).abs() < 0.5, "run {}: critical length {b} vs truth {a}", t.run_id);
+                assert!(
+                    (a - b).abs() < 0.5,
+                    "run {}: critical length {b} vs truth {a}",
+                    t.run_id
+                );
             }
             (None, None) => {}
             (a, b) => panic!("run {}: buckling {a:?} vs measured {b:?}", t.run_id),
@@ -99,12 +116,21 @@ fn every_run_processed_and_critical_lengths_within_half_a_length() {
         let l: f64 = row[col("bending_length_mm")].parse().unwrap();
         assert!((l / t.bending_length_mm - 1.0).abs() < 0.01);
     }
-    assert_eq!(buckled, truth.runs.iter().filter(|r| r.critical_length_star.is_some()).count());
+    assert_eq!(
+        buckled,
+        truth
+            .runs
+            .iter()
+            .filter(|r| r.critical_length_star.is_some())
+            .count()
+    );
 }
 
 #[test]
 fn scaling_collapses_force_and_energy() {
-    let p: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out_dir().join("provenance.json")).unwrap()).unwrap();
+    let p: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out_dir().join("provenance.json")).unwrap())
+            .unwrap();
     let c = &p["collapse"];
     let get = |k: &str| c[k].as_f64().unwrap();
     eprintln!("collapse: {c}");
@@ -112,14 +138,25 @@ fn scaling_collapses_force_and_energy() {
     assert!(get("energy_dimensionless") < 0.5 * get("energy_dimensional"));
     // The provenance names every input file with its hash.
     let inputs = p["inputs"].as_array().unwrap();
-    assert!(inputs.iter().any(|f| f["path"] == "setup.toml" && f["sha256"].as_str().unwrap().len() == 64));
+    assert!(inputs
+        .iter()
+        .any(|f| f["path"] == "setup.toml" && f["sha256"].as_str().unwrap().len() == 64));
 }
 
 #[test]
 fn timeseries_columns_and_one_row_by_hand() {
     let dir = out_dir().join("runs").join("u360_r01");
     let (header, rows) = csv_rows(&dir.join("timeseries.csv"));
-    for name in ["time_s", "length_mm", "force_n", "energy_n_mm", "time_star", "force_star", "energy_star", "flag"] {
+    for name in [
+        "time_s",
+        "length_mm",
+        "force_n",
+        "energy_n_mm",
+        "time_star",
+        "force_star",
+        "energy_star",
+        "flag",
+    ] {
         assert!(header.iter().any(|h| h == name), "{name}");
     }
     let col = |name: &str| header.iter().position(|h| h == name).unwrap();
@@ -130,12 +167,19 @@ fn timeseries_columns_and_one_row_by_hand() {
     let row = &rows[rows.len() / 2];
     let get = |name: &str| -> f64 { row[col(name)].parse().unwrap() };
     assert!((get("time_star") - get("time_s") * u / l).abs() < 1e-6);
-    assert!((get("force_star") - get("force_n") * l * l / 22.0).abs() < 1e-6 * get("force_star").abs().max(1.0));
+    assert!(
+        (get("force_star") - get("force_n") * l * l / 22.0).abs()
+            < 1e-6 * get("force_star").abs().max(1.0)
+    );
     assert!((get("energy_star") - get("energy_n_mm") * l / 22.0).abs() < 1e-6);
     // One row per frame from time zero to the stop.
     let t = truth();
     let run = t.runs.iter().find(|r| r.run_id == "u360_r01").unwrap();
-    let expected = run.frames.iter().filter(|f| f.time_s >= 0.0 && f.time_s <= run.stop_time_s).count();
+    let expected = run
+        .frames
+        .iter()
+        .filter(|f| f.time_s >= 0.0 && f.time_s <= run.stop_time_s)
+        .count();
     assert_eq!(rows.len(), expected);
     // Figures exist as PNG and SVG, and the report links them.
     for f in ["force_energy", "shapes"] {
@@ -150,10 +194,17 @@ fn energies_follow_the_truth_on_bent_frames() {
     let t = truth();
     let mut errors = Vec::new();
     for run in &t.runs {
-        let (header, rows) = csv_rows(&out_dir().join("runs").join(&run.run_id).join("timeseries.csv"));
+        let (header, rows) = csv_rows(
+            &out_dir()
+                .join("runs")
+                .join(&run.run_id)
+                .join("timeseries.csv"),
+        );
         let col = |name: &str| header.iter().position(|h| h == name).unwrap();
         for row in &rows {
-            let Ok(e) = row[col("energy_n_mm")].parse::<f64>() else { continue };
+            let Ok(e) = row[col("energy_n_mm")].parse::<f64>() else {
+                continue;
+            };
             let frame: usize = row[col("frame")].parse().unwrap();
             let truth = run.frames[frame].energy_n_mm;
             if truth > 0.05 {
@@ -162,7 +213,10 @@ fn energies_follow_the_truth_on_bent_frames() {
         }
     }
     let rms = (errors.iter().map(|e| e * e).sum::<f64>() / errors.len() as f64).sqrt();
-    eprintln!("bent frames: energy RMS relative error {rms:.4} over {}", errors.len());
+    eprintln!(
+        "bent frames: energy RMS relative error {rms:.4} over {}",
+        errors.len()
+    );
     assert!(errors.len() > 15);
     assert!(rms < 0.05, "{rms}");
 }
@@ -204,7 +258,10 @@ fn measured_energy(shape: &[[f64; 3]], seed: u64) -> f64 {
         320,
         322,
         vec![look(views[0].clone(), 1), look(views[1].clone(), 2)],
-        LedLook { roi: [300, 2, 12, 12], peak: 180.0 },
+        LedLook {
+            roi: [300, 2, 12, 12],
+            peak: 180.0,
+        },
         2.5,
     );
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
@@ -213,7 +270,10 @@ fn measured_energy(shape: &[[f64; 3]], seed: u64) -> f64 {
         height: 322,
         pixels: pixels.into_iter().map(f32::from).collect(),
     };
-    let specs: Vec<ViewSpec> = views.iter().map(|v| ViewSpec::new(v, [300, 2, 12, 12])).collect();
+    let specs: Vec<ViewSpec> = views
+        .iter()
+        .map(|v| ViewSpec::new(v, [300, 2, 12, 12]))
+        .collect();
     let mut bg = vision::BackgroundSum::new(&specs);
     for _ in 0..8 {
         bg.add(&to_frame(scene.render(&[], 0.0, 1.0, &mut rng)), &specs);
@@ -227,7 +287,13 @@ fn measured_energy(shape: &[[f64; 3]], seed: u64) -> f64 {
             let t = vision::trace_view(&frame, b, spec, &TraceSettings::default());
             assert!(!t.overhang && !t.flat && !t.leaves_roi, "{t:?}");
             let tip_x = spec.view.x_mm(t.tip_px.unwrap()[1]);
-            fit::fit_modes(&geometry::to_mm(&spec.view, &t.raw_points), tip_x, 10, fit::ModeChoice::Bic).unwrap()
+            fit::fit_modes(
+                &geometry::to_mm(&spec.view, &t.raw_points),
+                tip_x,
+                10,
+                fit::ModeChoice::Bic,
+            )
+            .unwrap()
         })
         .collect();
     energy::energies(&fits[0], &fits[1], 22.0).energy_n_mm
@@ -267,7 +333,10 @@ fn a_rendered_frame_of_a_known_shape_gives_its_energy() {
         let (shape, truth) = bent_shape(a, k, angle, x_end);
         let measured = measured_energy(&shape, seed);
         eprintln!("a = {a} mm: energy {measured:.4} N mm, truth {truth:.4} N mm");
-        assert!((measured / truth - 1.0).abs() < 0.02, "{measured} vs {truth}");
+        assert!(
+            (measured / truth - 1.0).abs() < 0.02,
+            "{measured} vs {truth}"
+        );
     }
 }
 
@@ -277,7 +346,9 @@ fn a_straight_wire_has_almost_no_energy() {
     // force peak of the buckling runs of data-samples (their true energy
     // at the frame nearest the peak).
     let shape: Vec<[f64; 3]> = (0..=4000).map(|i| [i as f64 * 0.05, 0.0, 0.0]).collect();
-    let noise = (1..=3).map(|seed| measured_energy(&shape, seed)).fold(0.0, f64::max);
+    let noise = (1..=3)
+        .map(|seed| measured_energy(&shape, seed))
+        .fold(0.0, f64::max);
     let t = truth();
     let at_peak = t
         .runs
