@@ -27,6 +27,12 @@ enum SchemeArg {
 enum BenchTarget {
     /// The simulator: scheme, dt and resolution against the converged reference.
     Sim,
+    /// Frames per second: decoding alone against decoding and the vision stage, 1 and 2 threads.
+    Vision,
+    /// The pipeline's settings against the campaign's truth.
+    Pipeline,
+    /// All of them.
+    All,
 }
 
 #[derive(Subcommand)]
@@ -76,9 +82,12 @@ enum Command {
         /// What to measure.
         #[arg(value_enum, default_value = "sim")]
         target: BenchTarget,
-        /// Folder for the CSV tables.
+        /// Folder for the CSV tables and plots.
         #[arg(long, default_value = "bench")]
         out: PathBuf,
+        /// A synthetic campaign with its truth.json (vision and pipeline).
+        #[arg(long, default_value = "data-samples")]
+        data: PathBuf,
     },
     /// Simulate the lengthening elastica in dimensionless units, from t* = 1.
     Simulate {
@@ -211,37 +220,17 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             );
             Ok(ExitCode::SUCCESS)
         }
-        Command::Bench {
-            target: BenchTarget::Sim,
-            out,
-        } => {
-            use spaghetti::bench;
-            let reference = bench::sim_reference();
-            eprintln!(
-                "reference: {} dt {} with {} nodes/l, kappa0 = 0.001, t* = 1 to 70 (single thread)",
-                reference.scheme.name(),
-                reference.dt,
-                reference.resolution
-            );
-            println!("{}", bench::SimBenchRow::table_header());
-            let rows = bench::bench_sim(&reference, &bench::sim_grid(), |row| {
-                println!("{}", row.table_line())
-            })
-            .context("benchmark simulation failed")?;
-            let path = out.join("bench_sim.csv");
-            spaghetti::output::write_csv_fields(
-                &path,
-                &bench::SIM_BENCH_HEADER,
-                rows.iter().map(|r| r.csv_fields()),
-            )?;
-            let growth: Vec<f64> = rows.iter().map(|r| r.wall_70_s / r.wall_30_s).collect();
-            let mean_growth = growth.iter().sum::<f64>() / growth.len() as f64;
-            println!(
-                "cost growth t*=30 -> 70: {:.2}x on average (nodes grow like L, so O(L) per step predicts {:.2}x)",
-                mean_growth,
-                (70.0f64.powi(2) - 1.0) / (30.0f64.powi(2) - 1.0)
-            );
-            eprintln!("wrote {}", path.display());
+        Command::Bench { target, out, data } => {
+            let all = matches!(target, BenchTarget::All);
+            if all || matches!(target, BenchTarget::Sim) {
+                bench_sim(&out)?;
+            }
+            if all || matches!(target, BenchTarget::Vision) {
+                bench_vision(&data, &out)?;
+            }
+            if all || matches!(target, BenchTarget::Pipeline) {
+                bench_pipeline(&data, &out)?;
+            }
             Ok(ExitCode::SUCCESS)
         }
         Command::Simulate {
@@ -318,4 +307,173 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
     }
+}
+
+fn bench_sim(out: &std::path::Path) -> anyhow::Result<()> {
+    use spaghetti::bench::{self, pareto};
+    let reference = bench::sim_reference();
+    eprintln!(
+        "reference: {} dt {} with {} nodes/l, kappa0 = 0.001, t* = 1 to 70 (single thread)",
+        reference.scheme.name(),
+        reference.dt,
+        reference.resolution
+    );
+    println!("{}", bench::SimBenchRow::table_header());
+    let rows = bench::bench_sim(&reference, &bench::sim_grid(), |row| {
+        println!("{}", row.table_line())
+    })
+    .context("benchmark simulation failed")?;
+    let path = out.join("bench_sim.csv");
+    spaghetti::output::write_csv_fields(
+        &path,
+        &bench::SIM_BENCH_HEADER,
+        rows.iter().map(|r| r.csv_fields()),
+    )?;
+    let growth: Vec<f64> = rows.iter().map(|r| r.wall_70_s / r.wall_30_s).collect();
+    let mean_growth = growth.iter().sum::<f64>() / growth.len() as f64;
+    println!(
+        "cost growth t*=30 -> 70: {:.2}x on average (nodes grow like L, so O(L) per step predicts {:.2}x)",
+        mean_growth,
+        (70.0f64.powi(2) - 1.0) / (30.0f64.powi(2) - 1.0)
+    );
+    let points: Vec<pareto::Point> = rows
+        .iter()
+        .map(|r| pareto::Point {
+            name: format!("{} dt {} res {}", r.scheme.name(), r.dt, r.resolution),
+            cost: r.wall_70_s,
+            error: r.peak_force_rel_err.abs().max(1e-6),
+            default: r.scheme == spaghetti::simulate::Scheme::Bdf2
+                && r.dt == spaghetti::simulate::DEFAULT_DT
+                && r.resolution == spaghetti::simulate::DEFAULT_RESOLUTION,
+        })
+        .collect();
+    let on_front: Vec<String> = pareto::front(&points)
+        .iter()
+        .map(|&i| points[i].name.clone())
+        .collect();
+    println!(
+        "Pareto front (peak force error against time to t* = 70): {}",
+        on_front.join(", ")
+    );
+    pareto::save(
+        &out.join("bench_sim"),
+        &pareto::ParetoFigure {
+            title: "simulator: peak force error against wall time (t* = 1 to 70)".into(),
+            cost_label: "wall time (s)".into(),
+            error_label: "|relative peak force error|".into(),
+            points: &points,
+        },
+    )?;
+    eprintln!("wrote {} and bench_sim.png/svg", path.display());
+    Ok(())
+}
+
+fn bench_vision(data: &std::path::Path, out: &std::path::Path) -> anyhow::Result<()> {
+    use spaghetti::bench::vision;
+    let dataset = spaghetti::recording::Dataset::open(data)?;
+    println!(
+        "{:>7} {:>7} {:>12} {:>12} {:>7}",
+        "threads", "frames", "decode f/s", "vision f/s", "ratio"
+    );
+    let mut rows = Vec::new();
+    for threads in [1, 2] {
+        let r = vision::bench_vision(&dataset, threads, 3).map_err(anyhow::Error::msg)?;
+        println!(
+            "{:>7} {:>7} {:>12.0} {:>12.0} {:>7.2}",
+            r.threads,
+            r.frames,
+            r.decode_fps,
+            r.vision_fps,
+            r.ratio()
+        );
+        rows.push(r);
+    }
+    let path = out.join("bench_vision.csv");
+    spaghetti::output::write_csv_fields(
+        &path,
+        &[
+            "threads",
+            "frames",
+            "decode_frames_per_s",
+            "vision_frames_per_s",
+            "ratio",
+        ],
+        rows.iter().map(|r| {
+            vec![
+                r.threads.to_string(),
+                r.frames.to_string(),
+                format!("{:.1}", r.decode_fps),
+                format!("{:.1}", r.vision_fps),
+                format!("{:.3}", r.ratio()),
+            ]
+        }),
+    )?;
+    eprintln!("wrote {}", path.display());
+    Ok(())
+}
+
+fn bench_pipeline(data: &std::path::Path, out: &std::path::Path) -> anyhow::Result<()> {
+    use spaghetti::bench::{pareto, pipeline};
+    let dataset = spaghetti::recording::Dataset::open(data)?;
+    let truth_path = data.join("truth.json");
+    let truth: spaghetti::synth::truth::Truth = serde_json::from_str(
+        &std::fs::read_to_string(&truth_path)
+            .with_context(|| format!("{}", truth_path.display()))?,
+    )
+    .with_context(|| format!("{}", truth_path.display()))?;
+    println!("{}", pipeline::Row::table_header());
+    let mut rows = Vec::new();
+    for setting in pipeline::grid() {
+        let row =
+            pipeline::bench_setting(&dataset, &truth, &setting).map_err(anyhow::Error::msg)?;
+        println!("{}", row.table_line());
+        rows.push(row);
+    }
+    let path = out.join("bench_pipeline.csv");
+    spaghetti::output::write_csv_fields(&path, &pipeline::HEADER, rows.iter().map(|r| r.fields()))?;
+    type Metric = fn(&pipeline::Row) -> f64;
+    let metrics: [(&str, &str, &str, Metric); 2] = [
+        (
+            "bench_pipeline_energy",
+            "pipeline: energy error against time",
+            "energy RMS relative error",
+            |r| r.energy_rel_rms,
+        ),
+        (
+            "bench_pipeline_centreline",
+            "pipeline: centreline error against time",
+            "centreline RMS error (px)",
+            |r| r.centreline_rms_px,
+        ),
+    ];
+    for (stem, title, label, metric) in metrics {
+        let points: Vec<pareto::Point> = rows
+            .iter()
+            .map(|r| pareto::Point {
+                name: r.name.clone(),
+                cost: r.wall_s,
+                error: metric(r).max(1e-6),
+                default: r.default,
+            })
+            .collect();
+        let on_front: Vec<String> = pareto::front(&points)
+            .iter()
+            .map(|&i| points[i].name.clone())
+            .collect();
+        println!(
+            "Pareto front of {label} against wall time: {}",
+            on_front.join(", ")
+        );
+        pareto::save(
+            &out.join(stem),
+            &pareto::ParetoFigure {
+                title: title.into(),
+                cost_label: "wall time, all runs (s)".into(),
+                error_label: label.into(),
+                points: &points,
+            },
+        )?;
+    }
+    eprintln!("wrote {} and its plots", path.display());
+    Ok(())
 }

@@ -41,6 +41,9 @@ pub struct MeasureSettings {
     pub pairing_step_mm: f64,
     /// Shortest extruded length the speed fit uses (mm).
     pub speed_fit_min_length_mm: f64,
+    /// Trace every n-th frame only (1: all). Every frame is still decoded
+    /// (the LED needs them); the others get no row. For benchmarks.
+    pub trace_every: usize,
 }
 
 impl Default for MeasureSettings {
@@ -50,6 +53,7 @@ impl Default for MeasureSettings {
             chunk_frames: 16,
             pairing_step_mm: 2.0,
             speed_fit_min_length_mm: 50.0,
+            trace_every: 1,
         }
     }
 }
@@ -292,7 +296,9 @@ pub fn measure_run(
                 }
                 ready = Some(background.mean());
             }
-            to_trace.push((k, frame));
+            if k % settings.trace_every.max(1) == 0 {
+                to_trace.push((k, frame));
+            }
         }
         if let Some(bg) = &ready {
             let traced: Vec<(usize, Vec<ViewTrace>)> = to_trace
@@ -343,7 +349,7 @@ pub fn measure_run(
     let mut all: Vec<FrameMeasurement> = Vec::new();
     for (k, trace) in traces.into_iter().enumerate() {
         let time_s = k as f64 / fps - video_edge.time_s;
-        if time_s < 0.0 {
+        if time_s < 0.0 || k % settings.trace_every.max(1) != 0 {
             continue;
         }
         let daq_t = time_s + daq_edge.time_s;

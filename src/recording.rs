@@ -52,8 +52,16 @@ fn invalid(path: &Path, message: impl Into<String>) -> RecordingError {
 /// warnings (labs add their own notes), not refused.
 fn read_toml<T: DeserializeOwned>(path: &Path) -> Result<(T, Vec<String>), RecordingError> {
     let text = std::fs::read_to_string(path).map_err(io(path))?;
+    parse_toml(&text, path)
+}
+
+/// [`read_toml`] on text; `path` names it in errors.
+fn parse_toml<T: DeserializeOwned>(
+    text: &str,
+    path: &Path,
+) -> Result<(T, Vec<String>), RecordingError> {
     let mut unknown = Vec::new();
-    let value = serde_ignored::deserialize(toml::Deserializer::new(&text), |key| {
+    let value = serde_ignored::deserialize(toml::Deserializer::new(text), |key| {
         unknown.push(key.to_string())
     })
     .map_err(|e: toml::de::Error| invalid(path, e.to_string().trim_end().replace('\n', " ")))?;
@@ -135,6 +143,22 @@ fn validate_setup(path: &Path, s: &Setup) -> Result<(), RecordingError> {
         }
     }
     Ok(())
+}
+
+/// Parse and check the text of a `setup.toml`: the rig constants and the
+/// warnings about unknown keys.
+pub fn parse_setup(text: &str, path: &Path) -> Result<(Setup, Vec<String>), RecordingError> {
+    let (setup, warnings): (Setup, _) = parse_toml(text, path)?;
+    validate_setup(path, &setup)?;
+    Ok((setup, warnings))
+}
+
+/// Parse the text of a `run.toml`.
+pub fn parse_run_settings(
+    text: &str,
+    path: &Path,
+) -> Result<(RunSettings, Vec<String>), RecordingError> {
+    parse_toml(text, path)
 }
 
 /// An opened dataset: its rig constants and its runs.
@@ -277,10 +301,27 @@ pub fn read_daq(
     max_gap_s: f64,
 ) -> Result<(DaqLog, Vec<String>), RecordingError> {
     let file = std::fs::File::open(path).map_err(io(path))?;
+    parse_daq(
+        std::io::BufReader::new(file),
+        path,
+        bits,
+        rate_hz,
+        max_gap_s,
+    )
+}
+
+/// [`read_daq`] on any reader; `path` names it in errors.
+pub fn parse_daq(
+    source: impl std::io::Read,
+    path: &Path,
+    bits: u32,
+    rate_hz: f64,
+    max_gap_s: f64,
+) -> Result<(DaqLog, Vec<String>), RecordingError> {
     let mut reader = csv::ReaderBuilder::new()
         .has_headers(true)
         .flexible(true)
-        .from_reader(std::io::BufReader::new(file));
+        .from_reader(source);
     let header = reader
         .headers()
         .map_err(|e| invalid(path, format!("cannot read the header: {e}")))?

@@ -79,7 +79,11 @@ pub fn daq_edge(time_s: &[f64], led_count: &[f64]) -> Result<DaqEdge, SyncError>
             lines: up.iter().map(|i| i + 2).collect(),
         });
     }
-    let i = up[0];
+    // A signal that is low at the start and never rises through half way
+    // after being clearly low (noise around one level) never switches on.
+    let Some(&i) = up.first().filter(|&&i| i > 0) else {
+        return Err(SyncError::DaqNeverOn { span });
+    };
     // The switch happened between samples i-1 and i; without a model of the
     // drive's rise the best estimate is their middle.
     Ok(DaqEdge {
@@ -127,7 +131,9 @@ pub fn video_edge(means: &[f64], fps: f64, exposure_s: f64) -> Result<VideoEdge,
             frames: up,
         });
     }
-    let k = up[0];
+    let Some(&k) = up.first().filter(|&&k| k > 0) else {
+        return Err(SyncError::VideoNeverOn { span });
+    };
     // Dark and lit levels from the frames clear of the switch.
     let median = |v: &[f64]| {
         let mut s = v.to_vec();

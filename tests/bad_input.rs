@@ -689,3 +689,16 @@ fn same_output_on_one_and_two_threads() {
         assert!(x == y, "{} differs between 1 and 2 threads", fa.display());
     }
 }
+
+// --- regressions found by fuzzing (fuzz/) ---
+
+#[test]
+fn fuzz_regressions_are_errors_not_panics() {
+    // An LED trace that is low at the start but never rises through half
+    // way after being clearly low: found by the daq_csv target.
+    let bytes = include_bytes!("fuzz_regressions/daq_edge_without_a_rise.csv");
+    let path = Path::new("daq.csv");
+    if let Ok((log, _)) = spaghetti::recording::parse_daq(&bytes[..], path, 10, 1000.0, 0.033) {
+        let _ = spaghetti::sync::daq_edge(&log.time_s, &log.led_count);
+    }
+}

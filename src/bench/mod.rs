@@ -1,4 +1,11 @@
-//! Benchmarks that print tables of speed against error.
+//! Benchmarks that print tables of speed against error: the simulator
+//! (here), the vision stage against decoding alone ([`vision`]), and the
+//! pipeline's settings against a campaign's truth ([`pipeline`]), each with
+//! its Pareto front ([`pareto`]).
+
+pub mod pareto;
+pub mod pipeline;
+pub mod vision;
 
 use std::collections::HashMap;
 use std::time::Instant;

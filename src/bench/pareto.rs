@@ -1,0 +1,161 @@
+//! The Pareto front of settings measured for cost and error, and its plot.
+
+use std::path::Path;
+
+use plotters::prelude::*;
+
+use crate::plot::{self, Figure};
+
+/// One measured setting.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Point {
+    pub name: String,
+    /// Cost (s, or s per frame).
+    pub cost: f64,
+    /// Error (any positive measure).
+    pub error: f64,
+    /// The default setting.
+    pub default: bool,
+}
+
+/// Indices of the points no other point beats in both cost and error
+/// (ties in both count as not beaten), sorted by cost.
+pub fn front(points: &[Point]) -> Vec<usize> {
+    let mut idx: Vec<usize> = (0..points.len())
+        .filter(|&i| {
+            let p = &points[i];
+            !points.iter().any(|q| {
+                q.cost <= p.cost && q.error <= p.error && (q.cost < p.cost || q.error < p.error)
+            })
+        })
+        .collect();
+    idx.sort_by(|&a, &b| points[a].cost.total_cmp(&points[b].cost));
+    idx
+}
+
+/// A log-log scatter of error against cost with the front drawn.
+pub struct ParetoFigure<'a> {
+    pub title: String,
+    pub cost_label: String,
+    pub error_label: String,
+    pub points: &'a [Point],
+}
+
+impl Figure for ParetoFigure<'_> {
+    fn size(&self) -> (u32, u32) {
+        (900, 600)
+    }
+    fn draw<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, plotters::coord::Shift>,
+    ) -> Result<(), String> {
+        let e = |x: &dyn std::fmt::Display| x.to_string();
+        root.fill(&WHITE).map_err(|x| e(&x))?;
+        let ok: Vec<&Point> = self
+            .points
+            .iter()
+            .filter(|p| p.cost > 0.0 && p.error > 0.0)
+            .collect();
+        let (mut c0, mut c1, mut e0, mut e1) = (f64::INFINITY, 0.0f64, f64::INFINITY, 0.0f64);
+        for p in &ok {
+            c0 = c0.min(p.cost);
+            c1 = c1.max(p.cost);
+            e0 = e0.min(p.error);
+            e1 = e1.max(p.error);
+        }
+        if ok.is_empty() {
+            (c0, c1, e0, e1) = (1.0, 10.0, 1.0, 10.0);
+        }
+        let mut chart = ChartBuilder::on(root)
+            .caption(&self.title, ("sans-serif", 20))
+            .margin(16)
+            .x_label_area_size(44)
+            .y_label_area_size(70)
+            .build_cartesian_2d(
+                (c0 / 1.5..c1 * 1.5).log_scale(),
+                (e0 / 1.5..e1 * 1.5).log_scale(),
+            )
+            .map_err(|x| e(&x))?;
+        chart
+            .configure_mesh()
+            .x_desc(self.cost_label.as_str())
+            .y_desc(self.error_label.as_str())
+            .label_style(("sans-serif", 14))
+            .draw()
+            .map_err(|x| e(&x))?;
+        let owned: Vec<Point> = ok.iter().map(|p| (*p).clone()).collect();
+        let f: Vec<(f64, f64)> = front(&owned)
+            .iter()
+            .map(|&i| (owned[i].cost, owned[i].error))
+            .collect();
+        chart
+            .draw_series(LineSeries::new(f, RGBColor(214, 39, 40).stroke_width(2)))
+            .map_err(|x| e(&x))?
+            .label("Pareto front")
+            .legend(|(x, y)| {
+                PathElement::new(
+                    vec![(x, y), (x + 18, y)],
+                    RGBColor(214, 39, 40).stroke_width(3),
+                )
+            });
+        for p in &ok {
+            let colour = if p.default {
+                RGBColor(214, 39, 40)
+            } else {
+                RGBColor(31, 119, 180)
+            };
+            let size = if p.default { 7 } else { 4 };
+            chart
+                .draw_series(std::iter::once(Circle::new(
+                    (p.cost, p.error),
+                    size,
+                    colour.filled(),
+                )))
+                .map_err(|x| e(&x))?;
+            chart
+                .draw_series(std::iter::once(Text::new(
+                    p.name.clone(),
+                    (p.cost, p.error),
+                    ("sans-serif", 11).into_font().color(&BLACK),
+                )))
+                .map_err(|x| e(&x))?;
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 13))
+            .draw()
+            .map_err(|x| e(&x))?;
+        Ok(())
+    }
+}
+
+/// Write the figure as `<stem>.png` and `.svg`.
+pub fn save(stem: &Path, figure: &ParetoFigure) -> Result<(), plot::PlotError> {
+    plot::save(figure, stem)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_front_keeps_only_unbeaten_points() {
+        let p = |name: &str, cost, error| Point {
+            name: name.into(),
+            cost,
+            error,
+            default: false,
+        };
+        let pts = vec![
+            p("a", 1.0, 10.0),
+            p("b", 2.0, 5.0),
+            p("c", 3.0, 6.0),
+            p("d", 4.0, 1.0),
+            p("e", 2.0, 5.0),
+        ];
+        let f: Vec<&str> = front(&pts).iter().map(|&i| pts[i].name.as_str()).collect();
+        assert_eq!(f, ["a", "b", "e", "d"]);
+    }
+}
