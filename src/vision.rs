@@ -12,8 +12,6 @@
 //! refined to sub-pixel precision by a fit through it and its neighbours. A
 //! row crossed twice by the wire (an overhang) is flagged, not traced.
 
-use imageproc::region_labelling::{connected_components, Connectivity};
-
 use crate::format::View;
 use crate::recording::Frame;
 
@@ -193,12 +191,24 @@ pub fn trace_view(
     let view = &spec.view;
     let [c0, r0, w, h] = view.roi;
     let (wu, hu) = (w as usize, h as usize);
-    let pixels = crop(frame, view);
-    let (lo, hi) = pixels
-        .iter()
-        .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &p| {
-            (a.min(p), b.max(p))
-        });
+    // One pass over the ROI: the ratio to the background, and the grey
+    // range from every 7th pixel (a flat view is unusable; a full min/max
+    // with NaN semantics cost more than the rest of the pass).
+    let mut dark: Vec<f32> = Vec::with_capacity(wu * hu);
+    for r in 0..hu {
+        let start = (r0 as usize + r) * frame.width as usize + c0 as usize;
+        let row = &frame.pixels[start..start + wu];
+        let bg = &background[r * wu..(r + 1) * wu];
+        dark.extend(row.iter().zip(bg).map(|(&p, &b)| p / b));
+    }
+    let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+    for r in (0..hu).step_by(2) {
+        let start = (r0 as usize + r) * frame.width as usize + c0 as usize;
+        for &p in frame.pixels[start..start + wu].iter().step_by(7) {
+            lo = if p < lo { p } else { lo };
+            hi = if p > hi { p } else { hi };
+        }
+    }
     if hi - lo < 1.0 {
         return ViewTrace {
             unusable: true,
@@ -207,64 +217,57 @@ pub fn trace_view(
     }
     // Darkness: the fraction of light stopped, after the frame's overall
     // gain (flicker) is divided out.
-    let ratio: Vec<f32> = pixels.iter().zip(background).map(|(p, b)| p / b).collect();
-    let gain = sampled_median(&ratio, 3);
+    let gain = sampled_median(&dark, 11);
     if gain < 0.05 {
         return ViewTrace {
             unusable: true,
             ..Default::default()
         };
     }
-    let dark: Vec<f32> = ratio
-        .iter()
-        .zip(&spec.ignore)
-        .map(|(q, &skip)| if skip { 0.0 } else { 1.0 - q / gain })
-        .collect();
+    let inv_gain = 1.0 / gain;
+    for (d, &skip) in dark.iter_mut().zip(&spec.ignore) {
+        *d = if skip { 0.0 } else { 1.0 - *d * inv_gain };
+    }
     let smooth = if settings.smoothing_px > 0.0 || settings.smoothing_across_px > 0.0 {
-        let img = image::ImageBuffer::<image::Luma<f32>, Vec<f32>>::from_raw(w, h, dark)
-            .expect("buffer has the ROI's size");
         let across = gaussian_kernel(settings.smoothing_across_px);
         let along = gaussian_kernel(settings.smoothing_px);
-        imageproc::filter::separable_filter(&img, &across, &along).into_raw()
+        separable_filter(&dark, wu, hu, &across, &along)
     } else {
         dark
     };
-    // The darkness's noise, robustly: the wire covers a few % of the view.
+    // The darkness's noise, robustly (the wire covers a few % of the view),
+    // from every 7th pixel: the median needs no more.
     let considered: Vec<f32> = smooth
         .iter()
         .zip(&spec.ignore)
+        .step_by(11)
         .filter(|(_, &skip)| !skip)
         .map(|(d, _)| *d)
         .collect();
-    let centre = sampled_median(&considered, 2);
+    let centre = sampled_median(&considered, 1);
     let deviations: Vec<f32> = considered.iter().map(|d| (d - centre).abs()).collect();
-    let sigma = 1.4826 * sampled_median(&deviations, 2);
+    let sigma = 1.4826 * sampled_median(&deviations, 1);
     let threshold = centre + settings.threshold_sigma * sigma.max(1e-4);
 
-    let mask = image::GrayImage::from_fn(w, h, |c, r| {
-        image::Luma([u8::from(smooth[(r * w + c) as usize] > threshold)])
-    });
-    let labels = connected_components(&mask, Connectivity::Eight, image::Luma([0u8]));
-    // The wire is what touches the outlet: the first rows below the
-    // nozzle, within a few pixels of its column.
-    let first = (first_row(view) - i64::from(r0)).max(0) as u32;
+    // The wire is what is connected to the outlet: the dark pixels of the
+    // first rows below the nozzle, within a few pixels of its column, and
+    // every dark pixel 8-connected to them.
+    let first = (first_row(view) - i64::from(r0)).max(0) as usize;
     let nozzle_col = view.nozzle_px[0] - f64::from(c0);
-    let mut wire_labels: Vec<u32> = Vec::new();
-    for r in first..(first + 4).min(h) {
-        for c in 0..w {
-            let l = labels.get_pixel(c, r)[0];
-            if l != 0 && (f64::from(c) - nozzle_col).abs() <= 4.0 && !wire_labels.contains(&l) {
-                wire_labels.push(l);
-            }
-        }
-    }
-    if wire_labels.is_empty() {
+    let seeds: Vec<usize> = (first..(first + 4).min(hu))
+        .flat_map(|r| (0..wu).map(move |c| (r, c)))
+        .filter(|&(_, c)| (c as f64 - nozzle_col).abs() <= 4.0)
+        .map(|(r, c)| r * wu + c)
+        .filter(|&i| smooth[i] > threshold)
+        .collect();
+    if seeds.is_empty() {
         return ViewTrace {
             no_wire: true,
             ..Default::default()
         };
     }
-    let is_wire = |c: u32, r: u32| wire_labels.contains(&labels.get_pixel(c, r)[0]);
+    let (wire, bounds) = flood_fill(&smooth, wu, hu, threshold, &seeds);
+    let is_wire = |c: u32, r: u32| wire[r as usize * wu + c as usize];
 
     let mut trace = ViewTrace::default();
     let mut peaks: Vec<(usize, f32, f64)> = Vec::new(); // (row, peak darkness, col)
@@ -273,7 +276,10 @@ pub fn trace_view(
         let row = &smooth[r * wu..(r + 1) * wu];
         // Runs of wire pixels in this row.
         let mut runs: Vec<(usize, usize)> = Vec::new();
-        for c in 0..wu {
+        let Some((from, to)) = bounds[r] else {
+            continue;
+        };
+        for c in from..=to {
             if is_wire(c as u32, r as u32) {
                 match runs.last_mut() {
                     Some((_, end)) if *end + 2 >= c => *end = c,
@@ -364,12 +370,125 @@ pub fn local_quadratic(points: &[[f64; 2]], half: usize) -> Vec<[f64; 2]> {
                     xp *= x;
                 }
             }
-            let mat = nalgebra::Matrix3::new(s[0], s[1], s[2], s[1], s[2], s[3], s[2], s[3], s[4]);
-            if let Some(coef) = mat.lu().solve(&nalgebra::Vector3::new(m[0], m[1], m[2])) {
-                out[start + i][0] = coef[0];
+            // The value at the centre, a0, by Cramer's rule on the 3 x 3
+            // Hankel system (a general LU was a visible share of the time).
+            let det = |a: [[f64; 3]; 3]| {
+                a[0][0] * (a[1][1] * a[2][2] - a[1][2] * a[2][1])
+                    - a[0][1] * (a[1][0] * a[2][2] - a[1][2] * a[2][0])
+                    + a[0][2] * (a[1][0] * a[2][1] - a[1][1] * a[2][0])
+            };
+            let full = det([[s[0], s[1], s[2]], [s[1], s[2], s[3]], [s[2], s[3], s[4]]]);
+            if full.abs() > 1e-12 {
+                let first = det([[m[0], s[1], s[2]], [m[1], s[2], s[3]], [m[2], s[3], s[4]]]);
+                out[start + i][0] = first / full;
             }
         }
         start = end;
+    }
+    out
+}
+
+/// Pixels above `threshold` 8-connected to `seeds` (indices into a
+/// row-major `w x h` image), and each row's first and last such column.
+/// Only the wire and its border are visited, where labelling every
+/// component of the view would visit every pixel.
+#[allow(clippy::type_complexity)]
+fn flood_fill(
+    values: &[f32],
+    w: usize,
+    h: usize,
+    threshold: f32,
+    seeds: &[usize],
+) -> (Vec<bool>, Vec<Option<(usize, usize)>>) {
+    let mut inside = vec![false; w * h];
+    let mut bounds: Vec<Option<(usize, usize)>> = vec![None; h];
+    let mut stack: Vec<usize> = Vec::with_capacity(4 * h);
+    for &s in seeds {
+        if !inside[s] {
+            inside[s] = true;
+            stack.push(s);
+        }
+    }
+    while let Some(i) = stack.pop() {
+        let (r, c) = (i / w, i % w);
+        bounds[r] = Some(bounds[r].map_or((c, c), |(a, b)| (a.min(c), b.max(c))));
+        for dr in [-1i64, 0, 1] {
+            for dc in [-1i64, 0, 1] {
+                let (rr, cc) = (r as i64 + dr, c as i64 + dc);
+                if rr < 0 || cc < 0 || rr >= h as i64 || cc >= w as i64 {
+                    continue;
+                }
+                let j = rr as usize * w + cc as usize;
+                if !inside[j] && values[j] > threshold {
+                    inside[j] = true;
+                    stack.push(j);
+                }
+            }
+        }
+    }
+    (inside, bounds)
+}
+
+/// Correlate a row-major `w x h` image with `across` along its rows and
+/// `along` down its columns (odd, centred kernels), borders clamped. The
+/// generic filter of `imageproc` (per-pixel conversions and clamps) was
+/// most of the tracer's time; this one is two passes over f32 slices, a
+/// vectorised multiply-add per tap.
+pub fn separable_filter(
+    image: &[f32],
+    w: usize,
+    h: usize,
+    across: &[f32],
+    along: &[f32],
+) -> Vec<f32> {
+    let (ra, rb) = (across.len() / 2, along.len() / 2);
+    let mut tmp = vec![0.0f32; w * h];
+    for r in 0..h {
+        let row = &image[r * w..(r + 1) * w];
+        let out = &mut tmp[r * w..(r + 1) * w];
+        // Clamped taps only at the borders; the interior is a plain dot
+        // product over a window, which vectorises.
+        let clamped = |c: usize| -> f32 {
+            across
+                .iter()
+                .enumerate()
+                .map(|(k, &wk)| wk * row[(c + k).saturating_sub(ra).min(w - 1)])
+                .sum()
+        };
+        if w <= 2 * ra {
+            for (c, o) in out.iter_mut().enumerate() {
+                *o = clamped(c);
+            }
+            continue;
+        }
+        for (c, o) in out.iter_mut().enumerate().take(ra) {
+            *o = clamped(c);
+        }
+        // Tap by tap over the whole interior (an axpy per tap, which
+        // vectorises; a dot product per pixel would not, as float sums are
+        // kept in order).
+        let n = w - 2 * ra;
+        let interior = &mut out[ra..w - ra];
+        interior.iter_mut().for_each(|o| *o = 0.0);
+        for (k, &wk) in across.iter().enumerate() {
+            for (o, &x) in interior.iter_mut().zip(&row[k..k + n]) {
+                *o += wk * x;
+            }
+        }
+        for c in w - ra..w {
+            out[c] = clamped(c);
+        }
+    }
+    let mut out = vec![0.0f32; w * h];
+    for r in 0..h {
+        let dst = &mut out[r * w..(r + 1) * w];
+        for (k, &wk) in along.iter().enumerate() {
+            let rr = (r + k).saturating_sub(rb).min(h - 1);
+            let src = &tmp[rr * w..(rr + 1) * w];
+            for (d, &s) in dst.iter_mut().zip(src) {
+                *d += wk * s;
+            }
+        }
     }
     out
 }
@@ -497,6 +616,36 @@ fn gaussian_kernel(sigma: f32) -> Vec<f32> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn separable_filter_matches_imageproc() {
+        let (w, h) = (23usize, 17usize);
+        let img: Vec<f32> = (0..w * h).map(|i| ((i * 37) % 11) as f32 * 0.1).collect();
+        let (a, b) = (gaussian_kernel(1.0), gaussian_kernel(0.7));
+        let ours = separable_filter(&img, w, h, &a, &b);
+        let buf =
+            image::ImageBuffer::<image::Luma<f32>, Vec<f32>>::from_raw(w as u32, h as u32, img)
+                .unwrap();
+        let theirs = imageproc::filter::separable_filter(&buf, &a, &b).into_raw();
+        for (x, y) in ours.iter().zip(&theirs) {
+            assert!((x - y).abs() < 1e-5, "{x} vs {y}");
+        }
+    }
+
+    #[test]
+    fn flood_fill_keeps_only_what_touches_the_seeds() {
+        // Two blobs; the seed is in the first.
+        let (w, h) = (8usize, 5usize);
+        let mut v = vec![0.0f32; w * h];
+        for i in [9, 10, 17, 18, 26, 14, 15, 23] {
+            v[i] = 1.0;
+        }
+        let (inside, bounds) = flood_fill(&v, w, h, 0.5, &[9]);
+        assert!(inside[26] && inside[18] && !inside[14] && !inside[23]);
+        assert_eq!(bounds[1], Some((1, 2)));
+        assert_eq!(bounds[3], Some((2, 2)));
+        assert_eq!(bounds[0], None);
+    }
 
     #[test]
     fn refinement_finds_a_sampled_gaussian_peak() {
