@@ -478,9 +478,12 @@ pub fn scale(r: &RunResult, zeta_n_s_mm2: f64, b_n_mm2: f64) -> Scaled {
         _ => (m.nominal_speed_mm_s, "nominal"),
     };
     let l = master::bending_length_mm(b_n_mm2, zeta_n_s_mm2, speed);
-    // The peak of the force at the DAQ's rate, smoothed over 10 ms.
+    // The peak of the force at the DAQ's rate, smoothed over 1 % of the
+    // extrusion (at least 11 samples): the 2 % fall that says the run
+    // buckled must not be the load cell's noise, which on a slow, long run
+    // is a few % of the force.
     let f = &m.force_series;
-    let half = 5usize;
+    let half = ((f.len() as f64 / 200.0).round() as usize).max(5);
     let smooth: Vec<(f64, f64)> = (half..f.len().saturating_sub(half))
         .map(|i| {
             (

@@ -26,12 +26,22 @@ pub enum SyncError {
     VideoSwitchesAgain { count: usize, frames: Vec<usize> },
 }
 
-/// Levels of a two-state signal: robust low and high (5th and 95th percentiles).
-fn levels(values: &[f64]) -> (f64, f64) {
+/// Levels of a signal that starts low and switches high: the low level is
+/// the median of its first `head` values (a recording starts before the
+/// switch; how long before is unknown, so no percentile of the whole record
+/// is safe: a long run has far less than 5 % of it dark), the high level the
+/// 95th percentile (the LED stays on to the end).
+fn levels(values: &[f64], head: usize) -> (f64, f64) {
+    let mut first: Vec<f64> = values.iter().take(head.max(1)).copied().collect();
+    first.sort_by(f64::total_cmp);
+    let lo = first.get(first.len() / 2).copied().unwrap_or(f64::NAN);
     let mut sorted = values.to_vec();
     sorted.sort_by(f64::total_cmp);
-    let at = |q: f64| sorted[((sorted.len() - 1) as f64 * q).round() as usize];
-    (at(0.05), at(0.95))
+    let hi = sorted
+        .get(((sorted.len().max(1) - 1) as f64 * 0.95).round() as usize)
+        .copied()
+        .unwrap_or(f64::NAN);
+    (lo, hi)
 }
 
 /// Indices where `values` rises through `mid`, with hysteresis: a rise
@@ -61,10 +71,10 @@ pub struct DaqEdge {
 
 /// Find the switch-on in `led_count` sampled at `time_s`.
 pub fn daq_edge(time_s: &[f64], led_count: &[f64]) -> Result<DaqEdge, SyncError> {
-    let (lo, hi) = levels(led_count);
+    let (lo, hi) = levels(led_count, 10);
     let span = hi - lo;
     // Whole counts and a little noise: a real switch spans tens of counts.
-    if span < 10.0 {
+    if span.is_nan() || span < 10.0 {
         return Err(SyncError::DaqNeverOn { span });
     }
     let mid = 0.5 * (lo + hi);
@@ -115,7 +125,7 @@ const DARK_FRACTION: f64 = 0.02;
 /// Find the switch-on from the LED ROI's mean brightness per frame, frame
 /// k's exposure being centred on k / fps and lasting `exposure_s`.
 pub fn video_edge(means: &[f64], fps: f64, exposure_s: f64) -> Result<VideoEdge, SyncError> {
-    let (lo, hi) = levels(means);
+    let (lo, hi) = levels(means, 2);
     let span = hi - lo;
     if span.is_nan() || span < 5.0 || means.len() < 2 {
         return Err(SyncError::VideoNeverOn { span });

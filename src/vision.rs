@@ -217,7 +217,7 @@ pub fn trace_view(
     }
     // Darkness: the fraction of light stopped, after the frame's overall
     // gain (flicker) is divided out.
-    let gain = sampled_median(&dark, 11);
+    let gain = sampled_median(&dark, 19);
     if gain < 0.05 {
         return ViewTrace {
             unusable: true,
@@ -240,7 +240,7 @@ pub fn trace_view(
     let considered: Vec<f32> = smooth
         .iter()
         .zip(&spec.ignore)
-        .step_by(11)
+        .step_by(19)
         .filter(|(_, &skip)| !skip)
         .map(|(d, _)| *d)
         .collect();
@@ -271,8 +271,8 @@ pub fn trace_view(
 
     let mut trace = ViewTrace::default();
     let mut peaks: Vec<(usize, f32, f64)> = Vec::new(); // (row, peak darkness, col)
-    let mut last_row = first as usize;
-    for r in first as usize..hu {
+    let mut last_row = first;
+    for r in first..hu {
         let row = &smooth[r * wu..(r + 1) * wu];
         // Runs of wire pixels in this row.
         let mut runs: Vec<(usize, usize)> = Vec::new();
@@ -475,8 +475,8 @@ pub fn separable_filter(
                 *o += wk * x;
             }
         }
-        for c in w - ra..w {
-            out[c] = clamped(c);
+        for (c, o) in out.iter_mut().enumerate().skip(w - ra) {
+            *o = clamped(c);
         }
     }
     let mut out = vec![0.0f32; w * h];

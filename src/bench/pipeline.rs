@@ -196,9 +196,14 @@ pub fn bench_setting(dataset: &Dataset, truth: &Truth, setting: &Setting) -> Res
         }
     }
     let refs: Vec<&RunResult> = runs.iter().collect();
-    let friction = pipeline::friction_from(&refs, &FrictionConfig::default())?;
-    let zeta_rel_err = (friction.zeta_pa_s / truth.zeta_pa_s - 1.0).abs();
-    let zeta = friction.zeta_pa_s / crate::friction::PA_S_PER_N_S_MM2;
+    // A setting too noisy to find straight frames cannot fit zeta: its
+    // error is NaN, and the critical lengths are scaled with the truth's.
+    let (zeta_rel_err, zeta_pa_s) = match pipeline::friction_from(&refs, &FrictionConfig::default())
+    {
+        Ok(f) => ((f.zeta_pa_s / truth.zeta_pa_s - 1.0).abs(), f.zeta_pa_s),
+        Err(_) => (f64::NAN, truth.zeta_pa_s),
+    };
+    let zeta = zeta_pa_s / crate::friction::PA_S_PER_N_S_MM2;
     let (mut ce, mut cn) = (0.0, 0usize);
     for r in &runs {
         let t = truth
