@@ -152,15 +152,22 @@ pub fn bench_setting(dataset: &Dataset, truth: &Truth, setting: &Setting) -> Res
         modes: setting.modes,
         ..Default::default()
     };
-    let start = Instant::now();
-    let runs: Vec<RunResult> = dataset
-        .run_ids
-        .par_iter()
-        .map(|id| {
-            pipeline::process_run(dataset, id, &cfg, &|_| {}).map_err(|e| format!("run {id}: {e}"))
-        })
-        .collect::<Result<_, _>>()?;
-    let wall_s = start.elapsed().as_secs_f64();
+    // The best of three timings: the machine is shared, and a setting's
+    // cost is what it needs, not what its neighbours take.
+    let mut wall_s = f64::INFINITY;
+    let mut runs: Vec<RunResult> = Vec::new();
+    for _ in 0..3 {
+        let start = Instant::now();
+        runs = dataset
+            .run_ids
+            .par_iter()
+            .map(|id| {
+                pipeline::process_run(dataset, id, &cfg, &|_| {})
+                    .map_err(|e| format!("run {id}: {e}"))
+            })
+            .collect::<Result<_, _>>()?;
+        wall_s = wall_s.min(start.elapsed().as_secs_f64());
+    }
     let frames: usize = runs.iter().map(|r| r.measurement.frames_decoded).sum();
 
     let (mut sq, mut n) = (0.0, 0usize);
