@@ -54,6 +54,14 @@ pub struct Camera {
 }
 
 impl Camera {
+    /// Index of the front view (the x-y plane); the other is the mirror.
+    pub fn front_view(&self) -> usize {
+        self.view
+            .iter()
+            .position(|v| v.name == "front")
+            .unwrap_or(0)
+    }
+
     /// The exposure (s): `exposure_s`, or one frame period when absent.
     pub fn exposure(&self) -> f64 {
         self.exposure_s.unwrap_or(1.0 / self.fps)

@@ -479,12 +479,7 @@ fn frame_measurement(
             )
         })
         && traces.iter().all(|t| t.tip_px.is_some());
-    let front = setup
-        .camera
-        .view
-        .iter()
-        .position(|v| v.name == "front")
-        .unwrap_or(0);
+    let front = setup.camera.front_view();
     let length_mm = measurable.then(|| {
         geometry::extruded_length(
             &centreline_mm[front],

@@ -286,12 +286,7 @@ pub fn frame_physics(
             })
             .collect()
     };
-    let front = setup
-        .camera
-        .view
-        .iter()
-        .position(|v| v.name == "front")
-        .unwrap_or(0);
+    let front = setup.camera.front_view();
     let energies = match (fits.get(front), fits.get(1 - front)) {
         (Some(Some(a)), Some(Some(b))) => {
             Some(energy::energies(a, b, setup.wire.bending_rigidity_n_mm2))
