@@ -482,10 +482,22 @@ pub fn separable_filter(
     let mut out = vec![0.0f32; w * h];
     for r in 0..h {
         let dst = &mut out[r * w..(r + 1) * w];
-        for (k, &wk) in along.iter().enumerate() {
+        let src = |k: usize| {
             let rr = (r + k).saturating_sub(rb).min(h - 1);
-            let src = &tmp[rr * w..(rr + 1) * w];
-            for (d, &s) in dst.iter_mut().zip(src) {
+            &tmp[rr * w..(rr + 1) * w]
+        };
+        // Taps in pairs: half the passes over the output row.
+        let mut k = 0;
+        while k + 1 < along.len() {
+            let (wa, wb) = (along[k], along[k + 1]);
+            for ((d, &a), &b) in dst.iter_mut().zip(src(k)).zip(src(k + 1)) {
+                *d += wa * a + wb * b;
+            }
+            k += 2;
+        }
+        if k < along.len() {
+            let wk = along[k];
+            for (d, &s) in dst.iter_mut().zip(src(k)) {
                 *d += wk * s;
             }
         }

@@ -66,3 +66,39 @@ fn bad_setting_is_refused_with_its_name() {
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(stderr.contains("dt"), "{stderr}");
 }
+
+#[test]
+fn predict_gives_the_papers_trichocyst_rigidity_and_back() {
+    // L = 40 um, zeta U = 17.5e-12 N/um, L/l = 7: B = (40/7)^3 * 17.5e-12 = 3.265e-9 N um^2.
+    let output = spaghetti()
+        .args([
+            "predict",
+            "--critical-length-um",
+            "40",
+            "--zeta-u-n-per-um",
+            "17.5e-12",
+        ])
+        .output()
+        .unwrap();
+    assert!(output.status.success());
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(stdout.contains("3.2653e-9"), "{stdout}");
+    let output = spaghetti()
+        .args([
+            "predict",
+            "--rigidity-n-um2",
+            "3.2653e-9",
+            "--zeta-u-n-per-um",
+            "17.5e-12",
+        ])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(stdout.contains("40.00"), "{stdout}");
+    // Both or neither: refused.
+    let output = spaghetti()
+        .args(["predict", "--zeta-u-n-per-um", "1e-12"])
+        .output()
+        .unwrap();
+    assert!(!output.status.success());
+}
