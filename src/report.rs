@@ -237,6 +237,21 @@ pub fn run(
         })
         .collect();
     let out = &cfg.out;
+    // A run that failed this time has no time series, whatever an earlier
+    // run into the same folder left there.
+    for o in &outcomes {
+        if let RunOutcome::Failed { run_id, .. } = o {
+            let stale = out.join("runs").join(run_id).join("timeseries.csv");
+            if stale.exists() {
+                std::fs::remove_file(&stale).map_err(|source| {
+                    out_err(OutputError::Io {
+                        path: stale.clone(),
+                        source,
+                    })
+                })?;
+            }
+        }
+    }
     let write_failures_only =
         |outcomes: &[RunOutcome], extra: &str| -> Result<(), pipeline::ConfigError> {
             write_summary(&out.join("summary.csv"), outcomes, &[], extra).map_err(out_err)

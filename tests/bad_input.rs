@@ -702,3 +702,33 @@ fn fuzz_regressions_are_errors_not_panics() {
         let _ = spaghetti::sync::daq_edge(&log.time_s, &log.led_count);
     }
 }
+
+#[test]
+fn a_run_that_fails_on_a_rerun_loses_its_old_timeseries() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    copy_dir(template(), &data);
+    let out = dir.path().join("out");
+    let config = pipeline_toml(dir.path(), &[]);
+    let run = || {
+        Command::new(env!("CARGO_BIN_EXE_spaghetti"))
+            .args(["run", "--config", &config])
+            .arg("--data")
+            .arg(&data)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap()
+            .status
+            .code()
+    };
+    assert_eq!(run(), Some(0));
+    let series = out.join("runs").join(FAST).join("timeseries.csv");
+    assert!(series.is_file());
+    std::fs::write(daq(&data), "").unwrap();
+    assert_eq!(run(), Some(2));
+    assert!(
+        !series.exists(),
+        "a failed run keeps no time series from an earlier run"
+    );
+}
