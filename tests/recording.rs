@@ -2,7 +2,7 @@
 //! force, the centreline in both views, the tip, the extruded length and
 //! the speed, and overhangs flagged.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::OnceLock;
 
 use spaghetti::measure::{self, Flag, MeasureSettings, RunMeasurement};
@@ -11,7 +11,6 @@ use spaghetti::synth::{self, truth::Truth, SynthConfig};
 
 struct Campaign {
     _dir: tempfile::TempDir,
-    root: PathBuf,
     truth: Truth,
     runs: Vec<RunMeasurement>,
 }
@@ -32,7 +31,6 @@ fn make(cfg: &SynthConfig, seed: u64) -> Campaign {
     let runs = measure_all(&root);
     Campaign {
         _dir: dir,
-        root,
         truth,
         runs,
     }
@@ -273,5 +271,4 @@ fn overhanging_wire_is_flagged() {
     eprintln!("long fast run: centreline RMS {all:.4} px over {n} rows, steep {steep:.4} px over {n_steep}");
     assert!(n_steep > 100, "{n_steep} steep rows");
     assert!(steep < 0.15, "steep rows: RMS {steep} px");
-    let _ = &c.root;
 }

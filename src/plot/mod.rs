@@ -198,50 +198,45 @@ impl Figure for Panels {
 
 /// Write `figure` as `<stem>.png` and `<stem>.svg`, atomically.
 pub fn save<F: Figure>(figure: &F, stem: &Path) -> Result<(), PlotError> {
-    register_font();
-    let png = stem.with_extension("png");
-    let fail = |path: &Path, message: String| PlotError::Draw {
-        path: path.display().to_string(),
-        message,
-    };
-    let (w, h) = figure.size();
-    let mut buffer = vec![0u8; (w * h * 3) as usize];
-    {
-        let root = BitMapBackend::with_buffer(&mut buffer, (w, h)).into_drawing_area();
-        figure.draw(&root).map_err(|m| fail(&png, m))?;
-        root.present().map_err(|e| fail(&png, e.to_string()))?;
-    }
-    let img =
-        image::RgbImage::from_raw(w, h, buffer).ok_or_else(|| fail(&png, "buffer size".into()))?;
-    write_png_image(&png, &image::DynamicImage::ImageRgb8(img))?;
+    save_png(figure, &stem.with_extension("png"))?;
     let svg_path = stem.with_extension("svg");
     let mut svg = String::new();
     {
-        let root = SVGBackend::with_string(&mut svg, (w, h)).into_drawing_area();
-        figure.draw(&root).map_err(|m| fail(&svg_path, m))?;
-        root.present().map_err(|e| fail(&svg_path, e.to_string()))?;
+        let root = SVGBackend::with_string(&mut svg, figure.size()).into_drawing_area();
+        figure.draw(&root).map_err(|m| draw_error(&svg_path, m))?;
+        root.present()
+            .map_err(|e| draw_error(&svg_path, e.to_string()))?;
     }
     crate::output::write_atomic(&svg_path, |out| out.write_all(svg.as_bytes()))?;
     Ok(())
 }
 
-/// Draw panels side by side into a PNG of `size` (px).
-pub fn panels(path: &Path, size: (u32, u32), panels: Vec<Panel>) -> Result<(), PlotError> {
-    register_font();
-    let fig = Panels { size, panels };
-    let fail = |message: String| PlotError::Draw {
+fn draw_error(path: &Path, message: String) -> PlotError {
+    PlotError::Draw {
         path: path.display().to_string(),
         message,
-    };
-    let (w, h) = size;
+    }
+}
+
+/// Write `figure` as a PNG at `path`, atomically.
+pub fn save_png<F: Figure>(figure: &F, path: &Path) -> Result<(), PlotError> {
+    register_font();
+    let (w, h) = figure.size();
     let mut buffer = vec![0u8; (w * h * 3) as usize];
     {
-        let root = BitMapBackend::with_buffer(&mut buffer, size).into_drawing_area();
-        fig.draw(&root).map_err(fail)?;
-        root.present().map_err(|e| fail(e.to_string()))?;
+        let root = BitMapBackend::with_buffer(&mut buffer, (w, h)).into_drawing_area();
+        figure.draw(&root).map_err(|m| draw_error(path, m))?;
+        root.present()
+            .map_err(|e| draw_error(path, e.to_string()))?;
     }
-    let img = image::RgbImage::from_raw(w, h, buffer).ok_or_else(|| fail("buffer size".into()))?;
+    let img = image::RgbImage::from_raw(w, h, buffer)
+        .ok_or_else(|| draw_error(path, "buffer size".into()))?;
     write_png_image(path, &image::DynamicImage::ImageRgb8(img))
+}
+
+/// Draw panels side by side into a PNG of `size` (px).
+pub fn panels(path: &Path, size: (u32, u32), panels: Vec<Panel>) -> Result<(), PlotError> {
+    save_png(&Panels { size, panels }, path)
 }
 
 /// Write any image as PNG, atomically.
