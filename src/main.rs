@@ -377,7 +377,7 @@ fn bench_vision(data: &std::path::Path, out: &std::path::Path) -> anyhow::Result
     );
     let mut rows = Vec::new();
     for threads in [1, 2] {
-        let r = vision::bench_vision(&dataset, threads, 3).map_err(anyhow::Error::msg)?;
+        let r = vision::bench_vision(&dataset, threads, 5).map_err(anyhow::Error::msg)?;
         println!(
             "{:>7} {:>7} {:>12.0} {:>12.0} {:>7.2}",
             r.threads,

@@ -150,6 +150,18 @@ pub struct RunMeasurement {
     pub force_series: Vec<(f64, f64)>,
 }
 
+/// One frame after the parallel step of the streaming.
+struct Decoded {
+    frame: Frame,
+    note: FrameNote,
+    /// All white or all black.
+    flat: bool,
+    /// Mean brightness of the LED's ROI (grey levels); NaN if flat.
+    led: f64,
+    /// Its traces, if the background was known when it was decoded.
+    traced: Option<Vec<ViewTrace>>,
+}
+
 /// Mean brightness of the LED's ROI.
 fn led_mean(frame: &Frame, roi: [u32; 4]) -> f64 {
     let [c, r, w, h] = roi;
@@ -166,6 +178,23 @@ fn led_mean(frame: &Frame, roi: [u32; 4]) -> f64 {
 
 /// A frame whose grey levels span less than this is flat (all white or black).
 const FLAT_FRAME: f32 = 2.0;
+
+/// Whether the grey levels of `pixels` span less than [`FLAT_FRAME`]. A
+/// usable frame shows it within its first few hundred pixels, so the scan
+/// stops there instead of visiting the whole frame.
+fn is_flat(pixels: &[f32]) -> bool {
+    let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+    for block in pixels.chunks(256) {
+        for &p in block {
+            lo = if p < lo { p } else { lo };
+            hi = if p > hi { p } else { hi };
+        }
+        if hi - lo >= FLAT_FRAME {
+            return false;
+        }
+    }
+    true
+}
 
 /// How much brighter than the dark LED a frame must be to count as lit
 /// while streaming (grey levels); the exact switch-on comes afterwards
@@ -207,7 +236,7 @@ pub fn measure_run(
         .map(|v| ViewSpec::new(v, setup.camera.led.roi))
         .collect();
     let mut background = BackgroundSum::new(&specs);
-    let mut ready: Option<Vec<Vec<f32>>> = None;
+    let mut ready: Option<Vec<vision::Background>> = None;
     let mut means = Vec::with_capacity(files.frame_count);
     let mut dark_means: Vec<f64> = Vec::new();
     let mut traces: Vec<Option<Vec<ViewTrace>>> = vec![None; files.frame_count];
@@ -217,13 +246,55 @@ pub fn measure_run(
     let chunk = settings.chunk_frames.max(1);
     for start in (0..files.frame_count).step_by(chunk) {
         let end = (start + chunk).min(files.frame_count);
-        let decoded: Vec<Result<(Frame, FrameNote), RecordingError>> = (start..end)
+        // Per frame, in parallel: decode, judge whether it is flat and how
+        // bright its LED is, and once the background is known trace it
+        // there and then (one pass, no wait between decoding and tracing).
+        let trace = |frame: &Frame, bg: &[vision::Background]| -> Vec<ViewTrace> {
+            specs
+                .iter()
+                .zip(bg)
+                .map(|(spec, b)| vision::trace_view(frame, b, spec, &settings.trace))
+                .collect()
+        };
+        let decoded: Vec<Result<Decoded, RecordingError>> = (start..end)
             .into_par_iter()
-            .map(|k| recording::read_frame(&files.dir, k))
+            .map(|k| {
+                let (frame, note) = recording::read_frame(&files.dir, k)?;
+                let flat = is_flat(&frame.pixels);
+                let led = if flat {
+                    f64::NAN
+                } else {
+                    led_mean(&frame, setup.camera.led.roi)
+                };
+                // A frame of the wrong size is refused below, not traced.
+                let traced = match &ready {
+                    Some(bg)
+                        if !flat
+                            && size == Some((frame.width, frame.height))
+                            && k % settings.trace_every.max(1) == 0 =>
+                    {
+                        Some(trace(&frame, bg))
+                    }
+                    _ => None,
+                };
+                Ok(Decoded {
+                    frame,
+                    note,
+                    flat,
+                    led,
+                    traced,
+                })
+            })
             .collect();
         let mut frames = Vec::with_capacity(decoded.len());
         for (k, result) in (start..end).zip(decoded) {
-            let (frame, note) = result?;
+            let Decoded {
+                frame,
+                note,
+                flat,
+                led,
+                traced,
+            } = result?;
             match size {
                 None => {
                     recording::check_rois(
@@ -256,13 +327,7 @@ pub fn measure_run(
             // An all-white or all-black frame (a dropped or saturated
             // frame) says nothing: not about the LED, not about the
             // background, not about the wire.
-            let (lo, hi) = frame
-                .pixels
-                .iter()
-                .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &p| {
-                    (a.min(p), b.max(p))
-                });
-            if hi - lo < FLAT_FRAME {
+            if flat {
                 means.push(f64::NAN);
                 traces[k] = Some(vec![
                     ViewTrace {
@@ -274,8 +339,13 @@ pub fn measure_run(
                 flat_frames.push(k);
                 continue;
             }
-            means.push(led_mean(&frame, setup.camera.led.roi));
-            frames.push((k, frame));
+            means.push(led);
+            match traced {
+                Some(t) => traces[k] = Some(t),
+                None if ready.is_none() => frames.push((k, frame)),
+                // Not traced (decimation).
+                None => {}
+            }
         }
         // Frames before the LED lights hold no wire: they are the background.
         let mut to_trace = Vec::new();
@@ -300,17 +370,12 @@ pub fn measure_run(
                 to_trace.push((k, frame));
             }
         }
+        // The chunk where the LED switches on: its lit frames wait for the
+        // background.
         if let Some(bg) = &ready {
             let traced: Vec<(usize, Vec<ViewTrace>)> = to_trace
                 .par_iter()
-                .map(|(k, frame)| {
-                    let t = specs
-                        .iter()
-                        .zip(bg)
-                        .map(|(spec, b)| vision::trace_view(frame, b, spec, &settings.trace))
-                        .collect();
-                    (*k, t)
-                })
+                .map(|(k, frame)| (*k, trace(frame, bg)))
                 .collect();
             for (k, t) in traced {
                 traces[k] = Some(t);
@@ -535,4 +600,21 @@ fn fit_speed(frames: &[FrameMeasurement], min_length_mm: f64) -> Option<f64> {
     let stt: f64 = pts.iter().map(|p| (p.0 - mt).powi(2)).sum();
     let stl: f64 = pts.iter().map(|p| (p.0 - mt) * (p.1 - ml)).sum();
     (stt > 0.0).then(|| stl / stt)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn flat_is_a_grey_span_under_two_levels_anywhere_in_the_frame() {
+        let mut pixels = vec![100.0f32; 5000];
+        assert!(is_flat(&pixels));
+        pixels[4999] = 101.9;
+        assert!(is_flat(&pixels));
+        // A single pixel two levels off, past the first blocks, is enough.
+        pixels[4321] = 98.0;
+        assert!(!is_flat(&pixels));
+        assert!(is_flat(&[]));
+    }
 }

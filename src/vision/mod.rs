@@ -15,6 +15,9 @@
 use crate::format::View;
 use crate::recording::Frame;
 
+mod smooth;
+pub use smooth::{Smoothed, LANES};
+
 /// How the row's darkest pixel is refined.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -136,14 +139,28 @@ impl BackgroundSum {
     pub fn count(&self) -> usize {
         self.count
     }
-    /// The mean, per view (grey levels), floored at one grey level.
-    pub fn mean(&self) -> Vec<Vec<f32>> {
+    /// The mean, per view, floored at one grey level.
+    pub fn mean(&self) -> Vec<Background> {
         let n = self.count.max(1) as f64;
         self.sums
             .iter()
-            .map(|s| s.iter().map(|v| (v / n).max(1.0) as f32).collect())
+            .map(|s| {
+                let mean: Vec<f32> = s.iter().map(|v| (v / n).max(1.0) as f32).collect();
+                let inverse = mean.iter().map(|m| 1.0 / m).collect();
+                Background { mean, inverse }
+            })
             .collect()
     }
+}
+
+/// One view's background: the mean of its wire-free frames.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Background {
+    /// Per pixel of the ROI, row-major (grey levels, at least 1).
+    pub mean: Vec<f32>,
+    /// Its reciprocal (1 / grey level): every frame is divided by the
+    /// background, and a multiply costs a fraction of a divide.
+    pub inverse: Vec<f32>,
 }
 
 /// One view's trace in one frame.
@@ -184,29 +201,31 @@ fn sampled_median(values: &[f32], step: usize) -> f32 {
 /// Trace the wire in one view.
 pub fn trace_view(
     frame: &Frame,
-    background: &[f32],
+    background: &Background,
     spec: &ViewSpec,
     settings: &TraceSettings,
 ) -> ViewTrace {
     let view = &spec.view;
     let [c0, r0, w, h] = view.roi;
     let (wu, hu) = (w as usize, h as usize);
-    // One pass over the ROI: the ratio to the background, and the grey
-    // range from every 7th pixel (a flat view is unusable; a full min/max
-    // with NaN semantics cost more than the rest of the pass).
-    let mut dark: Vec<f32> = Vec::with_capacity(wu * hu);
-    for r in 0..hu {
-        let start = (r0 as usize + r) * frame.width as usize + c0 as usize;
-        let row = &frame.pixels[start..start + wu];
-        let bg = &background[r * wu..(r + 1) * wu];
-        dark.extend(row.iter().zip(bg).map(|(&p, &b)| p / b));
+    let width = frame.width as usize;
+    if wu == 0 || hu == 0 {
+        return ViewTrace {
+            unusable: true,
+            ..Default::default()
+        };
     }
+    // A flat view (grey levels spanning less than 1) is unusable. A usable
+    // one shows it within its first rows, where the scan stops.
     let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
-    for r in (0..hu).step_by(2) {
-        let start = (r0 as usize + r) * frame.width as usize + c0 as usize;
-        for &p in frame.pixels[start..start + wu].iter().step_by(7) {
+    for r in 0..hu {
+        let start = (r0 as usize + r) * width + c0 as usize;
+        for &p in &frame.pixels[start..start + wu] {
             lo = if p < lo { p } else { lo };
             hi = if p > hi { p } else { hi };
+        }
+        if hi - lo >= 1.0 {
+            break;
         }
     }
     if hi - lo < 1.0 {
@@ -216,8 +235,21 @@ pub fn trace_view(
         };
     }
     // Darkness: the fraction of light stopped, after the frame's overall
-    // gain (flicker) is divided out.
-    let gain = sampled_median(&dark, 19);
+    // gain (flicker), the median ratio to the background of every 19th
+    // pixel, is divided out.
+    let mut ratios: Vec<f32> = Vec::with_capacity(wu * hu / 19 + 1);
+    // Pixel i = 19 j of the ROI, at row r and column c, without a division.
+    let (mut r, mut c) = (0, 0);
+    while r < hu {
+        let p = frame.pixels[(r0 as usize + r) * width + c0 as usize + c];
+        ratios.push(p * background.inverse[r * wu + c]);
+        c += 19;
+        while c >= wu {
+            c -= wu;
+            r += 1;
+        }
+    }
+    let gain = sampled_median(&ratios, 1);
     if gain < 0.05 {
         return ViewTrace {
             unusable: true,
@@ -225,25 +257,38 @@ pub fn trace_view(
         };
     }
     let inv_gain = 1.0 / gain;
-    for (d, &skip) in dark.iter_mut().zip(&spec.ignore) {
-        *d = if skip { 0.0 } else { 1.0 - *d * inv_gain };
+    let across = gaussian_kernel(settings.smoothing_across_px);
+    let along = gaussian_kernel(settings.smoothing_px);
+    let mut smooth = Smoothed::new(wu, hu, &across, &along, |r, out| {
+        let start = (r0 as usize + r) * width + c0 as usize;
+        let row = &frame.pixels[start..start + wu];
+        let span = r * wu..(r + 1) * wu;
+        for (((d, &p), &inv), &skip) in out
+            .iter_mut()
+            .zip(row)
+            .zip(&background.inverse[span.clone()])
+            .zip(&spec.ignore[span])
+        {
+            // Computed for every pixel and then selected, which vectorises.
+            let v = 1.0 - p * inv * inv_gain;
+            *d = if skip { 0.0 } else { v };
+        }
+    });
+    // The darkness's noise, robustly (the wire covers a few % of the
+    // view), from every other pixel of bands of rows spread over the
+    // view: the median needs no more, and the smoothing of other rows is
+    // then left to where the wire is.
+    let first = (first_row(view) - i64::from(r0)).max(0) as usize;
+    let mut considered: Vec<f32> = Vec::new();
+    for r in (first..hu)
+        .filter(|r| (r - first + NOISE_BAND_EVERY / 2) % NOISE_BAND_EVERY < NOISE_BAND_ROWS)
+    {
+        for c in (0..wu).step_by(2) {
+            if !spec.ignore[r * wu + c] {
+                considered.push(smooth.get(r, c));
+            }
+        }
     }
-    let smooth = if settings.smoothing_px > 0.0 || settings.smoothing_across_px > 0.0 {
-        let across = gaussian_kernel(settings.smoothing_across_px);
-        let along = gaussian_kernel(settings.smoothing_px);
-        separable_filter(&dark, wu, hu, &across, &along)
-    } else {
-        dark
-    };
-    // The darkness's noise, robustly (the wire covers a few % of the view),
-    // from every 7th pixel: the median needs no more.
-    let considered: Vec<f32> = smooth
-        .iter()
-        .zip(&spec.ignore)
-        .step_by(19)
-        .filter(|(_, &skip)| !skip)
-        .map(|(d, _)| *d)
-        .collect();
     let centre = sampled_median(&considered, 1);
     let deviations: Vec<f32> = considered.iter().map(|d| (d - centre).abs()).collect();
     let sigma = 1.4826 * sampled_median(&deviations, 1);
@@ -252,13 +297,12 @@ pub fn trace_view(
     // The wire is what is connected to the outlet: the dark pixels of the
     // first rows below the nozzle, within a few pixels of its column, and
     // every dark pixel 8-connected to them.
-    let first = (first_row(view) - i64::from(r0)).max(0) as usize;
     let nozzle_col = view.nozzle_px[0] - f64::from(c0);
     let seeds: Vec<usize> = (first..(first + 4).min(hu))
         .flat_map(|r| (0..wu).map(move |c| (r, c)))
         .filter(|&(_, c)| (c as f64 - nozzle_col).abs() <= 4.0)
+        .filter(|&(r, c)| smooth.get(r, c) > threshold)
         .map(|(r, c)| r * wu + c)
-        .filter(|&i| smooth[i] > threshold)
         .collect();
     if seeds.is_empty() {
         return ViewTrace {
@@ -266,17 +310,17 @@ pub fn trace_view(
             ..Default::default()
         };
     }
-    let (wire, bounds) = flood_fill(&smooth, wu, hu, threshold, &seeds);
+    let (wire, bounds) = flood_fill(&mut smooth, threshold, &seeds);
     let is_wire = |c: u32, r: u32| wire[r as usize * wu + c as usize];
 
     let mut trace = ViewTrace::default();
     let mut peaks: Vec<(usize, f32, f64)> = Vec::new(); // (row, peak darkness, col)
     let mut last_row = first;
-    for r in first..hu {
-        let row = &smooth[r * wu..(r + 1) * wu];
-        // Runs of wire pixels in this row.
-        let mut runs: Vec<(usize, usize)> = Vec::new();
-        let Some((from, to)) = bounds[r] else {
+    // Runs of wire pixels in a row.
+    let mut runs: Vec<(usize, usize)> = Vec::new();
+    for (r, row_bounds) in bounds.iter().enumerate().skip(first) {
+        runs.clear();
+        let Some((from, to)) = *row_bounds else {
             continue;
         };
         for c in from..=to {
@@ -304,17 +348,23 @@ pub fn trace_view(
             continue;
         }
         let (best, peak) = (a..=b)
-            .map(|c| (c, row[c]))
+            .map(|c| (c, smooth.get(r, c)))
             .max_by(|x, y| x.1.total_cmp(&y.1))
             .expect("a run is not empty");
-        let col = best as f64 + refine(row, best, settings.subpixel);
+        // The darkest pixel and its neighbours (fewer at the ROI's border).
+        let (lo, hi) = (best.saturating_sub(1), (best + 1).min(wu - 1));
+        let mut around = [0.0f32; 3];
+        for (v, c) in around.iter_mut().zip(lo..=hi) {
+            *v = smooth.get(r, c);
+        }
+        let col = best as f64 + refine(&around[..=hi - lo], best - lo, settings.subpixel);
         peaks.push((r, peak, col));
         trace
             .points
             .push([col + f64::from(c0), r as f64 + f64::from(r0)]);
     }
     trace.tip_px =
-        tip(&smooth, wu, hu, &peaks, last_row).map(|[c, r]| [c + f64::from(c0), r + f64::from(r0)]);
+        tip(&mut smooth, &peaks, last_row).map(|[c, r]| [c + f64::from(c0), r + f64::from(r0)]);
     trace.raw_points = trace.points.clone();
     if settings.fit_half_rows > 0 {
         trace.points = local_quadratic(&trace.points, settings.fit_half_rows);
@@ -357,18 +407,16 @@ pub fn local_quadratic(points: &[[f64; 2]], half: usize) -> Vec<[f64; 2]> {
                 continue;
             }
             // Normal equations of a 3-parameter fit on centred rows: at most
-            // 2 * half + 1 points a pixel apart, well conditioned.
-            let (mut s, mut m) = ([0.0f64; 5], [0.0f64; 3]);
+            // 2 * half + 1 points a pixel apart, well conditioned. The rows
+            // are consecutive, so the sums of powers of x are those of the
+            // integers a - i ..= b - 1 - i, in closed form.
+            let s = power_sums(a as i64 - i as i64, (b - 1) as i64 - i as i64);
+            let mut m = [0.0f64; 3];
             for q in &run[a..b] {
                 let x = q[1] - p[1];
-                let mut xp = 1.0;
-                for k in 0..5 {
-                    s[k] += xp;
-                    if k < 3 {
-                        m[k] += xp * q[0];
-                    }
-                    xp *= x;
-                }
+                m[0] += q[0];
+                m[1] += x * q[0];
+                m[2] += x * x * q[0];
             }
             // The value at the centre, a0, by Cramer's rule on the 3 x 3
             // Hankel system (a general LU was a visible share of the time).
@@ -388,18 +436,40 @@ pub fn local_quadratic(points: &[[f64; 2]], half: usize) -> Vec<[f64; 2]> {
     out
 }
 
+/// The sums of x^k over the integers x = lo..=hi (lo <= 0 <= hi), for k = 0
+/// to 4, exactly (Faulhaber's formulas on each side of zero).
+fn power_sums(lo: i64, hi: i64) -> [f64; 5] {
+    // Sum of x^k for x = 1..=n.
+    let from_one = |n: i64| -> [i64; 5] {
+        let t = n * (n + 1) / 2;
+        [
+            n,
+            t,
+            n * (n + 1) * (2 * n + 1) / 6,
+            t * t,
+            n * (n + 1) * (2 * n + 1) * (3 * n * n + 3 * n - 1) / 30,
+        ]
+    };
+    let (up, down) = (from_one(hi), from_one(-lo));
+    let mut s = [0.0; 5];
+    for k in 0..5 {
+        let sign = if k % 2 == 0 { 1 } else { -1 };
+        s[k] = (up[k] + sign * down[k] + i64::from(k == 0)) as f64;
+    }
+    s
+}
+
 /// Pixels above `threshold` 8-connected to `seeds` (indices into a
 /// row-major `w x h` image), and each row's first and last such column.
 /// Only the wire and its border are visited, where labelling every
 /// component of the view would visit every pixel.
 #[allow(clippy::type_complexity)]
 fn flood_fill(
-    values: &[f32],
-    w: usize,
-    h: usize,
+    values: &mut Smoothed<impl FnMut(usize, &mut [f32])>,
     threshold: f32,
     seeds: &[usize],
 ) -> (Vec<bool>, Vec<Option<(usize, usize)>>) {
+    let (w, h) = values.size();
     let mut inside = vec![false; w * h];
     let mut bounds: Vec<Option<(usize, usize)>> = vec![None; h];
     let mut stack: Vec<usize> = Vec::with_capacity(4 * h);
@@ -419,7 +489,7 @@ fn flood_fill(
                     continue;
                 }
                 let j = rr as usize * w + cc as usize;
-                if !inside[j] && values[j] > threshold {
+                if !inside[j] && values.get(rr as usize, cc as usize) > threshold {
                     inside[j] = true;
                     stack.push(j);
                 }
@@ -430,10 +500,8 @@ fn flood_fill(
 }
 
 /// Correlate a row-major `w x h` image with `across` along its rows and
-/// `along` down its columns (odd, centred kernels), borders clamped. The
-/// generic filter of `imageproc` (per-pixel conversions and clamps) was
-/// most of the tracer's time; this one is two passes over f32 slices, a
-/// vectorised multiply-add per tap.
+/// `along` down its columns (odd, centred kernels), borders clamped: the
+/// whole of a [`Smoothed`].
 pub fn separable_filter(
     image: &[f32],
     w: usize,
@@ -441,69 +509,13 @@ pub fn separable_filter(
     across: &[f32],
     along: &[f32],
 ) -> Vec<f32> {
-    let (ra, rb) = (across.len() / 2, along.len() / 2);
-    let mut tmp = vec![0.0f32; w * h];
-    for r in 0..h {
-        let row = &image[r * w..(r + 1) * w];
-        let out = &mut tmp[r * w..(r + 1) * w];
-        // Clamped taps only at the borders; the interior is a plain dot
-        // product over a window, which vectorises.
-        let clamped = |c: usize| -> f32 {
-            across
-                .iter()
-                .enumerate()
-                .map(|(k, &wk)| wk * row[(c + k).saturating_sub(ra).min(w - 1)])
-                .sum()
-        };
-        if w <= 2 * ra {
-            for (c, o) in out.iter_mut().enumerate() {
-                *o = clamped(c);
-            }
-            continue;
-        }
-        for (c, o) in out.iter_mut().enumerate().take(ra) {
-            *o = clamped(c);
-        }
-        // Tap by tap over the whole interior (an axpy per tap, which
-        // vectorises; a dot product per pixel would not, as float sums are
-        // kept in order).
-        let n = w - 2 * ra;
-        let interior = &mut out[ra..w - ra];
-        interior.iter_mut().for_each(|o| *o = 0.0);
-        for (k, &wk) in across.iter().enumerate() {
-            for (o, &x) in interior.iter_mut().zip(&row[k..k + n]) {
-                *o += wk * x;
-            }
-        }
-        for (c, o) in out.iter_mut().enumerate().skip(w - ra) {
-            *o = clamped(c);
-        }
-    }
-    let mut out = vec![0.0f32; w * h];
-    for r in 0..h {
-        let dst = &mut out[r * w..(r + 1) * w];
-        let src = |k: usize| {
-            let rr = (r + k).saturating_sub(rb).min(h - 1);
-            &tmp[rr * w..(rr + 1) * w]
-        };
-        // Taps in pairs: half the passes over the output row.
-        let mut k = 0;
-        while k + 1 < along.len() {
-            let (wa, wb) = (along[k], along[k + 1]);
-            for ((d, &a), &b) in dst.iter_mut().zip(src(k)).zip(src(k + 1)) {
-                *d += wa * a + wb * b;
-            }
-            k += 2;
-        }
-        if k < along.len() {
-            let wk = along[k];
-            for (d, &s) in dst.iter_mut().zip(src(k)) {
-                *d += wk * s;
-            }
-        }
-    }
-    out
+    smooth::from_image(image, w, h, across, along).into_image()
 }
+
+/// The darkness's noise comes from bands of this many rows...
+const NOISE_BAND_ROWS: usize = 4;
+/// ...one every this many rows.
+const NOISE_BAND_EVERY: usize = 48;
 
 /// Offset (px) of the refined extremum from pixel `i` of `row`.
 fn refine(row: &[f32], i: usize, method: Subpixel) -> f64 {
@@ -533,9 +545,7 @@ fn refine(row: &[f32], i: usize, method: Subpixel) -> f64 {
 /// is taken far enough up the wire to be clear of the blur of a tip that
 /// ran along its own axis during the exposure.
 fn tip(
-    smooth: &[f32],
-    w: usize,
-    h: usize,
+    smooth: &mut Smoothed<impl FnMut(usize, &mut [f32])>,
     peaks: &[(usize, f32, f64)],
     last_row: usize,
 ) -> Option<[f64; 2]> {
@@ -549,15 +559,16 @@ fn tip(
     levels.sort_by(f32::total_cmp);
     let half = 0.5 * levels[levels.len() / 2];
     let &(r_last, _, c_last) = peaks.last()?;
+    let (w, h) = smooth.size();
     // Below the traced rows, continue the last column.
-    let value = |r: usize| -> f32 {
+    let mut value = |r: usize| -> f32 {
         if r >= h {
             return 0.0;
         }
         if let Some(p) = peaks.iter().rev().find(|p| p.0 == r) {
             return p.1;
         }
-        smooth[r * w + (c_last.round() as usize).min(w - 1)]
+        smooth.get(r, (c_last.round() as usize).min(w - 1))
     };
     // The last row at or above half level, walking down from upstream.
     let end = r_last.max(last_row) + 3;
@@ -630,17 +641,58 @@ mod tests {
     use super::*;
 
     #[test]
+    fn power_sums_are_the_sums() {
+        for (lo, hi) in [(0, 0), (-12, 12), (-3, 7), (0, 9), (-25, 0)] {
+            let s = power_sums(lo, hi);
+            for (k, &sk) in s.iter().enumerate() {
+                let direct: i64 = (lo..=hi).map(|x: i64| x.pow(k as u32)).sum();
+                assert_eq!(sk, direct as f64, "k = {k} over {lo}..={hi}");
+            }
+        }
+    }
+
+    #[test]
+    fn lazy_smoothing_does_not_depend_on_what_was_asked_first() {
+        let (w, h) = (96usize, 50usize);
+        let img: Vec<f32> = (0..w * h).map(|i| ((i * 53) % 17) as f32 * 0.3).collect();
+        let k = gaussian_kernel(1.0);
+        let whole = separable_filter(&img, w, h, &k, &k);
+        // Pixels asked for one by one, in a scattered order.
+        let mut lazy = smooth::from_image(&img, w, h, &k, &k);
+        for i in 0..w * h {
+            let j = (i * 7919) % (w * h);
+            let v = lazy.get(j / w, j % w);
+            assert_eq!(v.to_bits(), whole[j].to_bits(), "pixel {j}");
+        }
+    }
+
+    #[test]
     fn separable_filter_matches_imageproc() {
-        let (w, h) = (23usize, 17usize);
-        let img: Vec<f32> = (0..w * h).map(|i| ((i * 37) % 11) as f32 * 0.1).collect();
-        let (a, b) = (gaussian_kernel(1.0), gaussian_kernel(0.7));
-        let ours = separable_filter(&img, w, h, &a, &b);
-        let buf =
-            image::ImageBuffer::<image::Luma<f32>, Vec<f32>>::from_raw(w as u32, h as u32, img)
-                .unwrap();
-        let theirs = imageproc::filter::separable_filter(&buf, &a, &b).into_raw();
-        for (x, y) in ours.iter().zip(&theirs) {
-            assert!((x - y).abs() < 1e-5, "{x} vs {y}");
+        // Images wider and narrower than the kernels and than the blocks
+        // of outputs computed together (exactly a block, a block and a
+        // remainder, several), odd and even tap counts.
+        for (w, h, sa, sb) in [
+            (96usize, 40usize, 1.0, 1.0),
+            (2 * 3 + LANES, 9, 1.0, 1.0),
+            (LANES, 12, 0.0, 1.0),
+            (71, 33, 1.0, 0.7),
+            (23, 17, 1.0, 0.7),
+            (5, 40, 1.0, 1.0),
+            (40, 4, 0.5, 1.0),
+            (3, 3, 1.0, 1.0),
+            (9, 8, 0.0, 1.0),
+        ] {
+            let img: Vec<f32> = (0..w * h).map(|i| ((i * 37) % 11) as f32 * 0.1).collect();
+            let (a, b) = (gaussian_kernel(sa), gaussian_kernel(sb));
+            let ours = separable_filter(&img, w, h, &a, &b);
+            let buf =
+                image::ImageBuffer::<image::Luma<f32>, Vec<f32>>::from_raw(w as u32, h as u32, img)
+                    .unwrap();
+            let theirs = imageproc::filter::separable_filter(&buf, &a, &b).into_raw();
+            assert_eq!(ours.len(), theirs.len());
+            for (x, y) in ours.iter().zip(&theirs) {
+                assert!((x - y).abs() < 1e-5, "{w}x{h}: {x} vs {y}");
+            }
         }
     }
 
@@ -652,7 +704,9 @@ mod tests {
         for i in [9, 10, 17, 18, 26, 14, 15, 23] {
             v[i] = 1.0;
         }
-        let (inside, bounds) = flood_fill(&v, w, h, 0.5, &[9]);
+        // Unsmoothed (one-tap kernels): the values as they are.
+        let mut values = smooth::from_image(&v, w, h, &[1.0], &[1.0]);
+        let (inside, bounds) = flood_fill(&mut values, 0.5, &[9]);
         assert!(inside[26] && inside[18] && !inside[14] && !inside[23]);
         assert_eq!(bounds[1], Some((1, 2)));
         assert_eq!(bounds[3], Some((2, 2)));
