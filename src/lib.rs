@@ -23,6 +23,7 @@ pub mod pipeline;
 pub mod plot;
 pub mod recording;
 pub mod report;
+pub mod simd;
 pub mod simulate;
 pub mod sync;
 pub mod synth;

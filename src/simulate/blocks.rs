@@ -67,7 +67,7 @@ pub struct BlockLu {
 /// Gaussian elimination with partial pivoting of the first 6 columns of the
 /// block `w`, recording the row interchanges in `swaps`. `first_column` is
 /// the global index of the block's first unknown, for the error.
-#[inline]
+#[inline(always)]
 fn eliminate<const C: usize>(
     w: &mut [[f64; C]],
     swaps: &mut [u8; N],
@@ -122,8 +122,14 @@ impl BlockSystem {
     }
 
     /// Factorise by stage-wise Gaussian elimination with partial pivoting,
-    /// reusing `lu`'s storage.
+    /// reusing `lu`'s storage (on AVX2 when the CPU has it: the same
+    /// arithmetic, twice as wide).
     pub fn factorize_into(&self, lu: &mut BlockLu) -> Result<(), Singular> {
+        crate::simd::run(true, || self.factorize_portable(lu))
+    }
+
+    #[inline(always)]
+    fn factorize_portable(&self, lu: &mut BlockLu) -> Result<(), Singular> {
         lu.stages.resize(
             self.intervals.len(),
             Stage {
@@ -164,6 +170,11 @@ impl BlockLu {
     /// first conditions, 6 per interval, 3 last conditions) and receives the
     /// solution in unknown order (6 per node).
     pub fn solve(&self, rhs: &mut [f64]) {
+        crate::simd::run(true, || self.solve_portable(rhs))
+    }
+
+    #[inline(always)]
+    fn solve_portable(&self, rhs: &mut [f64]) {
         let m = self.stages.len();
         assert_eq!(
             rhs.len(),
@@ -308,6 +319,12 @@ mod tests {
             let ax: f64 = (0..n).map(|c| dense[r][c] * x[c]).sum();
             assert!((ax - rhs[r]).abs() < 1e-11, "row {r}: {ax} vs {}", rhs[r]);
         }
+        // The baseline build gives the same bits as the dispatched (AVX2) one.
+        let mut portable = BlockLu::default();
+        sys.factorize_portable(&mut portable).unwrap();
+        let mut y = rhs.clone();
+        portable.solve_portable(&mut y);
+        assert!(x.iter().zip(&y).all(|(a, b)| a.to_bits() == b.to_bits()));
     }
 
     #[test]

@@ -66,10 +66,7 @@ impl<F: FnMut(usize, &mut [f32])> Smoothed<F> {
         let pieces = w.div_ceil(LANES);
         let ra = across.len() / 2;
         let padded_w = pieces * LANES + 2 * ra;
-        #[cfg(target_arch = "x86_64")]
-        let avx2 = std::arch::is_x86_feature_detected!("avx2");
-        #[cfg(not(target_arch = "x86_64"))]
-        let avx2 = false;
+        let avx2 = crate::simd::has_avx2();
         Self {
             fill,
             w,
@@ -134,7 +131,7 @@ impl<F: FnMut(usize, &mut [f32])> Smoothed<F> {
         }
         let mut out = [0.0f32; LANES];
         let (store, along) = (&self.row_store, &self.along);
-        dispatch(self.avx2, || down_piece(store, &sources, along, &mut out));
+        crate::simd::run(self.avx2, || down_piece(store, &sources, along, &mut out));
         self.sources = sources;
         self.both_store.push(out);
         let i = (self.both_store.len() - 1) as u32;
@@ -163,31 +160,12 @@ impl<F: FnMut(usize, &mut [f32])> Smoothed<F> {
         let input = &self.padded[start..start + LANES + self.across.len() - 1];
         let mut out = [0.0f32; LANES];
         let across = &self.across;
-        dispatch(self.avx2, || along_piece(input, across, &mut out));
+        crate::simd::run(self.avx2, || along_piece(input, across, &mut out));
         self.row_store.push(out);
         let i = (self.row_store.len() - 1) as u32;
         self.row_index[r * self.pieces + p] = i;
         i
     }
-}
-
-/// Run `f`, compiled for AVX2 when `avx2` (the CPU has it).
-#[inline(always)]
-fn dispatch(avx2: bool, f: impl FnOnce()) {
-    #[cfg(target_arch = "x86_64")]
-    if avx2 {
-        // SAFETY: `avx2` is true only when the CPU reports AVX2.
-        unsafe { with_avx2(f) };
-        return;
-    }
-    let _ = avx2;
-    f()
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn with_avx2(f: impl FnOnce()) {
-    f()
 }
 
 /// `out[l] = sum over k of across[k] * input[l + k]`, in the order of k.
@@ -237,4 +215,24 @@ pub fn from_image<'a>(
     Smoothed::new(w, h, across, along, move |r, row: &mut [f32]| {
         row.copy_from_slice(&image[r * w..(r + 1) * w])
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_same_bits_with_and_without_avx2() {
+        let (w, h) = (70usize, 30usize);
+        let image: Vec<f32> = (0..w * h).map(|i| ((i * 53) % 17) as f32 * 0.3).collect();
+        let k = [0.1f32, 0.2, 0.4, 0.2, 0.1];
+        let mut fast = from_image(&image, w, h, &k, &k);
+        let mut plain = from_image(&image, w, h, &k, &k);
+        plain.avx2 = false;
+        for r in 0..h {
+            for c in 0..w {
+                assert_eq!(fast.get(r, c).to_bits(), plain.get(r, c).to_bits());
+            }
+        }
+    }
 }
