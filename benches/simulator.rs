@@ -34,17 +34,25 @@ fn newton_matrix(c: &mut Criterion) {
     let mut system = BlockSystem::default();
     let mut lu = BlockLu::default();
     let nodes = state.nodes.len();
-    c.bench_function(&format!("assemble {nodes} nodes"), |b| {
-        b.iter(|| {
-            elastica::assemble(
-                &state.s,
-                &state.nodes,
-                &loads,
-                &mut residual,
-                Some(&mut system),
-            )
-        })
-    });
+    // Hermite-Simpson's midpoints with the neighbouring nodes' drag.
+    let mid_loads: Vec<NodeLoad> = loads.windows(2).map(|w| w[0]).collect();
+    for (name, mid) in [
+        ("trapezoid", None),
+        ("hermite-simpson", Some(&mid_loads[..])),
+    ] {
+        c.bench_function(&format!("assemble {nodes} nodes, {name}"), |b| {
+            b.iter(|| {
+                elastica::assemble(
+                    &state.s,
+                    &state.nodes,
+                    &loads,
+                    mid,
+                    &mut residual,
+                    Some(&mut system),
+                )
+            })
+        });
+    }
     c.bench_function(&format!("factorize {nodes} nodes"), |b| {
         b.iter(|| system.factorize_into(&mut lu).unwrap())
     });

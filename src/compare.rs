@@ -33,6 +33,8 @@ pub fn model(
         dt,
         scheme: Scheme::Bdf2,
         resolution,
+        // the trapezoidal rule, which the pipeline's `resolution` was chosen for.
+        space: simulate::Space::Trapezoid,
         drag_ratio,
     };
     let every = ((0.25 / dt).round() as usize).max(1);

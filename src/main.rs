@@ -18,6 +18,14 @@ struct Cli {
 }
 
 #[derive(Clone, Copy, ValueEnum)]
+enum SpaceArg {
+    /// The trapezoidal rule (second order).
+    Trapezoid,
+    /// Hermite-Simpson (fourth order).
+    HermiteSimpson,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
 enum SchemeArg {
     Euler,
     Bdf2,
@@ -106,6 +114,9 @@ enum Command {
         /// Mesh nodes per bending length.
         #[arg(long, default_value_t = simulate::DEFAULT_RESOLUTION)]
         resolution: f64,
+        /// The rule on the mesh's intervals [default: the library's].
+        #[arg(long, value_enum)]
+        space: Option<SpaceArg>,
         /// zeta_perp / zeta_par.
         #[arg(long, default_value_t = 2.0)]
         drag_ratio: f64,
@@ -239,10 +250,16 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             dt,
             scheme,
             resolution,
+            space,
             drag_ratio,
             out,
             shapes,
         } => {
+            let space = match space {
+                None => simulate::DEFAULT_SPACE,
+                Some(SpaceArg::Trapezoid) => simulate::Space::Trapezoid,
+                Some(SpaceArg::HermiteSimpson) => simulate::Space::HermiteSimpson,
+            };
             let scheme = match scheme {
                 SchemeArg::Euler => Scheme::Euler,
                 SchemeArg::Bdf2 => Scheme::Bdf2,
@@ -253,6 +270,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 dt,
                 scheme,
                 resolution,
+                space,
                 drag_ratio,
             };
             let start = std::time::Instant::now();
@@ -339,11 +357,18 @@ fn bench_sim(out: &std::path::Path) -> anyhow::Result<()> {
     let points: Vec<pareto::Point> = rows
         .iter()
         .map(|r| pareto::Point {
-            name: format!("{} dt {} res {}", r.scheme.name(), r.dt, r.resolution),
+            name: format!(
+                "{} dt {} {} res {}",
+                r.scheme.name(),
+                r.dt,
+                r.space.name(),
+                r.resolution
+            ),
             cost: r.wall_70_s,
             error: r.peak_force_rel_err.abs().max(1e-6),
-            default: r.scheme == spaghetti::simulate::Scheme::Bdf2
+            default: r.scheme == spaghetti::simulate::SimParams::default().scheme
                 && r.dt == spaghetti::simulate::DEFAULT_DT
+                && r.space == spaghetti::simulate::DEFAULT_SPACE
                 && r.resolution == spaghetti::simulate::DEFAULT_RESOLUTION,
         })
         .collect();

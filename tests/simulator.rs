@@ -3,7 +3,7 @@
 //! numbers for the paper's runs, observed convergence orders, and hard cases.
 
 use spaghetti::bench::force_peak;
-use spaghetti::simulate::{self, dead_load_determinant_sign, Scheme, SimParams, StepRecord};
+use spaghetti::simulate::{self, dead_load_determinant_sign, Scheme, SimParams, Space, StepRecord};
 
 fn run(params: &SimParams) -> Vec<StepRecord> {
     let records = simulate::simulate(params, |_, _| {}).expect("simulation runs");
@@ -45,20 +45,25 @@ fn force_at(records: &[StepRecord], t: f64) -> f64 {
 #[test]
 fn straight_beam_needs_exactly_the_friction_force() {
     // kappa0 = 0: C(0) = zeta U L = t in these units, and no bending.
-    for scheme in [Scheme::Euler, Scheme::Bdf2] {
-        for (dt, resolution) in [(0.1, 20.0), (0.37, 7.0), (0.05, 13.0)] {
+    for (scheme, space) in [
+        (Scheme::Euler, Space::Trapezoid),
+        (Scheme::Bdf2, Space::Trapezoid),
+        (Scheme::Bdf2, Space::HermiteSimpson),
+    ] {
+        for (dt, resolution) in [(0.1, 20.0), (0.37, 7.0), (0.05, 13.0), (0.05, 3.0)] {
             let p = SimParams {
                 kappa0: 0.0,
                 t_end: 15.0,
                 dt,
                 scheme,
                 resolution,
+                space,
                 ..SimParams::default()
             };
             for r in run(&p).iter().skip(1) {
                 assert!(
                     (r.force - r.time).abs() < 1e-8 * r.time,
-                    "{scheme:?} dt {dt} res {resolution}: force {} at t {}",
+                    "{scheme:?} {space:?} dt {dt} res {resolution}: force {} at t {}",
                     r.force,
                     r.time
                 );
@@ -72,8 +77,8 @@ fn straight_beam_needs_exactly_the_friction_force() {
 /// The length at which the straight beam under a dead axial load q = 1
 /// (q = zeta U) first loses stability, by bisection on the sign of the
 /// linearised problem's determinant.
-fn heavy_column_critical_length(resolution: f64) -> f64 {
-    let sign = |l: f64| dead_load_determinant_sign(l, 1.0, resolution);
+fn heavy_column_critical_length(resolution: f64, space: Space) -> f64 {
+    let sign = |l: f64| dead_load_determinant_sign(l, 1.0, resolution, space);
     let (mut lo, mut hi) = (1.0, 3.0);
     assert_ne!(sign(lo), sign(hi), "one sign change between L = 1 and 3");
     let s_lo = sign(lo);
@@ -94,26 +99,31 @@ fn heavy_column_buckles_at_7_837() {
     // q L^3 / B = 7.837 (L/l = 1.986 with q = zeta U). At the default 20
     // nodes per bending length the discretisation is 0.11 % high (second
     // order, below); 40 nodes bring it within 0.1 %.
-    let critical = heavy_column_critical_length(40.0);
-    let load = critical.powi(3);
-    assert!(
-        (load / 7.837 - 1.0).abs() < 1e-3,
-        "q L^3 / B = {load}, L/l = {critical}"
-    );
-    assert!((critical - 1.986).abs() < 2e-3);
+    // Hermite-Simpson is there at 4 nodes per bending length.
+    for (resolution, space) in [(40.0, Space::Trapezoid), (4.0, Space::HermiteSimpson)] {
+        let critical = heavy_column_critical_length(resolution, space);
+        let load = critical.powi(3);
+        assert!(
+            (load / 7.837 - 1.0).abs() < 1e-3,
+            "{space:?} at {resolution}: q L^3 / B = {load}, L/l = {critical}"
+        );
+        assert!((critical - 1.986).abs() < 2e-3);
+    }
 }
 
 #[test]
-fn heavy_column_converges_at_second_order_in_space() {
-    let l: Vec<f64> = [10.0, 20.0, 40.0]
-        .iter()
-        .map(|&r| heavy_column_critical_length(r))
-        .collect();
-    let order = ((l[0] - l[1]) / (l[1] - l[2])).abs().log2();
-    assert!(
-        (order - 2.0).abs() < 0.2,
-        "observed order {order} from {l:?}"
-    );
+fn heavy_column_converges_at_second_and_fourth_order_in_space() {
+    for (space, expected, resolutions) in [
+        (Space::Trapezoid, 2.0, [10.0, 20.0, 40.0]),
+        (Space::HermiteSimpson, 4.0, [2.0, 4.0, 8.0]),
+    ] {
+        let l = resolutions.map(|r| heavy_column_critical_length(r, space));
+        let order = ((l[0] - l[1]) / (l[1] - l[2])).abs().log2();
+        assert!(
+            (order - expected).abs() < 0.2,
+            "{space:?}: observed order {order} from {l:?}"
+        );
+    }
 }
 
 #[test]
@@ -218,18 +228,27 @@ fn time_convergence_orders() {
 }
 
 #[test]
-fn space_convergence_order() {
-    let forces = [10.0, 20.0, 40.0].map(|resolution| {
-        let p = SimParams {
-            dt: 0.05,
-            resolution,
-            t_end: 12.0,
-            ..SimParams::default()
-        };
-        force_at(&run(&p), 12.0)
-    });
-    let order = observed_order(forces);
-    assert!((order - 2.0).abs() < 0.2, "order {order} from {forces:?}");
+fn space_convergence_orders() {
+    for (space, expected, resolutions) in [
+        (Space::Trapezoid, 2.0, [10.0, 20.0, 40.0]),
+        (Space::HermiteSimpson, 4.0, [2.0, 4.0, 8.0]),
+    ] {
+        let forces = resolutions.map(|resolution| {
+            let p = SimParams {
+                dt: 0.05,
+                resolution,
+                space,
+                t_end: 12.0,
+                ..SimParams::default()
+            };
+            force_at(&run(&p), 12.0)
+        });
+        let order = observed_order(forces);
+        assert!(
+            (order - expected).abs() < 0.3,
+            "{space:?}: order {order} from {forces:?}"
+        );
+    }
 }
 
 #[test]

@@ -10,7 +10,7 @@ pub mod vision;
 use std::collections::HashMap;
 use std::time::Instant;
 
-use crate::simulate::{simulate, Scheme, SimError, SimParams, StepRecord};
+use crate::simulate::{simulate, Scheme, SimError, SimParams, Space, StepRecord};
 
 /// The force peak of a simulated history: the largest sample refined by the
 /// parabola through it and its two neighbours, so the peak's value and time
@@ -45,6 +45,8 @@ pub struct SimBenchRow {
     pub scheme: Scheme,
     /// Time step (l/U).
     pub dt: f64,
+    /// Rule on the mesh's intervals.
+    pub space: Space,
     /// Nodes per bending length.
     pub resolution: f64,
     /// Wall time to reach t* = 30 (s).
@@ -94,18 +96,36 @@ fn time_key(t: f64) -> i64 {
 /// The settings `spaghetti bench sim` measures.
 pub fn sim_grid() -> Vec<SimParams> {
     let mut grid = Vec::new();
-    for (scheme, dts) in [
-        (Scheme::Euler, &[0.1, 0.05, 0.025, 0.0125][..]),
-        (Scheme::Bdf2, &[0.2, 0.1, 0.05, 0.025][..]),
+    let bdf2_dts = &[0.2, 0.1, 0.05, 0.04, 0.025][..];
+    for (scheme, space, dts, resolutions) in [
+        (
+            Scheme::Euler,
+            Space::Trapezoid,
+            &[0.1, 0.05, 0.025, 0.0125][..],
+            &[10.0, 20.0, 40.0][..],
+        ),
+        (
+            Scheme::Bdf2,
+            Space::Trapezoid,
+            bdf2_dts,
+            &[10.0, 20.0, 40.0][..],
+        ),
+        (
+            Scheme::Bdf2,
+            Space::HermiteSimpson,
+            bdf2_dts,
+            &[3.0, 4.0, 6.0][..],
+        ),
     ] {
         for &dt in dts {
-            for resolution in [10.0, 20.0, 40.0] {
+            for &resolution in resolutions {
                 grid.push(SimParams {
                     kappa0: 0.001,
                     t_end: 70.0,
                     dt,
                     scheme,
                     resolution,
+                    space,
                     ..SimParams::default()
                 });
             }
@@ -114,16 +134,18 @@ pub fn sim_grid() -> Vec<SimParams> {
     grid
 }
 
-/// The converged reference: BDF2 at dt = 0.0125 with 80 nodes per bending
-/// length (its own error is some 1e-4 of the peak, from the observed
-/// second-order convergence in dt and in space).
+/// The converged reference: BDF2 at dt = 0.00625 with Hermite-Simpson at
+/// 10 nodes per bending length (its own error is some 2e-5 of the peak,
+/// from the observed second-order convergence in dt and fourth-order in
+/// space).
 pub fn sim_reference() -> SimParams {
     SimParams {
         kappa0: 0.001,
         t_end: 70.0,
-        dt: 0.0125,
+        dt: 0.00625,
         scheme: Scheme::Bdf2,
-        resolution: 80.0,
+        resolution: 10.0,
+        space: Space::HermiteSimpson,
         ..SimParams::default()
     }
 }
@@ -157,6 +179,7 @@ pub fn bench_sim(
         let row = SimBenchRow {
             scheme: params.scheme,
             dt: params.dt,
+            space: params.space,
             resolution: params.resolution,
             wall_30_s,
             wall_70_s,
@@ -174,9 +197,10 @@ pub fn bench_sim(
 }
 
 /// Column names of [`SimBenchRow`] as written to CSV.
-pub const SIM_BENCH_HEADER: [&str; 11] = [
+pub const SIM_BENCH_HEADER: [&str; 12] = [
     "scheme",
     "dt_star",
+    "space",
     "nodes_per_l",
     "wall_30_s",
     "wall_70_s",
@@ -191,10 +215,13 @@ pub const SIM_BENCH_HEADER: [&str; 11] = [
 impl SimBenchRow {
     /// The row's fields as CSV strings, in [`SIM_BENCH_HEADER`] order.
     pub fn csv_fields(&self) -> Vec<String> {
-        let mut v = vec![self.scheme.name().to_string()];
+        let mut v = vec![
+            self.scheme.name().to_string(),
+            self.dt.to_string(),
+            self.space.name().to_string(),
+        ];
         v.extend(
             [
-                self.dt,
                 self.resolution,
                 self.wall_30_s,
                 self.wall_70_s,
@@ -214,9 +241,13 @@ impl SimBenchRow {
     /// One line of the printed table.
     pub fn table_line(&self) -> String {
         format!(
-            "{:<6} {:>7.4} {:>5} {:>8.3} {:>8.3} {:>9.4} {:>+9.3}% {:>+8.4} {:>+8.3}% {:>+8.3}% {:>8.2e}",
+            "{:<6} {:>7.4} {:<5} {:>4} {:>8.3} {:>8.3} {:>9.4} {:>+9.3}% {:>+8.4} {:>+8.3}% {:>+8.3}% {:>8.2e}",
             self.scheme.name(),
             self.dt,
+            match self.space {
+                Space::Trapezoid => "trap",
+                Space::HermiteSimpson => "h-s",
+            },
             self.resolution,
             self.wall_30_s,
             self.wall_70_s,
@@ -231,7 +262,7 @@ impl SimBenchRow {
 
     /// Header of the printed table.
     pub fn table_header() -> &'static str {
-        "scheme      dt  n/l  wall30 s wall70 s      peak  peak err   dt_peak  p13-30 err p30-70 err  E rms err"
+        "scheme      dt space  n/l wall30 s wall70 s      peak  peak err   dt_peak  p13-30 err p30-70 err  E rms err"
     }
 }
 

@@ -20,11 +20,14 @@
 //! drag `F = -v_s e_s - r v_n e_n` for the simulator, or a dead axial load
 //! `F = -q e_x` for the static (heavy-column) reference.
 //!
-//! Each interval between neighbouring nodes gets the trapezoidal rule,
-//! `u_{i+1} - u_i - (s_{i+1} - s_i)/2 (f(u_i) + f(u_{i+1})) = 0`, which is
-//! second order in the node spacing, stays well-conditioned for an interval
-//! of any length down to zero, and evaluates the load at the nodes, where the
-//! material velocities are known exactly (see the parent module).
+//! Each interval between neighbouring nodes gets either Hermite-Simpson
+//! ([`Space::HermiteSimpson`], fourth order in the node spacing: Simpson's
+//! rule with the cubic's midpoint, the load evaluated there too) or the
+//! trapezoidal rule, `u_{i+1} - u_i - (s_{i+1} - s_i)/2 (f(u_i) +
+//! f(u_{i+1})) = 0` (second order). Both stay well-conditioned for an
+//! interval of any length down to zero, and both evaluate the load at
+//! material points, whose velocities are known exactly (see the parent
+//! module).
 //!
 //! Nodes are ordered from the tip (index 0) to the nozzle (last); the
 //! equations are the three tip conditions, six per interval, then the three
@@ -133,16 +136,71 @@ pub fn node_rhs(u: &NodeState, load: NodeLoad) -> (NodeState, [[f64; NVAR]; NVAR
     (f, j)
 }
 
+/// The rule on each interval between neighbouring nodes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Space {
+    /// The trapezoidal rule: second order in the node spacing.
+    Trapezoid,
+    /// Hermite-Simpson (the 3-stage Lobatto IIIA collocation in its
+    /// compressed form): fourth order. Each interval's midpoint state is
+    /// the cubic through its ends, `u_m = (u_i + u_{i+1}) / 2 + d (f_i -
+    /// f_{i+1}) / 8`, and the interval's equation is Simpson's rule
+    /// `u_{i+1} - u_i = d (f_i + 4 f_m + f_{i+1}) / 6` (`d = s_{i+1} -
+    /// s_i`), with the load at the midpoint: the unknowns stay the nodes',
+    /// so the Jacobian keeps its block structure.
+    HermiteSimpson,
+}
+
+impl Space {
+    /// The name used on the command line and in tables.
+    pub fn name(self) -> &'static str {
+        match self {
+            Space::Trapezoid => "trapezoid",
+            Space::HermiteSimpson => "hermite-simpson",
+        }
+    }
+}
+
+/// The Hermite-Simpson midpoint state of the interval from `a` to `b`
+/// (arc lengths `sa`, `sb`), from the ends' states and right-hand sides.
+#[inline]
+pub fn midpoint(
+    sa: f64,
+    sb: f64,
+    a: &NodeState,
+    b: &NodeState,
+    fa: &NodeState,
+    fb: &NodeState,
+) -> NodeState {
+    let eighth = 0.125 * (sb - sa);
+    std::array::from_fn(|v| 0.5 * (a[v] + b[v]) + eighth * (fa[v] - fb[v]))
+}
+
+/// Every interval's Hermite-Simpson midpoint state, for the converged `u`.
+pub fn midpoints(s: &[f64], u: &[NodeState], loads: &[NodeLoad]) -> Vec<NodeState> {
+    let f: Vec<NodeState> = u
+        .iter()
+        .zip(loads)
+        .map(|(u, &l)| node_rhs(u, l).0)
+        .collect();
+    (0..u.len().saturating_sub(1))
+        .map(|i| midpoint(s[i], s[i + 1], &u[i], &u[i + 1], &f[i], &f[i + 1]))
+        .collect()
+}
+
 /// Residual and (if `jacobian` is given) Jacobian of the discrete
 /// boundary-value problem.
 ///
 /// `s[i]` is node i's arc length (decreasing from the tip to the nozzle),
-/// `u[i]` its state and `loads[i]` its load. Writes `residual` (length
-/// `6 n`, in equation order) and the blocks of `jacobian`.
+/// `u[i]` its state and `loads[i]` its load; `mid_loads[i]`, the load at
+/// interval i's midpoint, selects Hermite-Simpson (the trapezoidal rule
+/// without it). Writes `residual` (length `6 n`, in equation order) and
+/// the blocks of `jacobian`.
 pub fn assemble(
     s: &[f64],
     u: &[NodeState],
     loads: &[NodeLoad],
+    mid_loads: Option<&[NodeLoad]>,
     residual: &mut Vec<f64>,
     mut jacobian: Option<&mut BlockSystem>,
 ) {
@@ -174,8 +232,41 @@ pub fn assemble(
     let (mut f_prev, mut j_prev) = node_rhs(&u[0], loads[0]);
     for i in 0..n - 1 {
         let (f_next, j_next) = node_rhs(&u[i + 1], loads[i + 1]);
-        let half = 0.5 * (s[i + 1] - s[i]);
         let row0 = 3 + NVAR * i;
+        if let Some(mid_loads) = mid_loads {
+            let d = s[i + 1] - s[i];
+            let um = midpoint(s[i], s[i + 1], &u[i], &u[i + 1], &f_prev, &f_next);
+            let (fm, jm) = node_rhs(&um, mid_loads[i]);
+            let sixth = d / 6.0;
+            for c in 0..NVAR {
+                residual[row0 + c] =
+                    u[i + 1][c] - u[i][c] - sixth * (f_prev[c] + 4.0 * fm[c] + f_next[c]);
+            }
+            if let Some(jac) = jacobian.as_deref_mut() {
+                // d u_m / d u_i = I/2 + d/8 J_i and d u_m / d u_{i+1} = I/2 - d/8 J_{i+1}.
+                let eighth = 0.125 * d;
+                let mut a = [[0.0; NVAR]; NVAR];
+                let mut b = [[0.0; NVAR]; NVAR];
+                for c in 0..NVAR {
+                    for v in 0..NVAR {
+                        let (mut jm_a, mut jm_b) = (0.5 * jm[c][v], 0.5 * jm[c][v]);
+                        for w in 0..NVAR {
+                            jm_a += eighth * jm[c][w] * j_prev[w][v];
+                            jm_b -= eighth * jm[c][w] * j_next[w][v];
+                        }
+                        a[c][v] = -sixth * (j_prev[c][v] + 4.0 * jm_a);
+                        b[c][v] = -sixth * (j_next[c][v] + 4.0 * jm_b);
+                    }
+                    a[c][c] -= 1.0;
+                    b[c][c] += 1.0;
+                }
+                jac.intervals.push((a, b));
+            }
+            f_prev = f_next;
+            j_prev = j_next;
+            continue;
+        }
+        let half = 0.5 * (s[i + 1] - s[i]);
         for c in 0..NVAR {
             residual[row0 + c] = u[i + 1][c] - u[i][c] - half * (f_prev[c] + f_next[c]);
         }
@@ -197,8 +288,21 @@ pub fn assemble(
     }
 }
 
-/// Bending energy `1/2 * integral of kappa^2 ds` by the trapezoidal rule (B/l).
-pub fn bending_energy(s: &[f64], u: &[NodeState]) -> f64 {
+/// Bending energy `1/2 * integral of kappa^2 ds` (B/l): by the
+/// trapezoidal rule, or by Simpson's with the intervals' midpoint states
+/// `mid` when there are any.
+pub fn bending_energy(s: &[f64], u: &[NodeState], mid: &[NodeState]) -> f64 {
+    if !mid.is_empty() {
+        return s
+            .windows(2)
+            .zip(u.windows(2))
+            .zip(mid)
+            .map(|((s, u), m)| {
+                (s[0] - s[1]).abs() / 12.0
+                    * (u[0][KAPPA].powi(2) + 4.0 * m[KAPPA].powi(2) + u[1][KAPPA].powi(2))
+            })
+            .sum();
+    }
     s.windows(2)
         .zip(u.windows(2))
         .map(|(s, u)| 0.25 * (s[0] - s[1]).abs() * (u[0][KAPPA].powi(2) + u[1][KAPPA].powi(2)))
@@ -208,6 +312,62 @@ pub fn bending_energy(s: &[f64], u: &[NodeState]) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Hermite-Simpson's interval blocks against central differences of its
+    /// residual, on a bent three-node mesh with drag at nodes and midpoints.
+    #[test]
+    fn hermite_simpson_jacobian_matches_finite_differences() {
+        let s = [1.3, 0.8, 0.0];
+        let base: Vec<NodeState> = vec![
+            [0.4, 0.0, 0.0, 0.0, 1.1, 0.3],
+            [0.25, -0.2, 0.5, 0.7, 0.6, 0.15],
+            [0.0, 0.35, -0.4, 1.6, 0.0, 0.0],
+        ];
+        let drag = |a: f64, bx: f64, by: f64| NodeLoad::Drag {
+            drag_ratio: 2.0,
+            a,
+            bx,
+            by,
+        };
+        let loads = [
+            drag(9.0, -8.0, -2.0),
+            drag(9.0, -5.0, -1.0),
+            drag(9.0, -1.0, 0.1),
+        ];
+        let mid = [drag(9.0, -6.5, -1.5), drag(9.0, -3.0, -0.4)];
+        let mut residual = Vec::new();
+        let mut jac = BlockSystem::default();
+        assemble(&s, &base, &loads, Some(&mid), &mut residual, Some(&mut jac));
+        for node in 0..3 {
+            for v in 0..NVAR {
+                let eps = 1e-6;
+                let (mut up, mut down) = (base.clone(), base.clone());
+                up[node][v] += eps;
+                down[node][v] -= eps;
+                let (mut rp, mut rm) = (Vec::new(), Vec::new());
+                assemble(&s, &up, &loads, Some(&mid), &mut rp, None);
+                assemble(&s, &down, &loads, Some(&mid), &mut rm, None);
+                for (i, (a, b)) in jac.intervals.iter().enumerate() {
+                    let block = if node == i {
+                        a
+                    } else if node == i + 1 {
+                        b
+                    } else {
+                        continue;
+                    };
+                    for (c, block_row) in block.iter().enumerate() {
+                        let row = 3 + NVAR * i + c;
+                        let fd = (rp[row] - rm[row]) / (2.0 * eps);
+                        assert!(
+                            (fd - block_row[v]).abs() < 1e-7,
+                            "interval {i}, eq {c}, node {node} var {v}: {} vs {fd}",
+                            block_row[v]
+                        );
+                    }
+                }
+            }
+        }
+    }
 
     /// The analytic Jacobian against central differences, for both loads, at
     /// a generic state.

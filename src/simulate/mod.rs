@@ -27,6 +27,13 @@
 //! about 2 % (as reported for an independent implementation). The two agree
 //! in the continuum.
 //!
+//! With Hermite-Simpson ([`Space`]) the load is also needed at each
+//! interval's midpoint. Between two material nodes that midpoint is a
+//! material point as well, and its positions at earlier steps are kept in
+//! the states ([`BeamState::mid`]); only the interval ending at the nozzle
+//! has a midpoint that is not, and its material's old position is read from
+//! the old state's cubic Hermite interpolant (fourth order, like the rule).
+//!
 //! The number of nodes grows with `L` at a fixed resolution per bending
 //! length, so a step costs `O(L)`.
 //!
@@ -52,7 +59,8 @@ pub mod elastica;
 use std::collections::VecDeque;
 
 use blocks::{BlockLu, BlockSystem};
-use elastica::{NodeLoad, NodeState, FORCE, KAPPA, NVAR, X, Y};
+pub use elastica::Space;
+use elastica::{NodeLoad, NodeState, FORCE, KAPPA, NVAR, THETA, X, Y};
 
 /// A step is shortened down to `dt / 2^MAX_SPLITS` before the simulation
 /// gives up.
@@ -90,6 +98,8 @@ pub struct SimParams {
     pub scheme: Scheme,
     /// Mesh nodes per bending length (the node spacing is `1 / resolution` l).
     pub resolution: f64,
+    /// The rule on each interval of the mesh.
+    pub space: Space,
     /// zeta_perp / zeta_par.
     pub drag_ratio: f64,
 }
@@ -103,15 +113,18 @@ impl Default for SimParams {
             dt: DEFAULT_DT,
             scheme: Scheme::Bdf2,
             resolution: DEFAULT_RESOLUTION,
+            space: DEFAULT_SPACE,
             drag_ratio: 2.0,
         }
     }
 }
 
 /// Default time step (l/U) of the default scheme, BDF2.
-pub const DEFAULT_DT: f64 = 0.05;
-/// Default mesh nodes per bending length.
-pub const DEFAULT_RESOLUTION: f64 = 20.0;
+pub const DEFAULT_DT: f64 = 0.04;
+/// Default mesh nodes per bending length (for the default rule).
+pub const DEFAULT_RESOLUTION: f64 = 3.0;
+/// Default rule on the mesh's intervals.
+pub const DEFAULT_SPACE: Space = Space::HermiteSimpson;
 
 /// Why a simulation could not run or could not go on.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -196,6 +209,9 @@ pub struct BeamState {
     /// How many leading nodes are material nodes (`s = L - k h`); the one
     /// after them, if any, is the nozzle node.
     pub n_material: usize,
+    /// Hermite-Simpson only: the state at each interval's midpoint, same
+    /// order (empty for the trapezoidal rule).
+    pub mid: Vec<NodeState>,
 }
 
 impl BeamState {
@@ -209,7 +225,7 @@ impl BeamState {
     }
     /// Bending energy `1/2 * integral of kappa^2 ds` (B/l).
     pub fn energy(&self) -> f64 {
-        elastica::bending_energy(&self.s, &self.nodes)
+        elastica::bending_energy(&self.s, &self.nodes, &self.mid)
     }
     /// Tip position (x, y) (l).
     pub fn tip(&self) -> [f64; 2] {
@@ -229,6 +245,56 @@ impl BeamState {
         let w = if s0 > s1 { (s0 - s) / (s0 - s1) } else { 0.0 };
         let (u0, u1) = (self.nodes[j - 1], self.nodes[j]);
         std::array::from_fn(|v| u0[v] + w * (u1[v] - u0[v]))
+    }
+
+    /// Position (x, y) (l) at arc length `sigma` (l): the cubic Hermite
+    /// interpolant between the nodes, with the tangent (cos theta, sin
+    /// theta) as its derivative (fourth order, like Hermite-Simpson); for
+    /// `sigma <= 0`, material still straight inside the nozzle.
+    fn position_at(&self, sigma: f64) -> [f64; 2] {
+        if sigma <= 0.0 {
+            return [sigma, 0.0];
+        }
+        let j = self
+            .s
+            .partition_point(|&sj| sj > sigma)
+            .clamp(1, self.s.len() - 1);
+        let (s0, s1) = (self.s[j - 1], self.s[j]);
+        let (a, b) = (&self.nodes[j - 1], &self.nodes[j]);
+        let d = s0 - s1;
+        let tau = if d > 0.0 { (s0 - sigma) / d } else { 0.0 };
+        let (t2, t3) = (tau * tau, tau * tau * tau);
+        let (h00, h10, h01, h11) = (
+            2.0 * t3 - 3.0 * t2 + 1.0,
+            t3 - 2.0 * t2 + tau,
+            -2.0 * t3 + 3.0 * t2,
+            t3 - t2,
+        );
+        // d/dtau = -d d/ds, as s decreases from node j - 1 to node j.
+        let (sa, ca) = a[THETA].sin_cos();
+        let (sb, cb) = b[THETA].sin_cos();
+        [
+            h00 * a[X] - h10 * d * ca + h01 * b[X] - h11 * d * cb,
+            h00 * a[Y] - h10 * d * sa + h01 * b[Y] - h11 * d * sb,
+        ]
+    }
+
+    /// Position at this instant of the material now at the midpoint of
+    /// interval `i` of a mesh at time `t_new` whose node `i` is at `s_i`
+    /// (`material`: the interval joins two material nodes, so its midpoint
+    /// is a material point, `(i + 1/2) h` from the tip; else it is the
+    /// interval ending at the nozzle, whose midpoint is at `s_i / 2`).
+    fn mid_position(&self, i: usize, s_i: f64, material: bool, t_new: f64, h: f64) -> [f64; 2] {
+        let sigma = if material {
+            self.time - (i as f64 + 0.5) * h
+        } else {
+            0.5 * s_i - (t_new - self.time)
+        };
+        if material && sigma > 0.0 && i + 1 < self.n_material && !self.mid.is_empty() {
+            // The same material interval then: its stored midpoint.
+            return [self.mid[i][X], self.mid[i][Y]];
+        }
+        self.position_at(sigma)
     }
 
     /// Position of material node `k` at this instant, or, for material that
@@ -262,28 +328,32 @@ pub fn material_mesh(length: f64, h: f64) -> (Vec<f64>, usize) {
 }
 
 /// The initial condition at `t = 1`: a circular arc of curvature `kappa0`,
-/// with the straight beam's force `C = L - s` as a first guess.
-pub fn initial_arc(kappa0: f64, h: f64) -> BeamState {
+/// with the straight beam's force `C = L - s` as a first guess (and, for
+/// Hermite-Simpson, the arc's midpoints).
+pub fn initial_arc(kappa0: f64, h: f64, space: Space) -> BeamState {
     let length = 1.0;
     let (s, n_material) = material_mesh(length, h);
-    let nodes = s
-        .iter()
-        .map(|&s| {
-            let theta = kappa0 * s;
-            // sin(k s)/k and (1 - cos(k s))/k, accurate for small k s.
-            let (x, y) = if (kappa0 * s).abs() < 1e-4 {
-                (s - kappa0 * kappa0 * s.powi(3) / 6.0, 0.5 * kappa0 * s * s)
-            } else {
-                (theta.sin() / kappa0, (1.0 - theta.cos()) / kappa0)
-            };
-            [theta, kappa0, 0.0, length - s, x, y]
-        })
-        .collect();
+    let arc = |s: f64| -> NodeState {
+        let theta = kappa0 * s;
+        // sin(k s)/k and (1 - cos(k s))/k, accurate for small k s.
+        let (x, y) = if (kappa0 * s).abs() < 1e-4 {
+            (s - kappa0 * kappa0 * s.powi(3) / 6.0, 0.5 * kappa0 * s * s)
+        } else {
+            (theta.sin() / kappa0, (1.0 - theta.cos()) / kappa0)
+        };
+        [theta, kappa0, 0.0, length - s, x, y]
+    };
+    let nodes = s.iter().map(|&s| arc(s)).collect();
+    let mid = match space {
+        Space::Trapezoid => Vec::new(),
+        Space::HermiteSimpson => s.windows(2).map(|w| arc(0.5 * (w[0] + w[1]))).collect(),
+    };
     BeamState {
         time: length,
         s,
         nodes,
         n_material,
+        mid,
     }
 }
 
@@ -328,6 +398,7 @@ impl StepRecord {
 #[derive(Default)]
 struct Workspace {
     loads: Vec<NodeLoad>,
+    mid_loads: Vec<NodeLoad>,
     residual: Vec<f64>,
     system: BlockSystem,
     lu: BlockLu,
@@ -343,6 +414,7 @@ fn newton(
     s: &[f64],
     u: &mut [NodeState],
     loads: &[NodeLoad],
+    mid_loads: Option<&[NodeLoad]>,
     ws: &mut Workspace,
 ) -> Result<u32, NewtonFailure> {
     const MAX_ITERATIONS: u32 = 25;
@@ -356,6 +428,7 @@ fn newton(
             s,
             u,
             loads,
+            mid_loads,
             &mut ws.residual,
             refresh.then_some(&mut ws.system),
         );
@@ -432,7 +505,7 @@ impl Integrator {
         params.validate()?;
         let h = 1.0 / params.resolution;
         Ok(Self {
-            history: VecDeque::from([initial_arc(params.kappa0, h)]),
+            history: VecDeque::from([initial_arc(params.kappa0, h, params.space)]),
             h,
             next_dt: params.dt,
             params,
@@ -523,9 +596,48 @@ impl Integrator {
             };
             guess.push(g);
         }
+        // Hermite-Simpson: the loads at the intervals' midpoints, from the
+        // old positions of the material there.
+        ws.mid_loads.clear();
+        if self.params.space == Space::HermiteSimpson {
+            for (i, &si) in s.iter().enumerate().take(s.len() - 1) {
+                let material = i + 1 < n_material;
+                let old = |st: &BeamState| st.mid_position(i, si, material, t_new, h);
+                let r1 = old(cur);
+                let b = match bdf2 {
+                    Some((prev, w)) => {
+                        let r2 = old(prev);
+                        let c1 = -(1.0 + w) / dt;
+                        let c2 = w * w / ((1.0 + w) * dt);
+                        [c1 * r1[0] + c2 * r2[0], c1 * r1[1] + c2 * r2[1]]
+                    }
+                    None => [-r1[0] / dt, -r1[1] / dt],
+                };
+                ws.mid_loads.push(NodeLoad::Drag {
+                    drag_ratio: r,
+                    a,
+                    bx: b[0],
+                    by: b[1],
+                });
+            }
+        }
         let loads = std::mem::take(&mut ws.loads);
-        let result = newton(&s, &mut guess, &loads, ws);
+        let mid_loads = std::mem::take(&mut ws.mid_loads);
+        let hermite = self.params.space == Space::HermiteSimpson;
+        let result = newton(
+            &s,
+            &mut guess,
+            &loads,
+            hermite.then_some(&mid_loads[..]),
+            ws,
+        );
+        let mid = if hermite && result.is_ok() {
+            elastica::midpoints(&s, &guess, &loads)
+        } else {
+            Vec::new()
+        };
         ws.loads = loads;
+        ws.mid_loads = mid_loads;
         let iterations = result?;
 
         Ok((
@@ -534,6 +646,7 @@ impl Integrator {
                 s,
                 nodes: guess,
                 n_material,
+                mid,
             },
             iterations,
         ))
@@ -615,7 +728,7 @@ pub fn simulate(
 /// `q` (B/l^3) per unit length, on the simulator's own mesh and scheme at
 /// `resolution` nodes per length. It changes sign where the straight beam
 /// loses stability (the heavy column: `q L^3 / B = 7.837`).
-pub fn dead_load_determinant_sign(length: f64, q: f64, resolution: f64) -> f64 {
+pub fn dead_load_determinant_sign(length: f64, q: f64, resolution: f64, space: Space) -> f64 {
     let h = 1.0 / resolution;
     let (s, _) = material_mesh(length, h);
     let u: Vec<NodeState> = s
@@ -623,9 +736,11 @@ pub fn dead_load_determinant_sign(length: f64, q: f64, resolution: f64) -> f64 {
         .map(|&s| [0.0, 0.0, 0.0, q * (length - s), s, 0.0])
         .collect();
     let loads = vec![NodeLoad::Dead { q }; s.len()];
+    let mid_loads = vec![NodeLoad::Dead { q }; s.len() - 1];
+    let mid = (space == Space::HermiteSimpson).then_some(&mid_loads[..]);
     let mut residual = Vec::new();
     let mut system = BlockSystem::default();
-    elastica::assemble(&s, &u, &loads, &mut residual, Some(&mut system));
+    elastica::assemble(&s, &u, &loads, mid, &mut residual, Some(&mut system));
     let mut lu = BlockLu::default();
     match system.factorize_into(&mut lu) {
         Ok(()) => lu.log_det().0,

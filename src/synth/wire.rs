@@ -80,6 +80,9 @@ impl WireMotion {
             dt: sim.dt,
             scheme: Scheme::Bdf2,
             resolution: sim.resolution,
+            // the trapezoidal rule: a campaign's seed gives the same recordings as
+            // when data-samples/ was made.
+            space: simulate::Space::Trapezoid,
             drag_ratio: sim.drag_ratio,
         };
         let mut states = Vec::new();
