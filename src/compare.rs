@@ -4,7 +4,20 @@
 //! length falls as kappa0 grows).
 
 use crate::simulate::elastica::KAPPA;
-use crate::simulate::{self, Scheme, SimError, SimParams, StepRecord};
+use crate::simulate::{self, Scheme, SimError, SimParams, Space, StepRecord};
+
+/// The simulator's discretisation and drag, all dimensionless.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ModelSettings {
+    /// Time step (l/U).
+    pub dt: f64,
+    /// Nodes per bending length.
+    pub resolution: f64,
+    /// Rule on the mesh's intervals.
+    pub space: Space,
+    /// zeta_perp / zeta_par.
+    pub drag_ratio: f64,
+}
 
 /// A simulated run.
 #[derive(Debug, Clone)]
@@ -20,21 +33,20 @@ pub struct Model {
 }
 
 /// Simulate from t* = 1 to `t_end`.
-pub fn model(
-    kappa0: f64,
-    t_end: f64,
-    dt: f64,
-    resolution: f64,
-    drag_ratio: f64,
-) -> Result<Model, SimError> {
+pub fn model(kappa0: f64, t_end: f64, settings: &ModelSettings) -> Result<Model, SimError> {
+    let ModelSettings {
+        dt,
+        resolution,
+        space,
+        drag_ratio,
+    } = *settings;
     let params = SimParams {
         kappa0,
         t_end: t_end.max(1.0 + dt),
         dt,
         scheme: Scheme::Bdf2,
         resolution,
-        // the trapezoidal rule, which the pipeline's `resolution` was chosen for.
-        space: simulate::Space::Trapezoid,
+        space,
         drag_ratio,
     };
     let every = ((0.25 / dt).round() as usize).max(1);
@@ -42,16 +54,17 @@ pub fn model(
     let mut step = 0usize;
     let records = simulate::simulate(&params, |_, state| {
         if step % every == 0 {
-            curvature.push((
-                state.time,
-                state
-                    .s
-                    .iter()
-                    .zip(&state.nodes)
-                    .rev()
-                    .map(|(s, u)| (*s, u[KAPPA]))
-                    .collect(),
-            ));
+            // Nodes, and Hermite-Simpson's midpoints between them (twice
+            // the samples of a coarse mesh), from the nozzle out.
+            let mut profile: Vec<(f64, f64)> = Vec::with_capacity(2 * state.s.len());
+            for (i, (s, u)) in state.s.iter().zip(&state.nodes).enumerate() {
+                profile.push((*s, u[KAPPA]));
+                if let (Some(m), Some(next)) = (state.mid.get(i), state.s.get(i + 1)) {
+                    profile.push((0.5 * (s + next), m[KAPPA]));
+                }
+            }
+            profile.reverse();
+            curvature.push((state.time, profile));
         }
         step += 1;
     })?;
@@ -67,15 +80,9 @@ pub fn model(
 /// The kappa0 (1/l, positive) whose simulated critical length is `target`
 /// (l): bisection in log kappa0 on [1e-6, 0.5]. `None` when the target
 /// lies outside what that range gives.
-pub fn fit_kappa0(
-    target: f64,
-    t_end: f64,
-    dt: f64,
-    resolution: f64,
-    drag_ratio: f64,
-) -> Option<f64> {
+pub fn fit_kappa0(target: f64, t_end: f64, settings: &ModelSettings) -> Option<f64> {
     let lc = |log_k: f64| -> Option<f64> {
-        model(10f64.powf(log_k), t_end, dt, resolution, drag_ratio)
+        model(10f64.powf(log_k), t_end, settings)
             .ok()?
             .critical_length_star
     };
@@ -125,9 +132,15 @@ mod tests {
 
     #[test]
     fn kappa0_fit_recovers_a_simulated_critical_length() {
-        let truth = model(0.01, 12.0, 0.05, 20.0, 2.0).unwrap();
+        let settings = ModelSettings {
+            dt: 0.04,
+            resolution: 3.0,
+            space: Space::HermiteSimpson,
+            drag_ratio: 2.0,
+        };
+        let truth = model(0.01, 12.0, &settings).unwrap();
         let lc = truth.critical_length_star.unwrap();
-        let k = fit_kappa0(lc, 12.0, 0.05, 20.0, 2.0).unwrap();
+        let k = fit_kappa0(lc, 12.0, &settings).unwrap();
         assert!((k.log10() - (-2.0)).abs() < 0.05, "{k}");
     }
 }

@@ -25,6 +25,7 @@ use crate::friction::{self, FrictionFit};
 use crate::master;
 use crate::measure::{self, FrameMeasurement, MeasureSettings, RunMeasurement};
 use crate::recording::Dataset;
+use crate::simulate::{self, Space};
 
 /// `pipeline.toml`. Unknown keys are refused: they are typos.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -121,6 +122,8 @@ pub struct SimulationConfig {
     /// Time step (l/U) and nodes per l.
     pub dt: f64,
     pub resolution: f64,
+    /// The rule on the mesh's intervals: "hermite-simpson" or "trapezoid".
+    pub space: Space,
     /// Also fit kappa0 to the campaign's mean critical length.
     pub fit_kappa0: bool,
 }
@@ -130,8 +133,9 @@ impl Default for SimulationConfig {
         Self {
             kappa0: 0.001,
             drag_ratio: 2.0,
-            dt: 0.05,
-            resolution: 20.0,
+            dt: simulate::DEFAULT_DT,
+            resolution: simulate::DEFAULT_RESOLUTION,
+            space: simulate::DEFAULT_SPACE,
             fit_kappa0: true,
         }
     }

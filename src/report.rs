@@ -334,37 +334,19 @@ pub fn run(
         .filter_map(|p| p.scaled.critical_length_star())
         .collect();
     let (lc_mean, lc_std) = mean_std(&criticals);
-    let model = compare::model(
-        sim.kappa0,
-        t_star_max.max(2.0),
-        sim.dt,
-        sim.resolution,
-        sim.drag_ratio,
-    )
-    .ok();
+    let settings = compare::ModelSettings {
+        dt: sim.dt,
+        resolution: sim.resolution,
+        space: sim.space,
+        drag_ratio: sim.drag_ratio,
+    };
+    let model = compare::model(sim.kappa0, t_star_max.max(2.0), &settings).ok();
     let fitted_kappa0 = if sim.fit_kappa0 {
-        lc_mean.and_then(|lc| {
-            compare::fit_kappa0(
-                lc,
-                t_star_max.max(lc + 1.0),
-                sim.dt,
-                sim.resolution,
-                sim.drag_ratio,
-            )
-        })
+        lc_mean.and_then(|lc| compare::fit_kappa0(lc, t_star_max.max(lc + 1.0), &settings))
     } else {
         None
     };
-    let fitted = fitted_kappa0.and_then(|k| {
-        compare::model(
-            k,
-            t_star_max.max(2.0),
-            sim.dt,
-            sim.resolution,
-            sim.drag_ratio,
-        )
-        .ok()
-    });
+    let fitted = fitted_kappa0.and_then(|k| compare::model(k, t_star_max.max(2.0), &settings).ok());
     let comparison = Comparison {
         kappa0: sim.kappa0,
         model_critical_length_star: model.as_ref().and_then(|m| m.critical_length_star),

@@ -137,7 +137,8 @@ pub fn node_rhs(u: &NodeState, load: NodeLoad) -> (NodeState, [[f64; NVAR]; NVAR
 }
 
 /// The rule on each interval between neighbouring nodes.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
 pub enum Space {
     /// The trapezoidal rule: second order in the node spacing.
     Trapezoid,
