@@ -60,7 +60,7 @@ fn centreline(c: &mut Criterion) {
     for k in 0..4 {
         bg.add(&recording::read_frame(&run, k).unwrap().0, &specs);
     }
-    let bg = bg.mean();
+    let bg = bg.background();
     // A bent frame near the end of the extrusion.
     let frame = recording::read_frame(&run, 25).unwrap().0;
     let settings = TraceSettings::default();

@@ -499,6 +499,29 @@ fn bench_pipeline(data: &std::path::Path, out: &std::path::Path) -> anyhow::Resu
             },
         )?;
     }
+    // Every error at once: the time and all four errors against truth.
+    let objectives: Vec<Vec<f64>> = rows
+        .iter()
+        .map(|r| {
+            vec![
+                r.wall_s,
+                r.centreline_rms_px,
+                r.energy_rel_rms,
+                r.zeta_rel_err,
+                r.critical_abs_err,
+            ]
+        })
+        .collect();
+    let kept: Vec<&str> = rows
+        .iter()
+        .zip(pareto::non_dominated(&objectives))
+        .filter(|(_, kept)| *kept)
+        .map(|(r, _)| r.name.as_str())
+        .collect();
+    println!(
+        "Not beaten in time and all four errors at once: {}",
+        kept.join(", ")
+    );
     eprintln!("wrote {} and its plots", path.display());
     Ok(())
 }

@@ -13,7 +13,7 @@ use crate::format::layout;
 use crate::geometry;
 use crate::recording::{self, Dataset, Frame, FrameNote, RecordingError};
 use crate::sync::{self, DaqEdge, SyncError, VideoEdge};
-use crate::vision::{self, BackgroundSum, TraceSettings, ViewSpec, ViewTrace};
+use crate::vision::{self, BackgroundMethod, BackgroundSum, TraceSettings, ViewSpec, ViewTrace};
 
 /// Why a run cannot be measured.
 #[derive(Debug, thiserror::Error)]
@@ -35,6 +35,8 @@ pub enum RunError {
 #[serde(default, deny_unknown_fields)]
 pub struct MeasureSettings {
     pub trace: TraceSettings,
+    /// How the frames before the LED make the background.
+    pub background: BackgroundMethod,
     /// Frames decoded together (bounded memory).
     pub chunk_frames: usize,
     /// Grid spacing for pairing the views (mm).
@@ -50,6 +52,7 @@ impl Default for MeasureSettings {
     fn default() -> Self {
         Self {
             trace: TraceSettings::default(),
+            background: BackgroundMethod::Mean,
             chunk_frames: 16,
             pairing_step_mm: 2.0,
             speed_fit_min_length_mm: 50.0,
@@ -235,7 +238,7 @@ pub fn measure_run(
         .iter()
         .map(|v| ViewSpec::new(v, setup.camera.led.roi))
         .collect();
-    let mut background = BackgroundSum::new(&specs);
+    let mut background = BackgroundSum::with_method(&specs, settings.background);
     let mut ready: Option<Vec<vision::Background>> = None;
     let mut means = Vec::with_capacity(files.frame_count);
     let mut dark_means: Vec<f64> = Vec::new();
@@ -364,7 +367,7 @@ pub fn measure_run(
                         files.dir.join("frames").display()
                     )));
                 }
-                ready = Some(background.mean());
+                ready = Some(background.background());
             }
             if k % settings.trace_every.max(1) == 0 {
                 to_trace.push((k, frame));

@@ -278,7 +278,7 @@ fn measured_energy(shape: &[[f64; 3]], seed: u64) -> f64 {
     for _ in 0..8 {
         bg.add(&to_frame(scene.render(&[], 0.0, 1.0, &mut rng)), &specs);
     }
-    let bg = bg.mean();
+    let bg = bg.background();
     let frame = to_frame(scene.render(&[shape.to_vec()], 0.0, 1.0, &mut rng));
     let fits: Vec<fit::ModeFit> = specs
         .iter()

@@ -33,6 +33,29 @@ pub fn front(points: &[Point]) -> Vec<usize> {
     idx
 }
 
+/// Which of the settings no other beats in every objective at once (each
+/// row: the same objectives, all to be minimised, e.g. the wall time and
+/// several errors). One setting beats another when it is no worse in any
+/// objective and better in at least one; a NaN counts as the worst value.
+pub fn non_dominated(objectives: &[Vec<f64>]) -> Vec<bool> {
+    let worse = |a: f64, b: f64| -> bool {
+        // a is worse than b
+        match (a.is_nan(), b.is_nan()) {
+            (true, false) => true,
+            (_, true) => false,
+            _ => a > b,
+        }
+    };
+    let beats = |q: &[f64], p: &[f64]| -> bool {
+        q.iter().zip(p).all(|(&qi, &pi)| !worse(qi, pi))
+            && q.iter().zip(p).any(|(&qi, &pi)| worse(pi, qi))
+    };
+    objectives
+        .iter()
+        .map(|p| !objectives.iter().any(|q| beats(q, p)))
+        .collect()
+}
+
 /// A log-log scatter of error against cost with the front drawn.
 pub struct ParetoFigure<'a> {
     pub title: String,
@@ -139,6 +162,18 @@ pub fn save(stem: &Path, figure: &ParetoFigure) -> Result<(), plot::PlotError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_setting_is_beaten_only_by_one_no_worse_anywhere() {
+        let rows = vec![
+            vec![1.0, 0.5, 0.2],      // fast, poor in one error
+            vec![2.0, 0.1, 0.1],      // slower, better in both errors
+            vec![2.0, 0.1, 0.3],      // beaten by the one above
+            vec![0.5, f64::NAN, 0.1], // NaN: worst in that error, fastest
+            vec![3.0, 0.1, 0.1],      // beaten: same errors, slower
+        ];
+        assert_eq!(non_dominated(&rows), vec![true, true, false, true, false]);
+    }
 
     #[test]
     fn the_front_keeps_only_unbeaten_points() {

@@ -13,7 +13,7 @@ use crate::measure::MeasureSettings;
 use crate::pipeline::{self, FrictionConfig, ModesConfig, RunResult};
 use crate::recording::Dataset;
 use crate::synth::truth::Truth;
-use crate::vision::Subpixel;
+use crate::vision::{BackgroundMethod, Subpixel};
 
 /// One setting of the pipeline.
 #[derive(Debug, Clone)]
@@ -68,10 +68,11 @@ pub fn grid() -> Vec<Setting> {
         s.measure.trace.smoothing_px = 2.0;
         s.measure.trace.smoothing_across_px = 2.0;
     }));
-    for every in [2, 3] {
-        out.push(with(format!("every {every}th frame"), &|s| {
-            s.measure.trace_every = every
-        }));
+    out.push(with("background median".into(), &|s| {
+        s.measure.background = BackgroundMethod::Median
+    }));
+    for (every, name) in [(2, "every 2nd frame"), (3, "every 3rd frame")] {
+        out.push(with(name.into(), &|s| s.measure.trace_every = every));
     }
     out
 }

@@ -1,6 +1,7 @@
 //! Frames per second for decoding alone, and for decoding plus the whole
 //! vision stage (the run's measurement: LED, background, tracing, force),
-//! on a given number of threads.
+//! on a given number of threads, with the runs in parallel as the pipeline
+//! measures them.
 
 use std::time::Instant;
 
@@ -18,16 +19,22 @@ pub struct VisionRow {
     pub decode_fps: f64,
     /// The whole measurement of every run (frames/s).
     pub vision_fps: f64,
+    /// The vision stage's rate over the decode-only rate: the median over
+    /// the repeats of the ratio of each repeat's two timings, taken one
+    /// after the other (the machine's load changes less within a pair
+    /// than between the best of each).
+    pub ratio: f64,
 }
 
 impl VisionRow {
     /// The vision stage's rate over the decode-only rate.
     pub fn ratio(&self) -> f64 {
-        self.vision_fps / self.decode_fps
+        self.ratio
     }
 }
 
-/// Measure on `threads` threads; the best of `repeats` timings of each.
+/// Measure on `threads` threads; the best of `repeats` timings of each,
+/// and the median of the repeats' ratios.
 pub fn bench_vision(
     dataset: &Dataset,
     threads: usize,
@@ -44,31 +51,39 @@ pub fn bench_vision(
         .collect::<Result<_, _>>()?;
     let frames: usize = runs.iter().map(|r| r.frame_count).sum();
     let (mut decode, mut vision) = (f64::INFINITY, f64::INFINITY);
+    let mut ratios = Vec::new();
     for _ in 0..repeats.max(1) {
         let t = Instant::now();
+        // Runs in parallel, as the pipeline measures them, and each run's
+        // frames in parallel within it.
         pool.install(|| {
-            runs.iter().try_for_each(|r| {
+            runs.par_iter().try_for_each(|r| {
                 (0..r.frame_count)
                     .into_par_iter()
                     .try_for_each(|k| recording::read_frame(&r.dir, k).map(|_| ()))
             })
         })
         .map_err(|e| e.to_string())?;
-        decode = decode.min(t.elapsed().as_secs_f64());
+        let this_decode = t.elapsed().as_secs_f64();
+        decode = decode.min(this_decode);
         let t = Instant::now();
         pool.install(|| {
-            runs.iter().try_for_each(|r| {
+            runs.par_iter().try_for_each(|r| {
                 measure::measure_run(dataset, &r.id, &MeasureSettings::default(), &|_| {})
                     .map(|_| ())
             })
         })
         .map_err(|e| e.to_string())?;
-        vision = vision.min(t.elapsed().as_secs_f64());
+        let this_vision = t.elapsed().as_secs_f64();
+        vision = vision.min(this_vision);
+        ratios.push(this_decode / this_vision);
     }
+    ratios.sort_by(f64::total_cmp);
     Ok(VisionRow {
         threads,
         frames,
         decode_fps: frames as f64 / decode,
         vision_fps: frames as f64 / vision,
+        ratio: ratios[ratios.len() / 2],
     })
 }

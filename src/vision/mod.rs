@@ -109,28 +109,63 @@ pub fn crop(frame: &Frame, view: &View) -> Vec<f32> {
     out
 }
 
-/// A mean background per view, accumulated frame by frame.
+/// How the wire-free frames are combined into the background.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BackgroundMethod {
+    /// Their mean: the least noise.
+    #[default]
+    Mean,
+    /// Each pixel's median over the last [`MEDIAN_FRAMES`] of them: robust
+    /// to something passing through a few of them (a bubble, a hand).
+    Median,
+}
+
+/// The median background keeps at most this many frames (bounded memory).
+pub const MEDIAN_FRAMES: usize = 31;
+
+/// A background per view, accumulated frame by frame.
 #[derive(Debug, Clone)]
 pub struct BackgroundSum {
+    method: BackgroundMethod,
     sums: Vec<Vec<f64>>,
+    /// Median only: the last frames' crops, per frame per view.
+    kept: std::collections::VecDeque<Vec<Vec<f32>>>,
     count: usize,
 }
 
 impl BackgroundSum {
+    /// A mean background.
     pub fn new(views: &[ViewSpec]) -> Self {
+        Self::with_method(views, BackgroundMethod::Mean)
+    }
+    pub fn with_method(views: &[ViewSpec], method: BackgroundMethod) -> Self {
         Self {
+            method,
             sums: views
                 .iter()
                 .map(|v| vec![0.0; (v.view.roi[2] * v.view.roi[3]) as usize])
                 .collect(),
+            kept: std::collections::VecDeque::new(),
             count: 0,
         }
     }
     /// Add a frame known to hold no wire.
     pub fn add(&mut self, frame: &Frame, views: &[ViewSpec]) {
-        for (sum, v) in self.sums.iter_mut().zip(views) {
-            for (s, p) in sum.iter_mut().zip(crop(frame, &v.view)) {
-                *s += f64::from(p);
+        match self.method {
+            BackgroundMethod::Mean => {
+                for (sum, v) in self.sums.iter_mut().zip(views) {
+                    for (s, p) in sum.iter_mut().zip(crop(frame, &v.view)) {
+                        *s += f64::from(p);
+                    }
+                }
+            }
+            BackgroundMethod::Median => {
+                if self.kept.len() == MEDIAN_FRAMES {
+                    self.kept.pop_front();
+                }
+                self.kept
+                    .push_back(views.iter().map(|v| crop(frame, &v.view)).collect());
             }
         }
         self.count += 1;
@@ -139,25 +174,49 @@ impl BackgroundSum {
     pub fn count(&self) -> usize {
         self.count
     }
-    /// The mean, per view, floored at one grey level.
-    pub fn mean(&self) -> Vec<Background> {
-        let n = self.count.max(1) as f64;
-        self.sums
-            .iter()
-            .map(|s| {
-                let mean: Vec<f32> = s.iter().map(|v| (v / n).max(1.0) as f32).collect();
-                let inverse = mean.iter().map(|m| 1.0 / m).collect();
-                Background { mean, inverse }
+    /// The background, per view, floored at one grey level.
+    pub fn background(&self) -> Vec<Background> {
+        let means: Vec<Vec<f32>> = match self.method {
+            BackgroundMethod::Mean => {
+                let n = self.count.max(1) as f64;
+                self.sums
+                    .iter()
+                    .map(|s| s.iter().map(|v| (v / n) as f32).collect())
+                    .collect()
+            }
+            BackgroundMethod::Median => (0..self.sums.len())
+                .map(|view| {
+                    let mut column = Vec::with_capacity(self.kept.len());
+                    (0..self.sums[view].len())
+                        .map(|i| {
+                            column.clear();
+                            column.extend(self.kept.iter().map(|f| f[view][i]));
+                            if column.is_empty() {
+                                return 0.0;
+                            }
+                            let mid = column.len() / 2;
+                            *column.select_nth_unstable_by(mid, f32::total_cmp).1
+                        })
+                        .collect()
+                })
+                .collect(),
+        };
+        means
+            .into_iter()
+            .map(|m| {
+                let grey: Vec<f32> = m.into_iter().map(|v| v.max(1.0)).collect();
+                let inverse = grey.iter().map(|g| 1.0 / g).collect();
+                Background { grey, inverse }
             })
             .collect()
     }
 }
 
-/// One view's background: the mean of its wire-free frames.
+/// One view's background: the mean (or median) of its wire-free frames.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Background {
     /// Per pixel of the ROI, row-major (grey levels, at least 1).
-    pub mean: Vec<f32>,
+    pub grey: Vec<f32>,
     /// Its reciprocal (1 / grey level): every frame is divided by the
     /// background, and a multiply costs a fraction of a divide.
     pub inverse: Vec<f32>,
@@ -235,18 +294,15 @@ pub fn trace_view(
         };
     }
     // Darkness: the fraction of light stopped, after the frame's overall
-    // gain (flicker), the median ratio to the background of every 19th
-    // pixel, is divided out.
-    let mut ratios: Vec<f32> = Vec::with_capacity(wu * hu / 19 + 1);
-    // Pixel i = 19 j of the ROI, at row r and column c, without a division.
-    let (mut r, mut c) = (0, 0);
-    while r < hu {
-        let p = frame.pixels[(r0 as usize + r) * width + c0 as usize + c];
-        ratios.push(p * background.inverse[r * wu + c]);
-        c += 19;
-        while c >= wu {
-            c -= wu;
-            r += 1;
+    // gain (flicker), the median ratio to the background of a sample of
+    // pixels, is divided out.
+    // Every 6th pixel of every 3rd row, the columns shifted from row to row.
+    let mut ratios: Vec<f32> = Vec::with_capacity(wu * hu / 18 + hu);
+    for r in (0..hu).step_by(3) {
+        let row = &frame.pixels[(r0 as usize + r) * width + c0 as usize..][..wu];
+        let inverse = &background.inverse[r * wu..(r + 1) * wu];
+        for c in ((r / 3) % 6..wu).step_by(6) {
+            ratios.push(row[c] * inverse[c]);
         }
     }
     let gain = sampled_median(&ratios, 1);
@@ -469,34 +525,38 @@ fn flood_fill(
     threshold: f32,
     seeds: &[usize],
 ) -> (Vec<bool>, Vec<Option<(usize, usize)>>) {
+    const UNSEEN: u8 = 0;
+    const INSIDE: u8 = 1;
+    const OUTSIDE: u8 = 2;
     let (w, h) = values.size();
-    let mut inside = vec![false; w * h];
+    // Each pixel is compared with the threshold once, however many of its
+    // neighbours are wire.
+    let mut state = vec![UNSEEN; w * h];
     let mut bounds: Vec<Option<(usize, usize)>> = vec![None; h];
-    let mut stack: Vec<usize> = Vec::with_capacity(4 * h);
+    let mut stack: Vec<(usize, usize)> = Vec::with_capacity(4 * h);
     for &s in seeds {
-        if !inside[s] {
-            inside[s] = true;
-            stack.push(s);
+        if state[s] != INSIDE {
+            state[s] = INSIDE;
+            stack.push((s / w, s % w));
         }
     }
-    while let Some(i) = stack.pop() {
-        let (r, c) = (i / w, i % w);
+    while let Some((r, c)) = stack.pop() {
         bounds[r] = Some(bounds[r].map_or((c, c), |(a, b)| (a.min(c), b.max(c))));
-        for dr in [-1i64, 0, 1] {
-            for dc in [-1i64, 0, 1] {
-                let (rr, cc) = (r as i64 + dr, c as i64 + dc);
-                if rr < 0 || cc < 0 || rr >= h as i64 || cc >= w as i64 {
-                    continue;
-                }
-                let j = rr as usize * w + cc as usize;
-                if !inside[j] && values.get(rr as usize, cc as usize) > threshold {
-                    inside[j] = true;
-                    stack.push(j);
+        for rr in r.saturating_sub(1)..=(r + 1).min(h - 1) {
+            for cc in c.saturating_sub(1)..=(c + 1).min(w - 1) {
+                let j = rr * w + cc;
+                if state[j] == UNSEEN {
+                    state[j] = if values.get(rr, cc) > threshold {
+                        stack.push((rr, cc));
+                        INSIDE
+                    } else {
+                        OUTSIDE
+                    };
                 }
             }
         }
     }
-    (inside, bounds)
+    (state.iter().map(|&v| v == INSIDE).collect(), bounds)
 }
 
 /// Correlate a row-major `w x h` image with `across` along its rows and
@@ -639,6 +699,45 @@ fn gaussian_kernel(sigma: f32) -> Vec<f32> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn median_background_ignores_what_passes_through_a_few_frames() {
+        let view = View {
+            name: "front".into(),
+            roi: [0, 0, 4, 3],
+            nozzle_px: [2.0, 0.0],
+            mm_per_px: 1.0,
+            mirrored: false,
+        };
+        let specs = [ViewSpec::new(&view, [100, 100, 2, 2])];
+        let frame = |level: f32, blob: bool| Frame {
+            width: 4,
+            height: 3,
+            pixels: (0..12)
+                .map(|i| {
+                    if blob && i == 5 {
+                        20.0
+                    } else {
+                        level + i as f32
+                    }
+                })
+                .collect(),
+        };
+        let (mut mean, mut median) = (
+            BackgroundSum::new(&specs),
+            BackgroundSum::with_method(&specs, BackgroundMethod::Median),
+        );
+        // Five frames at 100 + i grey levels; a dark blob on pixel 5 in one.
+        for blob in [false, false, true, false, false] {
+            mean.add(&frame(100.0, blob), &specs);
+            median.add(&frame(100.0, blob), &specs);
+        }
+        let (mean, median) = (&mean.background()[0], &median.background()[0]);
+        assert_eq!(median.grey[5], 105.0);
+        assert_eq!(median.grey[0], 100.0);
+        assert!((mean.grey[5] - (4.0 * 105.0 + 20.0) / 5.0).abs() < 1e-4);
+        assert!((median.inverse[5] - 1.0 / 105.0).abs() < 1e-9);
+    }
 
     #[test]
     fn power_sums_are_the_sums() {
