@@ -107,7 +107,8 @@ impl Figure for ParetoFigure<'_> {
             .draw()
             .map_err(|x| e(&x))?;
         let owned: Vec<Point> = ok.iter().map(|p| (*p).clone()).collect();
-        let f: Vec<(f64, f64)> = front(&owned)
+        let on_front = front(&owned);
+        let f: Vec<(f64, f64)> = on_front
             .iter()
             .map(|&i| (owned[i].cost, owned[i].error))
             .collect();
@@ -121,7 +122,10 @@ impl Figure for ParetoFigure<'_> {
                     RGBColor(214, 39, 40).stroke_width(3),
                 )
             });
-        for p in &ok {
+        // Only the front and the default are named: with dozens of points
+        // every label would sit on another.
+        for (i, p) in ok.iter().enumerate() {
+            let named = p.default || on_front.contains(&i);
             let colour = if p.default {
                 RGBColor(214, 39, 40)
             } else {
@@ -135,6 +139,9 @@ impl Figure for ParetoFigure<'_> {
                     colour.filled(),
                 )))
                 .map_err(|x| e(&x))?;
+            if !named {
+                continue;
+            }
             chart
                 .draw_series(std::iter::once(Text::new(
                     p.name.clone(),
