@@ -263,20 +263,7 @@ impl BeamState {
         let (a, b) = (&self.nodes[j - 1], &self.nodes[j]);
         let d = s0 - s1;
         let tau = if d > 0.0 { (s0 - sigma) / d } else { 0.0 };
-        let (t2, t3) = (tau * tau, tau * tau * tau);
-        let (h00, h10, h01, h11) = (
-            2.0 * t3 - 3.0 * t2 + 1.0,
-            t3 - 2.0 * t2 + tau,
-            -2.0 * t3 + 3.0 * t2,
-            t3 - t2,
-        );
-        // d/dtau = -d d/ds, as s decreases from node j - 1 to node j.
-        let (sa, ca) = a[THETA].sin_cos();
-        let (sb, cb) = b[THETA].sin_cos();
-        [
-            h00 * a[X] - h10 * d * ca + h01 * b[X] - h11 * d * cb,
-            h00 * a[Y] - h10 * d * sa + h01 * b[Y] - h11 * d * sb,
-        ]
+        hermite_position(a, b, s1 - s0, tau)
     }
 
     /// Position at this instant of the material now at the midpoint of
@@ -306,6 +293,26 @@ impl BeamState {
             [(self.time - k as f64 * h).min(0.0), 0.0]
         }
     }
+}
+
+/// Position (x, y) (l) a fraction `t` of the way from node state `a` to
+/// node state `b`, `h` (l, signed) further along the arc: the cubic Hermite
+/// interpolant of the positions with the unit tangents (cos theta, sin
+/// theta) as their arc-length derivatives.
+pub fn hermite_position(a: &NodeState, b: &NodeState, h: f64, t: f64) -> [f64; 2] {
+    let (t2, t3) = (t * t, t * t * t);
+    let (h00, h10, h01, h11) = (
+        2.0 * t3 - 3.0 * t2 + 1.0,
+        t3 - 2.0 * t2 + t,
+        -2.0 * t3 + 3.0 * t2,
+        t3 - t2,
+    );
+    let (sa, ca) = a[THETA].sin_cos();
+    let (sb, cb) = b[THETA].sin_cos();
+    [
+        h00 * a[X] + h10 * h * ca + h01 * b[X] + h11 * h * cb,
+        h00 * a[Y] + h10 * h * sa + h01 * b[Y] + h11 * h * sb,
+    ]
 }
 
 /// Arc lengths of the material mesh at length `length`: nodes at
@@ -557,6 +564,26 @@ impl Integrator {
 
         let r = self.params.drag_ratio;
         let ws = &mut self.ws;
+        // The drag on a material point whose position in a past state
+        // `old` gives: v = a r_new + b, b from the scheme's past positions.
+        let drag = |old: &dyn Fn(&BeamState) -> [f64; 2]| -> NodeLoad {
+            let r1 = old(cur);
+            let b = match bdf2 {
+                Some((prev, w)) => {
+                    let r2 = old(prev);
+                    let c1 = -(1.0 + w) / dt;
+                    let c2 = w * w / ((1.0 + w) * dt);
+                    [c1 * r1[0] + c2 * r2[0], c1 * r1[1] + c2 * r2[1]]
+                }
+                None => [-r1[0] / dt, -r1[1] / dt],
+            };
+            NodeLoad::Drag {
+                drag_ratio: r,
+                a,
+                bx: b[0],
+                by: b[1],
+            }
+        };
         ws.loads.clear();
         let mut guess: Vec<NodeState> = Vec::with_capacity(s.len());
         for (i, &si) in s.iter().enumerate() {
@@ -566,22 +593,7 @@ impl Integrator {
                 // The nozzle node: this material was at s - (L - L_old) < 0.
                 None => [si - (t_new - state.time), 0.0],
             };
-            let r1 = old_position(cur);
-            let b = match bdf2 {
-                Some((prev, w)) => {
-                    let r2 = old_position(prev);
-                    let c1 = -(1.0 + w) / dt;
-                    let c2 = w * w / ((1.0 + w) * dt);
-                    [c1 * r1[0] + c2 * r2[0], c1 * r1[1] + c2 * r2[1]]
-                }
-                None => [-r1[0] / dt, -r1[1] / dt],
-            };
-            ws.loads.push(NodeLoad::Drag {
-                drag_ratio: r,
-                a,
-                bx: b[0],
-                by: b[1],
-            });
+            ws.loads.push(drag(&old_position));
             let g = match material {
                 Some(k) if k < with_history => {
                     let mut g = [0.0; NVAR];
@@ -603,22 +615,7 @@ impl Integrator {
             for (i, &si) in s.iter().enumerate().take(s.len() - 1) {
                 let material = i + 1 < n_material;
                 let old = |st: &BeamState| st.mid_position(i, si, material, t_new, h);
-                let r1 = old(cur);
-                let b = match bdf2 {
-                    Some((prev, w)) => {
-                        let r2 = old(prev);
-                        let c1 = -(1.0 + w) / dt;
-                        let c2 = w * w / ((1.0 + w) * dt);
-                        [c1 * r1[0] + c2 * r2[0], c1 * r1[1] + c2 * r2[1]]
-                    }
-                    None => [-r1[0] / dt, -r1[1] / dt],
-                };
-                ws.mid_loads.push(NodeLoad::Drag {
-                    drag_ratio: r,
-                    a,
-                    bx: b[0],
-                    by: b[1],
-                });
+                ws.mid_loads.push(drag(&old));
             }
         }
         let loads = std::mem::take(&mut ws.loads);

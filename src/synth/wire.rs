@@ -278,20 +278,7 @@ fn sample_state(state: &BeamState, ds: f64, n: usize) -> Vec<[f64; 2]> {
         let (s0, s1) = (s[j], s[j - 1]);
         let h = s1 - s0;
         let t = ((si - s0) / h).clamp(0.0, 1.0);
-        let (t2, t3) = (t * t, t * t * t);
-        let (h00, h10, h01, h11) = (
-            2.0 * t3 - 3.0 * t2 + 1.0,
-            t3 - 2.0 * t2 + t,
-            -2.0 * t3 + 3.0 * t2,
-            t3 - t2,
-        );
-        let (a, b) = (u[j], u[j - 1]);
-        let (sa, ca) = a[THETA].sin_cos();
-        let (sb, cb) = b[THETA].sin_cos();
-        out.push([
-            h00 * a[X] + h10 * h * ca + h01 * b[X] + h11 * h * cb,
-            h00 * a[Y] + h10 * h * sa + h01 * b[Y] + h11 * h * sb,
-        ]);
+        out.push(simulate::hermite_position(&u[j], &u[j - 1], h, t));
     }
     out
 }
