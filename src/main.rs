@@ -372,10 +372,7 @@ fn bench_sim(out: &std::path::Path) -> anyhow::Result<()> {
                 && r.resolution == spaghetti::simulate::DEFAULT_RESOLUTION,
         })
         .collect();
-    let on_front: Vec<String> = pareto::front(&points)
-        .iter()
-        .map(|&i| points[i].name.clone())
-        .collect();
+    let on_front = pareto::front_names(&points);
     println!(
         "Pareto front (peak force error against time to t* = 70): {}",
         on_front.join(", ")
@@ -481,10 +478,7 @@ fn bench_pipeline(data: &std::path::Path, out: &std::path::Path) -> anyhow::Resu
                 default: r.default,
             })
             .collect();
-        let on_front: Vec<String> = pareto::front(&points)
-            .iter()
-            .map(|&i| points[i].name.clone())
-            .collect();
+        let on_front = pareto::front_names(&points);
         println!(
             "Pareto front of {label} against wall time: {}",
             on_front.join(", ")

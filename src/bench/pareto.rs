@@ -33,6 +33,14 @@ pub fn front(points: &[Point]) -> Vec<usize> {
     idx
 }
 
+/// The names of the points on the [`front`], by cost.
+pub fn front_names(points: &[Point]) -> Vec<String> {
+    front(points)
+        .iter()
+        .map(|&i| points[i].name.clone())
+        .collect()
+}
+
 /// Which of the settings no other beats in every objective at once (each
 /// row: the same objectives, all to be minimised, e.g. the wall time and
 /// several errors). One setting beats another when it is no worse in any
