@@ -5,8 +5,8 @@
 use std::path::Path;
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use spaghetti::fit::{self, ModeChoice};
-use spaghetti::modes;
+use spaghetti::physics::fit::{self, ModeChoice};
+use spaghetti::physics::modes;
 use spaghetti::recording::{self, Dataset};
 use spaghetti::vision::{self, TraceSettings, ViewSpec};
 

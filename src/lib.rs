@@ -1,30 +1,28 @@
 //! `spaghetti`: the inverse spaghetti problem, an elastic wire extruded at
 //! constant speed into a very viscous fluid.
 //!
-//! The crate holds the built-in simulator ([`simulate`]: a lengthening
-//! elastica with resistive-force drag, solved as a boundary-value problem at
-//! every implicit time step), its benchmark ([`bench`]), the recording format
-//! ([`format`]), synthetic campaigns with ground truth ([`synth`]), figures
-//! ([`plot`]) and the writers of outputs ([`output`]).
+//! The modules follow the data, from a recording to its report:
+//! [`config`] (`pipeline.toml`), [`recording`] (the recording format, the
+//! DAQ log, the frames, the LED sync and the force), [`vision`] (background
+//! and centreline tracing), [`measure`] (one run streamed, frame by frame),
+//! [`physics`] (geometry, modes, fits, energy), [`campaign`] (friction,
+//! scaling, master curves), [`model`] (the simulator against the campaign),
+//! [`outputs`] (files, figures, report) and [`pipeline`], the stage sequence
+//! of `spaghetti run` in one function. [`simulate`] is the built-in
+//! simulator. [`synth`] (synthetic campaigns with ground truth) and
+//! [`bench`] (speed against error) are leaves: no other module uses them.
 
 pub mod bench;
-pub mod compare;
-pub mod energy;
-pub mod fit;
-pub mod force;
-pub mod format;
-pub mod friction;
-pub mod geometry;
-pub mod master;
+pub mod campaign;
+pub mod config;
 pub mod measure;
-pub mod modes;
-pub mod output;
+pub mod model;
+pub mod outputs;
+pub mod physics;
 pub mod pipeline;
-pub mod plot;
 pub mod recording;
-pub mod report;
 pub mod simd;
 pub mod simulate;
-pub mod sync;
+pub mod stats;
 pub mod synth;
 pub mod vision;

@@ -1,8 +1,12 @@
-use std::path::PathBuf;
+//! The `spaghetti` command line: a thin layer over the library.
+
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::Context;
 use clap::{Parser, Subcommand, ValueEnum};
+use spaghetti::config::PipelineConfig;
+use spaghetti::pipeline::Progress;
 use spaghetti::simulate::elastica::{KAPPA, X, Y};
 use spaghetti::simulate::{self, Scheme, SimParams};
 
@@ -143,94 +147,19 @@ fn main() -> ExitCode {
 
 fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
-        Command::Run { config, data, out } => {
-            use spaghetti::pipeline::PipelineConfig;
-            let mut cfg = if config.exists() || config != std::path::Path::new("pipeline.toml") {
-                PipelineConfig::load(&config)?
-            } else {
-                PipelineConfig::default()
-            };
-            if let Some(d) = data {
-                cfg.data = d;
-            }
-            if let Some(o) = out {
-                cfg.out = o;
-            }
-            let progress = indicatif::ProgressBar::new(0).with_style(
-                indicatif::ProgressStyle::with_template(
-                    "{msg:>10} [{bar:40}] {pos}/{len} frames, {eta} left",
-                )
-                .expect("valid template"),
-            );
-            let start = std::time::Instant::now();
-            let counts = spaghetti::report::run(&cfg, &progress)?;
-            progress.finish_and_clear();
-            eprintln!(
-                "{} of {} runs processed in {:.1} s; outputs in {}",
-                counts.ok,
-                counts.ok + counts.failed,
-                start.elapsed().as_secs_f64(),
-                cfg.out.display()
-            );
-            Ok(if counts.ok == 0 {
-                ExitCode::from(1)
-            } else if counts.failed > 0 {
-                ExitCode::from(2)
-            } else {
-                ExitCode::SUCCESS
-            })
-        }
+        Command::Run { config, data, out } => run_campaign(&config, data, out),
         Command::Predict {
             critical_length_um,
             rigidity_n_um2,
             zeta_u_n_per_um,
             critical_ratio,
-        } => {
-            use spaghetti::compare;
-            match (critical_length_um, rigidity_n_um2) {
-                (Some(l), None) => println!(
-                    "bending rigidity B = (L / c)^3 zeta U = {:.4e} N um^2  (L = {l} um, c = {critical_ratio}, zeta U = {zeta_u_n_per_um:e} N/um)",
-                    compare::rigidity_for(l, zeta_u_n_per_um, critical_ratio)
-                ),
-                (None, Some(b)) => println!(
-                    "critical length L = c (B / (zeta U))^(1/3) = {:.4} um  (B = {b:e} N um^2, c = {critical_ratio}, zeta U = {zeta_u_n_per_um:e} N/um)",
-                    compare::critical_length_for(b, zeta_u_n_per_um, critical_ratio)
-                ),
-                _ => anyhow::bail!("give exactly one of --critical-length-um and --rigidity-n-um2"),
-            }
-            Ok(ExitCode::SUCCESS)
-        }
-        Command::Synth { out, seed, config } => {
-            use spaghetti::synth;
-            let cfg = match &config {
-                Some(path) => synth::SynthConfig::load(path)?,
-                None => synth::SynthConfig::default(),
-            };
-            let command = std::env::args().skip(1).collect::<Vec<_>>().join(" ");
-            let progress = indicatif::ProgressBar::new(0).with_style(
-                indicatif::ProgressStyle::with_template(
-                    "{msg:>10} [{bar:40}] {pos}/{len} frames, {eta} left",
-                )
-                .expect("valid template"),
-            );
-            let start = std::time::Instant::now();
-            let truth = synth::write_campaign(
-                &cfg,
-                seed,
-                &format!("spaghetti {command}"),
-                &out,
-                &progress,
-            )?;
-            progress.finish_and_clear();
-            let frames: usize = truth.runs.iter().map(|r| r.frames.len()).sum();
-            eprintln!(
-                "wrote {} runs ({frames} frames) to {} in {:.1} s",
-                truth.runs.len(),
-                out.display(),
-                start.elapsed().as_secs_f64()
-            );
-            Ok(ExitCode::SUCCESS)
-        }
+        } => predict(
+            critical_length_um,
+            rigidity_n_um2,
+            zeta_u_n_per_um,
+            critical_ratio,
+        ),
+        Command::Synth { out, seed, config } => synth(&out, seed, config.as_deref()),
         Command::Bench { target, out, data } => {
             let all = matches!(target, BenchTarget::All);
             if all || matches!(target, BenchTarget::Sim) {
@@ -273,58 +202,179 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 space,
                 drag_ratio,
             };
-            let start = std::time::Instant::now();
-            let mut shape_rows: Vec<[f64; 5]> = Vec::new();
-            let records = simulate::simulate(&params, |_, state| {
-                if shapes.is_some() {
-                    for (s, u) in state.s.iter().zip(&state.nodes).rev() {
-                        shape_rows.push([state.time, *s, u[X], u[Y], u[KAPPA]]);
-                    }
-                }
-            })
-            .context("simulation failed")?;
-            let elapsed = start.elapsed();
-            spaghetti::output::write_csv(
-                &out,
-                &[
-                    "time_star",
-                    "force_star",
-                    "energy_star",
-                    "base_curvature_star",
-                    "tip_x_star",
-                    "tip_y_star",
-                ],
-                records.iter().map(|r| {
-                    [
-                        r.time,
-                        r.force,
-                        r.energy,
-                        r.base_curvature,
-                        r.tip_x,
-                        r.tip_y,
-                    ]
-                }),
-            )?;
-            if let Some(path) = shapes {
-                spaghetti::output::write_csv(
-                    &path,
-                    &["time_star", "s_star", "x_star", "y_star", "kappa_star"],
-                    &shape_rows,
-                )?;
-            }
-            let iterations: u32 = records.iter().map(|r| r.newton_iterations).sum();
-            let steps: u32 = records.iter().map(|r| r.substeps).sum();
-            let (peak_time, peak_force) = spaghetti::bench::force_peak(&records).unwrap();
-            eprintln!(
-                "simulated t* = 1 to {} in {:.3} s ({steps} implicit steps, {iterations} Newton iterations); \
-                 peak force* {peak_force:.4} at t* {peak_time:.3}; wrote {}",
-                params.t_end,
-                elapsed.as_secs_f64(),
-                out.display()
-            );
-            Ok(ExitCode::SUCCESS)
+            simulate_to(&params, &out, shapes.as_deref())
         }
     }
+}
+
+/// A terminal progress bar for the library's [`Progress`].
+struct Bar(indicatif::ProgressBar);
+
+impl Bar {
+    fn new() -> Self {
+        Self(
+            indicatif::ProgressBar::new(0).with_style(
+                indicatif::ProgressStyle::with_template(
+                    "{msg:>10} [{bar:40}] {pos}/{len} frames, {eta} left",
+                )
+                .expect("valid template"),
+            ),
+        )
+    }
+}
+
+impl Progress for Bar {
+    fn start(&self, stage: &str, total: u64) {
+        self.0.set_length(total);
+        self.0.set_position(0);
+        self.0.set_message(stage.to_string());
+    }
+    fn advance(&self, n: u64) {
+        self.0.inc(n);
+    }
+    fn message(&self, message: &str) {
+        self.0.set_message(message.to_string());
+    }
+}
+
+/// `spaghetti run`: the pipeline, then its outputs.
+fn run_campaign(
+    config: &Path,
+    data: Option<PathBuf>,
+    out: Option<PathBuf>,
+) -> anyhow::Result<ExitCode> {
+    let mut cfg = if config.exists() || config != Path::new("pipeline.toml") {
+        PipelineConfig::load(config)?
+    } else {
+        PipelineConfig::default()
+    };
+    if let Some(d) = data {
+        cfg.data = d;
+    }
+    if let Some(o) = out {
+        cfg.out = o;
+    }
+    let progress = Bar::new();
+    let start = std::time::Instant::now();
+    let campaign = spaghetti::pipeline::run(&cfg, &progress)?;
+    progress.0.finish_and_clear();
+    spaghetti::outputs::write(&campaign)?;
+    if let Some(Err(e)) = &campaign.friction {
+        anyhow::bail!("{e}");
+    }
+    let ok = campaign.runs_ok();
+    let total = campaign.outcomes.len();
+    eprintln!(
+        "{ok} of {total} runs processed in {:.1} s; outputs in {}",
+        start.elapsed().as_secs_f64(),
+        cfg.out.display()
+    );
+    Ok(if ok == 0 {
+        ExitCode::from(1)
+    } else if ok < total {
+        ExitCode::from(2)
+    } else {
+        ExitCode::SUCCESS
+    })
+}
+
+/// `spaghetti predict`: the paper's trichocyst estimate, either way.
+fn predict(
+    critical_length_um: Option<f64>,
+    rigidity_n_um2: Option<f64>,
+    zeta_u_n_per_um: f64,
+    critical_ratio: f64,
+) -> anyhow::Result<ExitCode> {
+    use spaghetti::model;
+    match (critical_length_um, rigidity_n_um2) {
+        (Some(l), None) => println!(
+            "bending rigidity B = (L / c)^3 zeta U = {:.4e} N um^2  (L = {l} um, c = {critical_ratio}, zeta U = {zeta_u_n_per_um:e} N/um)",
+            model::rigidity_for(l, zeta_u_n_per_um, critical_ratio)
+        ),
+        (None, Some(b)) => println!(
+            "critical length L = c (B / (zeta U))^(1/3) = {:.4} um  (B = {b:e} N um^2, c = {critical_ratio}, zeta U = {zeta_u_n_per_um:e} N/um)",
+            model::critical_length_for(b, zeta_u_n_per_um, critical_ratio)
+        ),
+        _ => anyhow::bail!("give exactly one of --critical-length-um and --rigidity-n-um2"),
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `spaghetti synth`: a synthetic campaign with its truth.
+fn synth(out: &Path, seed: u64, config: Option<&Path>) -> anyhow::Result<ExitCode> {
+    use spaghetti::synth;
+    let cfg = match config {
+        Some(path) => synth::SynthConfig::load(path)?,
+        None => synth::SynthConfig::default(),
+    };
+    let command = std::env::args().skip(1).collect::<Vec<_>>().join(" ");
+    let progress = Bar::new();
+    let start = std::time::Instant::now();
+    let truth = synth::write_campaign(&cfg, seed, &format!("spaghetti {command}"), out, &progress)?;
+    progress.0.finish_and_clear();
+    let frames: usize = truth.runs.iter().map(|r| r.frames.len()).sum();
+    eprintln!(
+        "wrote {} runs ({frames} frames) to {} in {:.1} s",
+        truth.runs.len(),
+        out.display(),
+        start.elapsed().as_secs_f64()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `spaghetti simulate`: the model alone, as CSV.
+fn simulate_to(params: &SimParams, out: &Path, shapes: Option<&Path>) -> anyhow::Result<ExitCode> {
+    let start = std::time::Instant::now();
+    let mut shape_rows: Vec<[f64; 5]> = Vec::new();
+    let records = simulate::simulate(params, |_, state| {
+        if shapes.is_some() {
+            for (s, u) in state.s.iter().zip(&state.nodes).rev() {
+                shape_rows.push([state.time, *s, u[X], u[Y], u[KAPPA]]);
+            }
+        }
+    })
+    .context("simulation failed")?;
+    let elapsed = start.elapsed();
+    spaghetti::outputs::write_csv(
+        out,
+        &[
+            "time_star",
+            "force_star",
+            "energy_star",
+            "base_curvature_star",
+            "tip_x_star",
+            "tip_y_star",
+        ],
+        records.iter().map(|r| {
+            [
+                r.time,
+                r.force,
+                r.energy,
+                r.base_curvature,
+                r.tip_x,
+                r.tip_y,
+            ]
+        }),
+    )?;
+    if let Some(path) = shapes {
+        spaghetti::outputs::write_csv(
+            path,
+            &["time_star", "s_star", "x_star", "y_star", "kappa_star"],
+            &shape_rows,
+        )?;
+    }
+    let iterations: u32 = records.iter().map(|r| r.newton_iterations).sum();
+    let steps: u32 = records.iter().map(|r| r.substeps).sum();
+    let (peak_time, peak_force) = spaghetti::physics::buckling::force_peak(&records)
+        .context("the simulation wrote no step")?;
+    eprintln!(
+        "simulated t* = 1 to {} in {:.3} s ({steps} implicit steps, {iterations} Newton iterations); \
+         peak force* {peak_force:.4} at t* {peak_time:.3}; wrote {}",
+        params.t_end,
+        elapsed.as_secs_f64(),
+        out.display()
+    );
+    Ok(ExitCode::SUCCESS)
 }
 
 fn bench_sim(out: &std::path::Path) -> anyhow::Result<()> {
@@ -342,7 +392,7 @@ fn bench_sim(out: &std::path::Path) -> anyhow::Result<()> {
     })
     .context("benchmark simulation failed")?;
     let path = out.join("bench_sim.csv");
-    spaghetti::output::write_csv_fields(
+    spaghetti::outputs::write_csv_fields(
         &path,
         &bench::SIM_BENCH_HEADER,
         rows.iter().map(|r| r.csv_fields()),
@@ -411,7 +461,7 @@ fn bench_vision(data: &std::path::Path, out: &std::path::Path) -> anyhow::Result
         rows.push(r);
     }
     let path = out.join("bench_vision.csv");
-    spaghetti::output::write_csv_fields(
+    spaghetti::outputs::write_csv_fields(
         &path,
         &[
             "threads",
@@ -452,7 +502,11 @@ fn bench_pipeline(data: &std::path::Path, out: &std::path::Path) -> anyhow::Resu
         rows.push(row);
     }
     let path = out.join("bench_pipeline.csv");
-    spaghetti::output::write_csv_fields(&path, &pipeline::HEADER, rows.iter().map(|r| r.fields()))?;
+    spaghetti::outputs::write_csv_fields(
+        &path,
+        &pipeline::HEADER,
+        rows.iter().map(|r| r.fields()),
+    )?;
     type Metric = fn(&pipeline::Row) -> f64;
     let metrics: [(&str, &str, &str, Metric); 2] = [
         (

@@ -1,312 +1,261 @@
-//! `spaghetti run`: a whole campaign from recordings to physics.
+//! `spaghetti run`: a whole campaign from recordings to physics, in one
+//! function, [`run`], whose body is the stage list:
 //!
-//! Stages, in the order data flows:
-//! 1. per run, in parallel: read and measure ([`crate::measure`]), fit each
-//!    view's centreline on cantilever modes ([`crate::fit`]), and the
-//!    bending energy of the 3-D centreline ([`crate::energy`]);
-//! 2. the friction coefficient from the slow runs ([`crate::friction`]);
-//! 3. per run: the bending length, dimensionless series, critical length;
-//! 4. master curves and their collapse ([`crate::master`]), and the
-//!    simulator at the campaign's settings, with kappa0 fitted to the
-//!    critical lengths ([`crate::compare`]);
-//! 5. outputs ([`crate::report`]).
+//! 1. **check**: the output folder is not in the dataset, the dataset opens,
+//!    the ROIs lie inside the frames ([`crate::config`], [`crate::recording`]);
+//! 2. **measure and fit**, per run in parallel: read, sync and trace
+//!    ([`crate::measure`]), fit each view's centreline on cantilever modes
+//!    and take the bending energy of the 3-D centreline ([`crate::physics`]);
+//! 3. **friction**: zeta from the slow runs ([`crate::campaign::friction`]);
+//! 4. **scaling**: per run the bending length, the force peak, the critical
+//!    length ([`crate::campaign::scaling`]);
+//! 5. **master curves** and their collapse ([`crate::campaign::master`]);
+//! 6. **model**: the simulator at the campaign's settings, kappa0 fitted to
+//!    the critical lengths ([`crate::model`]);
+//! 7. **provenance**: every input file's size and SHA-256.
 //!
-//! A run that fails is reported and the others go on.
+//! It returns a [`Campaign`], which [`crate::outputs::write`] writes. A run
+//! that fails is reported and the others go on.
 
-use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use rayon::prelude::*;
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 
-use crate::energy::{self, Energies};
-use crate::fit::{self, ModeChoice, ModeFit};
-use crate::friction::{self, FrictionFit};
-use crate::master;
-use crate::measure::{self, FrameMeasurement, MeasureSettings, RunMeasurement};
-use crate::recording::Dataset;
-use crate::simulate::{self, Space};
+use crate::campaign::friction::{self, FrictionError, FrictionReport};
+use crate::campaign::master::{self, MasterCurves};
+use crate::campaign::scaling::{self, Scaled, ScaledRun};
+use crate::config::{self, ConfigError, PipelineConfig};
+use crate::measure::{self, RunError};
+use crate::model::{self, ModelComparison};
+use crate::physics::{self, RunResult};
+use crate::recording::{self, Dataset, InputFile, RecordingError};
 
-/// `pipeline.toml`. Unknown keys are refused: they are typos.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct PipelineConfig {
-    /// The campaign (relative paths are relative to the config file's folder).
-    pub data: PathBuf,
-    /// The output folder (never inside the campaign).
-    pub out: PathBuf,
-    pub measure: MeasureSettings,
-    pub modes: ModesConfig,
-    pub friction: FrictionConfig,
-    pub simulation: SimulationConfig,
+/// Where a long job reports how far it is. The pipeline calls it from
+/// several threads at once.
+pub trait Progress: Sync {
+    /// A stage starts, with `total` units of work (frames), 0 if unknown.
+    fn start(&self, stage: &str, total: u64);
+    /// `n` more units are done.
+    fn advance(&self, n: u64);
+    /// What the stage is on now (a run's id, say).
+    fn message(&self, _message: &str) {}
 }
 
-impl Default for PipelineConfig {
-    fn default() -> Self {
-        Self {
-            data: PathBuf::from("data-samples"),
-            out: PathBuf::from("out"),
-            measure: MeasureSettings::default(),
-            modes: ModesConfig::default(),
-            friction: FrictionConfig::default(),
-            simulation: SimulationConfig::default(),
+/// Progress that goes nowhere (tests, benchmarks).
+pub struct Silent;
+
+impl Progress for Silent {
+    fn start(&self, _: &str, _: u64) {}
+    fn advance(&self, _: u64) {}
+}
+
+/// Wall time of each stage (s).
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct StageTimes {
+    /// Checks, reading, measuring and fitting every run (from the start).
+    pub measure_and_fit_s: f64,
+    /// The friction fit.
+    pub friction_s: f64,
+    /// Scaling and master curves.
+    pub scaling_s: f64,
+    /// The model and the kappa0 fit.
+    pub simulation_s: f64,
+    /// Writing the figures and tables (filled in by the writer).
+    pub outputs_s: f64,
+}
+
+/// One run's outcome.
+#[derive(Debug)]
+pub enum RunOutcome {
+    /// Measured and fitted; `scaled` once zeta is known.
+    Ok {
+        /// The run's measurement and physics.
+        run: Box<RunResult>,
+        /// Its scales, force peak and critical length.
+        scaled: Option<Scaled>,
+    },
+    /// The run could not be measured: why, naming the file and line or frame.
+    Failed {
+        /// The run's folder name.
+        run_id: String,
+        /// What went wrong.
+        message: String,
+    },
+}
+
+impl RunOutcome {
+    /// The run's id.
+    pub fn run_id(&self) -> &str {
+        match self {
+            RunOutcome::Ok { run, .. } => &run.measurement.run_id,
+            RunOutcome::Failed { run_id, .. } => run_id,
+        }
+    }
+
+    /// The run and its scales, when both exist.
+    pub fn scaled(&self) -> Option<ScaledRun<'_>> {
+        match self {
+            RunOutcome::Ok {
+                run,
+                scaled: Some(s),
+            } => Some(ScaledRun { run, scaled: s }),
+            _ => None,
         }
     }
 }
 
-/// `[modes]`.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct ModesConfig {
-    /// At most this many modes per view (1 to 10).
-    pub max_modes: usize,
-    /// `gcv`: chosen per frame by generalised cross-validation; `fixed`: always `max_modes`.
-    pub choice: ModeChoice,
+/// Everything `spaghetti run` found, for [`crate::outputs::write`].
+#[derive(Debug)]
+pub struct Campaign {
+    /// The settings it ran with.
+    pub config: PipelineConfig,
+    /// The opened dataset (its setup and run ids).
+    pub dataset: Dataset,
+    /// One per run folder, in run-id order.
+    pub outcomes: Vec<RunOutcome>,
+    /// zeta, or why it could not be fitted; `None` when no run was measured.
+    pub friction: Option<Result<FrictionReport, FrictionError>>,
+    /// Master curves and collapse, once the runs are scaled.
+    pub curves: Option<MasterCurves>,
+    /// The model against the campaign.
+    pub model: Option<ModelComparison>,
+    /// The dataset's files, with their sizes and SHA-256.
+    pub inputs: Vec<InputFile>,
+    /// Wall time per stage (s).
+    pub times: StageTimes,
+    /// When the run started.
+    pub started: Instant,
 }
 
-impl Default for ModesConfig {
-    fn default() -> Self {
-        Self {
-            max_modes: 10,
-            choice: ModeChoice::Bic,
-        }
-    }
-}
-
-/// `[friction]`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct FrictionConfig {
-    /// Run ids to fit zeta from; empty: every run at the slowest nominal speed.
-    pub runs: Vec<String>,
-    /// Use this zeta (Pa s) instead of fitting one.
-    pub zeta_pa_s: Option<f64>,
-    /// The fit window starts after the motor's ramp (s).
-    pub min_time_s: f64,
-    /// ... and where the wire is at least this long (mm).
-    pub min_length_mm: f64,
-    /// It ends at the first frame whose bending energy exceeds this (N mm):
-    /// the wire is no longer straight.
-    pub max_energy_n_mm: f64,
-    /// Frames per bootstrap block.
-    pub block_frames: usize,
-    /// Bootstrap resamples.
-    pub bootstrap_samples: usize,
-    /// Seed of the bootstrap.
-    pub seed: u64,
-}
-
-impl Default for FrictionConfig {
-    fn default() -> Self {
-        Self {
-            runs: Vec::new(),
-            zeta_pa_s: None,
-            min_time_s: 0.2,
-            min_length_mm: 30.0,
-            max_energy_n_mm: 0.01,
-            block_frames: 5,
-            bootstrap_samples: 1000,
-            seed: 1,
-        }
-    }
-}
-
-/// `[simulation]`: the model the campaign is compared with.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct SimulationConfig {
-    /// Initial curvature at t* = 1 (1/l): the paper's 0.001.
-    pub kappa0: f64,
-    /// zeta_perp / zeta_par.
-    pub drag_ratio: f64,
-    /// Time step (l/U) and nodes per l.
-    pub dt: f64,
-    pub resolution: f64,
-    /// The rule on the mesh's intervals: "hermite-simpson" or "trapezoid".
-    pub space: Space,
-    /// Also fit kappa0 to the campaign's mean critical length.
-    pub fit_kappa0: bool,
-}
-
-impl Default for SimulationConfig {
-    fn default() -> Self {
-        Self {
-            kappa0: 0.001,
-            drag_ratio: 2.0,
-            dt: simulate::DEFAULT_DT,
-            resolution: simulate::DEFAULT_RESOLUTION,
-            space: simulate::DEFAULT_SPACE,
-            fit_kappa0: true,
-        }
-    }
-}
-
-/// Why the pipeline cannot start (exit status 1).
-#[derive(Debug, thiserror::Error)]
-pub enum ConfigError {
-    #[error("{path}: {message}")]
-    Invalid { path: PathBuf, message: String },
-    #[error(transparent)]
-    Recording(#[from] crate::recording::RecordingError),
-    #[error("{0}")]
-    Refused(String),
-}
-
-impl PipelineConfig {
-    /// Read `pipeline.toml`; relative paths become relative to its folder.
-    pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Invalid {
-            path: path.to_path_buf(),
-            message: e.to_string(),
-        })?;
-        let mut cfg: Self = toml::from_str(&text).map_err(|e| ConfigError::Invalid {
-            path: path.to_path_buf(),
-            message: e.to_string().trim_end().replace('\n', " "),
-        })?;
-        let base = path.parent().unwrap_or(Path::new(""));
-        for p in [&mut cfg.data, &mut cfg.out] {
-            if p.is_relative() {
-                *p = base.join(&*p);
-            }
-        }
-        cfg.validate(path)?;
-        Ok(cfg)
-    }
-
-    /// Check the settings.
-    pub fn validate(&self, path: &Path) -> Result<(), ConfigError> {
-        let bad = |message: String| ConfigError::Invalid {
-            path: path.to_path_buf(),
-            message,
-        };
-        if !(1..=crate::modes::MAX_MODES).contains(&self.modes.max_modes) {
-            return Err(bad(format!(
-                "modes.max_modes = {}: must be 1 to 10",
-                self.modes.max_modes
-            )));
-        }
-        if let Some(z) = self.friction.zeta_pa_s {
-            if !(z.is_finite() && z > 0.0) {
-                return Err(bad(format!("friction.zeta_pa_s = {z}: must be positive")));
-            }
-        }
-        if !(self.simulation.kappa0.is_finite() && self.simulation.kappa0 != 0.0) {
-            return Err(bad("simulation.kappa0 must be a non-zero number".into()));
-        }
-        Ok(())
-    }
-}
-
-/// Refuse an output folder that is the dataset or inside it.
-pub fn check_out_folder(data: &Path, out: &Path) -> Result<(), ConfigError> {
-    let canon = |p: &Path| -> PathBuf {
-        // The out folder may not exist yet: resolve its deepest existing ancestor.
-        let mut existing = p.to_path_buf();
-        let mut rest = Vec::new();
-        while !existing.exists() {
-            match (existing.parent(), existing.file_name()) {
-                (Some(parent), Some(name)) => {
-                    rest.push(name.to_os_string());
-                    existing = parent.to_path_buf();
-                }
-                _ => break,
-            }
-        }
-        let mut c = std::fs::canonicalize(&existing).unwrap_or(existing);
-        for name in rest.iter().rev() {
-            c.push(name);
-        }
-        c
-    };
-    let (d, o) = (canon(data), canon(out));
-    if o.starts_with(&d) {
-        return Err(ConfigError::Refused(format!(
-            "the output folder {} is inside the dataset {}: the dataset is never written to",
-            out.display(),
-            data.display()
-        )));
-    }
-    Ok(())
-}
-
-/// One frame's physics.
-#[derive(Debug, Clone)]
-pub struct FrameResult {
-    pub measurement: FrameMeasurement,
-    /// Modes used per view (setup order).
-    pub modes_used: Vec<Option<usize>>,
-    pub energies: Option<Energies>,
-    /// Flags beyond the measurement's: `too_short` when a view has too few rows for one mode.
-    pub too_short: bool,
-}
-
-impl FrameResult {
-    /// The `flag` column.
-    pub fn flag_text(&self) -> String {
-        let mut f: Vec<&str> = self.measurement.flags.iter().map(|f| f.name()).collect();
-        if self.too_short {
-            f.push("too_short");
-        }
-        f.join(";")
-    }
-}
-
-/// One run's results before scaling.
-#[derive(Debug, Clone)]
-pub struct RunResult {
-    pub measurement: RunMeasurement,
-    pub frames: Vec<FrameResult>,
-}
-
-/// Fit and energy of one measured frame.
-pub fn frame_physics(
-    f: FrameMeasurement,
-    setup: &crate::format::Setup,
-    modes: &ModesConfig,
-) -> FrameResult {
-    let blocked = f.flags.iter().any(|x| {
-        matches!(
-            x,
-            measure::Flag::Overhang
-                | measure::Flag::Flat
-                | measure::Flag::LeavesRoi
-                | measure::Flag::Unusable
-                | measure::Flag::NoWire
-        )
-    });
-    let fits: Vec<Option<ModeFit>> = if blocked {
-        vec![None; f.centreline_mm.len()]
-    } else {
-        // The fit takes the rows as traced, before smoothing along the wire:
-        // the modes do that smoothing, and their number is chosen on
-        // independent errors.
-        f.traces
+impl Campaign {
+    /// The runs that were measured and scaled, in run-id order.
+    pub fn scaled_runs(&self) -> Vec<ScaledRun<'_>> {
+        self.outcomes
             .iter()
-            .zip(&setup.camera.view)
-            .map(|(t, v)| {
-                let tip_x = v.x_mm(t.tip_px?[1]);
-                let points = crate::geometry::to_mm(v, &t.raw_points);
-                fit::fit_modes(&points, tip_x, modes.max_modes, modes.choice)
-            })
+            .filter_map(RunOutcome::scaled)
             .collect()
-    };
-    let front = setup.camera.front_view();
-    let energies = match (fits.get(front), fits.get(1 - front)) {
-        (Some(Some(a)), Some(Some(b))) => {
-            Some(energy::energies(a, b, setup.wire.bending_rigidity_n_mm2))
-        }
-        _ => None,
-    };
-    let too_short = !blocked && energies.is_none();
-    FrameResult {
-        modes_used: fits
-            .iter()
-            .map(|x| x.as_ref().map(ModeFit::modes))
-            .collect(),
-        measurement: f,
-        energies,
-        too_short,
     }
+
+    /// How many runs were measured.
+    pub fn runs_ok(&self) -> usize {
+        self.outcomes
+            .iter()
+            .filter(|o| matches!(o, RunOutcome::Ok { .. }))
+            .count()
+    }
+
+    /// Runs measured and runs failed.
+    pub fn counts(&self) -> Counts {
+        let ok = self.runs_ok();
+        Counts {
+            ok,
+            failed: self.outcomes.len() - ok,
+        }
+    }
+}
+
+/// How many runs were measured and how many failed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Counts {
+    /// Runs measured.
+    pub ok: usize,
+    /// Runs that failed.
+    pub failed: usize,
+}
+
+/// Why `spaghetti run` produced nothing, or not everything.
+#[derive(Debug, thiserror::Error)]
+pub enum PipelineError {
+    /// The configuration or the dataset's setup is wrong.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// The dataset cannot be read.
+    #[error(transparent)]
+    Recording(#[from] RecordingError),
+    /// An output could not be written (its path and the I/O error).
+    #[error(transparent)]
+    Output(#[from] crate::outputs::OutputError),
+}
+
+/// Run every stage of `spaghetti run` on `cfg`. Only a wrong configuration
+/// or an unreadable dataset is an error; a run that fails is an outcome.
+pub fn run(cfg: &PipelineConfig, progress: &dyn Progress) -> Result<Campaign, PipelineError> {
+    let started = Instant::now();
+    // 1. Check.
+    config::check_out_folder(&cfg.data, &cfg.out)?;
+    let dataset = Dataset::open(&cfg.data)?;
+    recording::check_rois_on_first_frame(&dataset)?;
+    let mut campaign = Campaign {
+        config: cfg.clone(),
+        outcomes: Vec::new(),
+        friction: None,
+        curves: None,
+        model: None,
+        inputs: Vec::new(),
+        times: StageTimes::default(),
+        started,
+        dataset,
+    };
+
+    // 2. Measure and fit.
+    progress.start("measuring", campaign.dataset.frame_files());
+    campaign.outcomes = process_all(&campaign.dataset, cfg, progress);
+    campaign.times.measure_and_fit_s = since(started);
+    if campaign.runs_ok() == 0 {
+        return Ok(campaign);
+    }
+
+    // 3. Friction.
+    let t = Instant::now();
+    let friction = match cfg.friction.zeta_pa_s {
+        Some(z) => Ok(FrictionReport::given(z, &cfg.friction)),
+        None => {
+            let ok: Vec<&RunResult> = campaign
+                .outcomes
+                .iter()
+                .filter_map(|o| match o {
+                    RunOutcome::Ok { run, .. } => Some(run.as_ref()),
+                    RunOutcome::Failed { .. } => None,
+                })
+                .collect();
+            friction::from_slow_runs(&ok, &cfg.friction)
+        }
+    };
+    campaign.times.friction_s = since(t);
+    let zeta = match &friction {
+        Ok(f) => f.zeta_n_s_mm2(),
+        Err(_) => {
+            campaign.friction = Some(friction);
+            return Ok(campaign);
+        }
+    };
+    campaign.friction = Some(friction);
+
+    // 4. Scaling, 5. master curves.
+    let t = Instant::now();
+    let b = campaign.dataset.setup.wire.bending_rigidity_n_mm2;
+    for o in &mut campaign.outcomes {
+        if let RunOutcome::Ok { run, scaled } = o {
+            *scaled = Some(scaling::scale(run, zeta, b));
+        }
+    }
+    let curves = master::curves(&campaign.scaled_runs());
+    campaign.times.scaling_s = since(t);
+
+    // 6. Model.
+    let t = Instant::now();
+    campaign.model = Some(model::compare(
+        &campaign.scaled_runs(),
+        &curves,
+        &cfg.simulation,
+    ));
+    campaign.curves = Some(curves);
+    campaign.times.simulation_s = since(t);
+
+    // 7. Provenance.
+    campaign.inputs = recording::input_files(&campaign.dataset.root)?;
+    Ok(campaign)
 }
 
 /// Measure and fit one run.
@@ -314,240 +263,31 @@ pub fn process_run(
     dataset: &Dataset,
     run_id: &str,
     cfg: &PipelineConfig,
-    progress: &(dyn Fn(usize) + Sync),
-) -> Result<RunResult, measure::RunError> {
-    let mut m = measure::measure_run(dataset, run_id, &cfg.measure, progress)?;
-    let frames: Vec<FrameMeasurement> = std::mem::take(&mut m.frames);
-    let results: Vec<FrameResult> = frames
-        .into_par_iter()
-        .map(|f| frame_physics(f, &dataset.setup, &cfg.modes))
-        .collect();
-    if results.iter().all(|r| r.energies.is_none()) {
-        return Err(measure::RunError::Unusable(format!(
-            "{}: no frame holds enough rows of wire for one mode ({} rows per mode)",
-            dataset.run_dir(run_id).display(),
-            fit::ROWS_PER_MODE
-        )));
-    }
+    progress: &dyn Progress,
+) -> Result<RunResult, RunError> {
+    let mut m = measure::measure_run(dataset, run_id, &cfg.measure, &|n| {
+        progress.advance(n as u64)
+    })?;
     let mut warnings = dataset.setup_warnings.clone();
     warnings.append(&mut m.warnings);
     m.warnings = warnings;
-    Ok(RunResult {
-        measurement: m,
-        frames: results,
-    })
+    physics::fit_run(m, &dataset.setup, &cfg.modes, &dataset.run_dir(run_id))
 }
 
-/// The friction fit and where it came from.
-#[derive(Debug, Clone, Serialize)]
-pub struct FrictionReport {
-    /// zeta (Pa s): fitted, or given in pipeline.toml.
-    pub zeta_pa_s: f64,
-    /// `fitted` or `given`.
-    pub source: &'static str,
-    pub fit: Option<FrictionFit>,
-    /// Runs used.
-    pub runs: Vec<String>,
-    /// Fit window per run: `[first, last]` time (s).
-    pub windows_s: Vec<[f64; 2]>,
-    pub min_time_s: f64,
-    pub min_length_mm: f64,
-    pub max_energy_n_mm: f64,
-    /// Warnings (e.g. a slow run that buckles).
-    pub warnings: Vec<String>,
-}
-
-/// Fit zeta from the slow runs.
-pub fn friction_from(runs: &[&RunResult], cfg: &FrictionConfig) -> Result<FrictionReport, String> {
-    let chosen: Vec<&RunResult> = if cfg.runs.is_empty() {
-        let slowest = runs
-            .iter()
-            .map(|r| r.measurement.nominal_speed_mm_s)
-            .fold(f64::INFINITY, f64::min);
-        runs.iter()
-            .copied()
-            .filter(|r| r.measurement.nominal_speed_mm_s <= slowest * (1.0 + 1e-9))
-            .collect()
-    } else {
-        runs.iter()
-            .copied()
-            .filter(|r| cfg.runs.contains(&r.measurement.run_id))
-            .collect()
-    };
-    if chosen.is_empty() {
-        return Err("no slow run to fit zeta from (set friction.runs or friction.zeta_pa_s in pipeline.toml)".into());
-    }
-    let mut points = Vec::new();
-    let mut windows = Vec::new();
-    let mut warnings = Vec::new();
-    for r in &chosen {
-        let m = &r.measurement;
-        let Some(u) = m.measured_speed_mm_s else {
-            warnings.push(format!(
-                "run {}: no measured speed, left out of the friction fit",
-                m.run_id
-            ));
-            continue;
-        };
-        let mut run_points = Vec::new();
-        let (mut first, mut last) = (f64::NAN, f64::NAN);
-        for f in &r.frames {
-            let fm = &f.measurement;
-            if fm.time_s < cfg.min_time_s {
-                continue;
-            }
-            let Some(e) = f.energies else { continue };
-            if e.energy_n_mm > cfg.max_energy_n_mm {
-                warnings.push(format!(
-                    "run {}: the wire bends from {:.3} s (energy {:.3} N mm): the friction window ends there",
-                    m.run_id, fm.time_s, e.energy_n_mm
-                ));
-                break;
-            }
-            let (Some(l), Some(force)) = (fm.length_mm, fm.force_n) else {
-                continue;
-            };
-            if l < cfg.min_length_mm {
-                continue;
-            }
-            if first.is_nan() {
-                first = fm.time_s;
-            }
-            last = fm.time_s;
-            run_points.push(friction::Point {
-                u_l_mm2_s: u * l,
-                force_n: force,
-            });
-        }
-        windows.push([first, last]);
-        points.push(run_points);
-    }
-    let fit = friction::fit(&points, cfg.block_frames, cfg.bootstrap_samples, cfg.seed)
-        .ok_or("fewer than 3 straight frames in the slow runs: cannot fit zeta")?;
-    Ok(FrictionReport {
-        zeta_pa_s: fit.zeta_pa_s,
-        source: "fitted",
-        fit: Some(fit),
-        runs: chosen
-            .iter()
-            .map(|r| r.measurement.run_id.clone())
-            .collect(),
-        windows_s: windows,
-        min_time_s: cfg.min_time_s,
-        min_length_mm: cfg.min_length_mm,
-        max_energy_n_mm: cfg.max_energy_n_mm,
-        warnings,
-    })
-}
-
-/// A run on dimensionless axes.
-#[derive(Debug, Clone)]
-pub struct Scaled {
-    /// The speed used (mm/s): measured, or nominal when it could not be measured.
-    pub speed_mm_s: f64,
-    pub speed_source: &'static str,
-    pub bending_length_mm: f64,
-    /// Time scale l/U (s), force scale B/l^2 (N), energy scale B/l (N mm).
-    pub time_scale_s: f64,
-    pub force_scale_n: f64,
-    pub energy_scale_n_mm: f64,
-    /// The force peak: run time (s) and force (N), from the DAQ at its rate.
-    pub peak_time_s: f64,
-    pub peak_force_n: f64,
-    /// Whether the run buckles (the force peaks before the stop and falls
-    /// by 2 % of the peak before it).
-    pub buckles: bool,
-    /// Extruded length at the peak (mm).
-    pub peak_length_mm: Option<f64>,
-}
-
-impl Scaled {
-    /// The critical length over l, for a run that buckles.
-    pub fn critical_length_star(&self) -> Option<f64> {
-        self.buckles
-            .then_some(self.peak_length_mm? / self.bending_length_mm)
-    }
-}
-
-/// Scale a run with zeta (N s/mm^2).
-pub fn scale(r: &RunResult, zeta_n_s_mm2: f64, b_n_mm2: f64) -> Scaled {
-    let m = &r.measurement;
-    let (speed, source) = match m.measured_speed_mm_s {
-        Some(u) if u.is_finite() && u > 0.0 => (u, "measured"),
-        _ => (m.nominal_speed_mm_s, "nominal"),
-    };
-    let l = master::bending_length_mm(b_n_mm2, zeta_n_s_mm2, speed);
-    // The peak of the force at the DAQ's rate, smoothed over 1 % of the
-    // extrusion (at least 11 samples): the 2 % fall that says the run
-    // buckled must not be the load cell's noise, which on a slow, long run
-    // is a few % of the force.
-    let f = &m.force_series;
-    let half = ((f.len() as f64 / 200.0).round() as usize).max(5);
-    let smooth: Vec<(f64, f64)> = (half..f.len().saturating_sub(half))
-        .map(|i| {
-            (
-                f[i].0,
-                f[i - half..=i + half].iter().map(|p| p.1).sum::<f64>() / (2 * half + 1) as f64,
-            )
-        })
-        .collect();
-    let (peak_i, peak) = smooth
-        .iter()
-        .enumerate()
-        .max_by(|a, b| a.1 .1.total_cmp(&b.1 .1))
-        .map(|(i, p)| (i, *p))
-        .unwrap_or((0, (0.0, 0.0)));
-    let after_min = smooth[peak_i.min(smooth.len().saturating_sub(1))..]
-        .iter()
-        .map(|p| p.1)
-        .fold(f64::INFINITY, f64::min);
-    let buckles = !smooth.is_empty() && peak_i + 1 < smooth.len() && after_min <= 0.98 * peak.1;
-    let lengths: Vec<(f64, f64)> = r
-        .frames
-        .iter()
-        .filter_map(|f| Some((f.measurement.time_s, f.measurement.length_mm?)))
-        .collect();
-    Scaled {
-        speed_mm_s: speed,
-        speed_source: source,
-        bending_length_mm: l,
-        time_scale_s: l / speed,
-        force_scale_n: b_n_mm2 / (l * l),
-        energy_scale_n_mm: b_n_mm2 / l,
-        peak_time_s: peak.0,
-        peak_force_n: peak.1,
-        buckles,
-        peak_length_mm: master::interpolate(&lengths, peak.0),
-    }
-}
-
-/// Timings of the stages (s).
-#[derive(Debug, Clone, Default, Serialize)]
-pub struct StageTimes {
-    pub measure_and_fit_s: f64,
-    pub friction_s: f64,
-    pub scaling_s: f64,
-    pub simulation_s: f64,
-    pub outputs_s: f64,
-}
-
-/// Outcome of one run, for the summary.
-pub enum RunOutcome {
-    Ok(Box<RunResult>),
-    Failed { run_id: String, message: String },
-}
-
-/// Measure every run in parallel, calling `progress` with frames done.
+/// Measure and fit every run in parallel.
 pub fn process_all(
     dataset: &Dataset,
     cfg: &PipelineConfig,
-    progress: &(dyn Fn(usize) + Sync),
+    progress: &dyn Progress,
 ) -> Vec<RunOutcome> {
     dataset
         .run_ids
         .par_iter()
         .map(|id| match process_run(dataset, id, cfg, progress) {
-            Ok(r) => RunOutcome::Ok(Box::new(r)),
+            Ok(r) => RunOutcome::Ok {
+                run: Box::new(r),
+                scaled: None,
+            },
             Err(e) => RunOutcome::Failed {
                 run_id: id.clone(),
                 message: e.to_string(),

@@ -19,7 +19,7 @@ fn template() -> &'static Path {
         cfg.rig.extrusion_length_mm = 120.0;
         let dir = tempfile::tempdir().unwrap();
         let root = dir.path().join("campaign");
-        synth::write_campaign(&cfg, 9, "test", &root, &indicatif::ProgressBar::hidden()).unwrap();
+        synth::write_campaign(&cfg, 9, "test", &root, &spaghetti::pipeline::Silent).unwrap();
         (dir, root)
     })
     .1
@@ -560,7 +560,7 @@ fn a_run_too_short_for_one_mode_fails() {
     cfg.rig.extrusion_length_mm = 4.0;
     let dir = tempfile::tempdir().unwrap();
     let data = dir.path().join("short");
-    synth::write_campaign(&cfg, 2, "test", &data, &indicatif::ProgressBar::hidden()).unwrap();
+    synth::write_campaign(&cfg, 2, "test", &data, &spaghetti::pipeline::Silent).unwrap();
     let output = Command::new(env!("CARGO_BIN_EXE_spaghetti"))
         .args([
             "run",
@@ -699,7 +699,7 @@ fn fuzz_regressions_are_errors_not_panics() {
     let bytes = include_bytes!("fuzz_regressions/daq_edge_without_a_rise.csv");
     let path = Path::new("daq.csv");
     if let Ok((log, _)) = spaghetti::recording::parse_daq(&bytes[..], path, 10, 1000.0, 0.033) {
-        let _ = spaghetti::sync::daq_edge(&log.time_s, &log.led_count);
+        let _ = spaghetti::recording::sync::daq_edge(&log.time_s, &log.led_count);
     }
 }
 

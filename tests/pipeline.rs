@@ -6,13 +6,14 @@ use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 use rand::SeedableRng;
-use spaghetti::format::View;
-use spaghetti::pipeline::PipelineConfig;
+use spaghetti::config::PipelineConfig;
+use spaghetti::physics::{energy, fit, geometry};
+use spaghetti::pipeline::{self, Counts};
+use spaghetti::recording::format::View;
 use spaghetti::recording::Frame;
 use spaghetti::synth::render::{LedLook, Scene, TankEdge, ViewLook};
 use spaghetti::synth::truth::Truth;
 use spaghetti::vision::{self, TraceSettings, ViewSpec};
-use spaghetti::{energy, fit, geometry, report};
 
 fn data_samples() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("data-samples")
@@ -24,16 +25,17 @@ fn truth() -> Truth {
 }
 
 /// `spaghetti run` on data-samples with the default pipeline.toml, once.
-fn outputs() -> &'static (tempfile::TempDir, report::Counts) {
-    static OUT: OnceLock<(tempfile::TempDir, report::Counts)> = OnceLock::new();
+fn outputs() -> &'static (tempfile::TempDir, Counts) {
+    static OUT: OnceLock<(tempfile::TempDir, Counts)> = OnceLock::new();
     OUT.get_or_init(|| {
         let dir = tempfile::tempdir().unwrap();
         let mut cfg =
             PipelineConfig::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("pipeline.toml"))
                 .unwrap();
         cfg.out = dir.path().join("out");
-        let counts = report::run(&cfg, &indicatif::ProgressBar::hidden()).unwrap();
-        (dir, counts)
+        let campaign = pipeline::run(&cfg, &pipeline::Silent).unwrap();
+        spaghetti::outputs::write(&campaign).unwrap();
+        (dir, campaign.counts())
     })
 }
 

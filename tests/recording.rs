@@ -27,7 +27,7 @@ fn make(cfg: &SynthConfig, seed: u64) -> Campaign {
     let dir = tempfile::tempdir().unwrap();
     let root = dir.path().join("campaign");
     let truth =
-        synth::write_campaign(cfg, seed, "test", &root, &indicatif::ProgressBar::hidden()).unwrap();
+        synth::write_campaign(cfg, seed, "test", &root, &spaghetti::pipeline::Silent).unwrap();
     let runs = measure_all(&root);
     Campaign {
         _dir: dir,

@@ -2,7 +2,7 @@
 //! the heavy column's critical load, an independent implementation's
 //! numbers for the paper's runs, observed convergence orders, and hard cases.
 
-use spaghetti::bench::force_peak;
+use spaghetti::physics::buckling::force_peak;
 use spaghetti::simulate::{self, dead_load_determinant_sign, Scheme, SimParams, Space, StepRecord};
 
 fn run(params: &SimParams) -> Vec<StepRecord> {

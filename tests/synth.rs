@@ -19,7 +19,7 @@ fn make(cfg: &SynthConfig, seed: u64) -> (tempfile::TempDir, PathBuf, Truth) {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("campaign");
     let truth =
-        synth::write_campaign(cfg, seed, "test", &out, &indicatif::ProgressBar::hidden()).unwrap();
+        synth::write_campaign(cfg, seed, "test", &out, &spaghetti::pipeline::Silent).unwrap();
     (dir, out, truth)
 }
 
@@ -462,7 +462,7 @@ fn refuses_to_write_over_a_campaign() {
         1,
         "test",
         root,
-        &indicatif::ProgressBar::hidden(),
+        &spaghetti::pipeline::Silent,
     )
     .unwrap_err();
     assert!(err.to_string().contains("not an empty folder"), "{err}");

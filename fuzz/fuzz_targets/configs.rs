@@ -8,7 +8,7 @@ fuzz_target!(|data: &[u8]| {
     let p = std::path::Path::new("setup.toml");
     let _ = spaghetti::recording::parse_setup(text, p);
     let _ = spaghetti::recording::parse_run_settings(text, p);
-    if let Ok(cfg) = toml::from_str::<spaghetti::pipeline::PipelineConfig>(text) {
+    if let Ok(cfg) = toml::from_str::<spaghetti::config::PipelineConfig>(text) {
         let _ = cfg.validate(p);
     }
     if let Ok(cfg) = toml::from_str::<spaghetti::synth::SynthConfig>(text) {

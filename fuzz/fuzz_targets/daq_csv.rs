@@ -8,6 +8,6 @@ fuzz_target!(|data: &[u8]| {
     if let Ok((log, _)) = spaghetti::recording::parse_daq(data, path, 10, 1000.0, 0.033) {
         assert!(log.time_s.windows(2).all(|w| w[1] > w[0]));
         assert!(log.load_count.iter().chain(&log.led_count).all(|c| (0.0..=1023.0).contains(c)));
-        let _ = spaghetti::sync::daq_edge(&log.time_s, &log.led_count);
+        let _ = spaghetti::recording::sync::daq_edge(&log.time_s, &log.led_count);
     }
 });

@@ -10,32 +10,8 @@ pub mod vision;
 use std::collections::HashMap;
 use std::time::Instant;
 
+use crate::physics::buckling::force_peak;
 use crate::simulate::{simulate, Scheme, SimError, SimParams, Space, StepRecord};
-
-/// The force peak of a simulated history: the largest sample refined by the
-/// parabola through it and its two neighbours, so the peak's value and time
-/// are not limited to the output grid. Returns `(time, force)` (l/U, B/l^2).
-pub fn force_peak(records: &[StepRecord]) -> Option<(f64, f64)> {
-    let (i, _) = records
-        .iter()
-        .enumerate()
-        .max_by(|a, b| a.1.force.total_cmp(&b.1.force))?;
-    if i == 0 || i + 1 >= records.len() {
-        return Some((records[i].time, records[i].force));
-    }
-    let (t0, t1, t2) = (records[i - 1].time, records[i].time, records[i + 1].time);
-    let (f0, f1, f2) = (records[i - 1].force, records[i].force, records[i + 1].force);
-    // Parabola through three points with unequal spacing.
-    let d01 = (f1 - f0) / (t1 - t0);
-    let d12 = (f2 - f1) / (t2 - t1);
-    let curvature = (d12 - d01) / (t2 - t0);
-    if curvature >= 0.0 {
-        return Some((t1, f1));
-    }
-    let slope_at_t1 = d01 + curvature * (t1 - t0);
-    let dt = -slope_at_t1 / (2.0 * curvature);
-    Some((t1 + dt, f1 + slope_at_t1 * dt + curvature * dt * dt))
-}
 
 /// One simulator setting measured against the converged reference, from
 /// t* = 1 to 70 with kappa0 = 0.001.
@@ -263,44 +239,5 @@ impl SimBenchRow {
     /// Header of the printed table.
     pub fn table_header() -> &'static str {
         "scheme      dt space  n/l wall30 s wall70 s      peak  peak err   dt_peak  p13-30 err p30-70 err  E rms err"
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn record(time: f64, force: f64) -> StepRecord {
-        StepRecord {
-            time,
-            force,
-            energy: 0.0,
-            base_curvature: 0.0,
-            tip_x: 0.0,
-            tip_y: 0.0,
-            newton_iterations: 0,
-            substeps: 1,
-        }
-    }
-
-    #[test]
-    fn peak_between_samples_of_a_parabola_is_exact() {
-        // f = 5 - 2 (t - 1.37)^2 sampled at unequal steps.
-        let f = |t: f64| 5.0 - 2.0 * (t - 1.37f64).powi(2);
-        let records: Vec<_> = [0.9, 1.1, 1.3, 1.45, 1.7, 2.0]
-            .iter()
-            .map(|&t| record(t, f(t)))
-            .collect();
-        let (t, v) = force_peak(&records).unwrap();
-        assert!(
-            (t - 1.37).abs() < 1e-12 && (v - 5.0).abs() < 1e-12,
-            "{t} {v}"
-        );
-    }
-
-    #[test]
-    fn peak_at_the_end_is_the_last_sample() {
-        let records: Vec<_> = (0..5).map(|i| record(i as f64, i as f64)).collect();
-        assert_eq!(force_peak(&records), Some((4.0, 4.0)));
     }
 }

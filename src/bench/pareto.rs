@@ -4,7 +4,7 @@ use std::path::Path;
 
 use plotters::prelude::*;
 
-use crate::plot::{self, Figure};
+use crate::outputs::plot::{self, Figure};
 
 /// One measured setting.
 #[derive(Debug, Clone, PartialEq)]

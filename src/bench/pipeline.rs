@@ -8,9 +8,12 @@ use std::time::Instant;
 
 use rayon::prelude::*;
 
-use crate::fit::ModeChoice;
+use crate::campaign::{friction, scaling};
+use crate::config::{FrictionConfig, ModesConfig, PipelineConfig};
 use crate::measure::MeasureSettings;
-use crate::pipeline::{self, FrictionConfig, ModesConfig, RunResult};
+use crate::physics::fit::ModeChoice;
+use crate::physics::RunResult;
+use crate::pipeline::{self, Silent};
 use crate::recording::Dataset;
 use crate::synth::truth::Truth;
 use crate::vision::{BackgroundMethod, Subpixel};
@@ -148,7 +151,7 @@ impl Row {
 
 /// Measure one setting on `dataset` against `truth`.
 pub fn bench_setting(dataset: &Dataset, truth: &Truth, setting: &Setting) -> Result<Row, String> {
-    let cfg = pipeline::PipelineConfig {
+    let cfg = PipelineConfig {
         measure: setting.measure,
         modes: setting.modes,
         ..Default::default()
@@ -163,7 +166,7 @@ pub fn bench_setting(dataset: &Dataset, truth: &Truth, setting: &Setting) -> Res
             .run_ids
             .par_iter()
             .map(|id| {
-                pipeline::process_run(dataset, id, &cfg, &|_| {})
+                pipeline::process_run(dataset, id, &cfg, &Silent)
                     .map_err(|e| format!("run {id}: {e}"))
             })
             .collect::<Result<_, _>>()?;
@@ -206,12 +209,12 @@ pub fn bench_setting(dataset: &Dataset, truth: &Truth, setting: &Setting) -> Res
     let refs: Vec<&RunResult> = runs.iter().collect();
     // A setting too noisy to find straight frames cannot fit zeta: its
     // error is NaN, and the critical lengths are scaled with the truth's.
-    let (zeta_rel_err, zeta_pa_s) = match pipeline::friction_from(&refs, &FrictionConfig::default())
-    {
-        Ok(f) => ((f.zeta_pa_s / truth.zeta_pa_s - 1.0).abs(), f.zeta_pa_s),
-        Err(_) => (f64::NAN, truth.zeta_pa_s),
-    };
-    let zeta = zeta_pa_s / crate::friction::PA_S_PER_N_S_MM2;
+    let (zeta_rel_err, zeta_pa_s) =
+        match friction::from_slow_runs(&refs, &FrictionConfig::default()) {
+            Ok(f) => ((f.zeta_pa_s / truth.zeta_pa_s - 1.0).abs(), f.zeta_pa_s),
+            Err(_) => (f64::NAN, truth.zeta_pa_s),
+        };
+    let zeta = zeta_pa_s / crate::campaign::friction::PA_S_PER_N_S_MM2;
     let (mut ce, mut cn) = (0.0, 0usize);
     for r in &runs {
         let t = truth
@@ -219,7 +222,7 @@ pub fn bench_setting(dataset: &Dataset, truth: &Truth, setting: &Setting) -> Res
             .iter()
             .find(|t| t.run_id == r.measurement.run_id)
             .expect("checked above");
-        let s = pipeline::scale(r, zeta, truth.bending_rigidity_n_mm2);
+        let s = scaling::scale(r, zeta, truth.bending_rigidity_n_mm2);
         match (t.critical_length_star, s.critical_length_star()) {
             (Some(a), Some(b)) => {
                 ce += (a - b).abs();

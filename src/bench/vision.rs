@@ -78,12 +78,11 @@ pub fn bench_vision(
         vision = vision.min(this_vision);
         ratios.push(this_decode / this_vision);
     }
-    ratios.sort_by(f64::total_cmp);
     Ok(VisionRow {
         threads,
         frames,
         decode_fps: frames as f64 / decode,
         vision_fps: frames as f64 / vision,
-        ratio: ratios[ratios.len() / 2],
+        ratio: crate::stats::median(&ratios),
     })
 }

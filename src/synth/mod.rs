@@ -16,6 +16,7 @@
 //! interrupted run leaves no half-written campaign.
 
 pub mod daq;
+pub mod preview;
 pub mod render;
 pub mod truth;
 pub mod wire;
@@ -28,7 +29,9 @@ use rand_distr::{Distribution, Normal};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::format::{self, layout, RunSettings, Setup, View};
+use crate::physics::buckling::critical_length;
+use crate::pipeline::Progress;
+use crate::recording::format::{self, layout, RunSettings, Setup, View};
 use crate::simulate::SimError;
 use render::{Dust, LedLook, Scene, TankEdge, ViewLook};
 use truth::{FrameTruth, RunTruth, Truth, ViewTruth};
@@ -60,9 +63,9 @@ pub enum SynthError {
         source: SimError,
     },
     #[error(transparent)]
-    Output(#[from] crate::output::OutputError),
+    Output(#[from] crate::outputs::OutputError),
     #[error(transparent)]
-    Plot(#[from] crate::plot::PlotError),
+    Plot(#[from] crate::outputs::plot::PlotError),
 }
 
 fn io_error(path: &Path) -> impl FnOnce(std::io::Error) -> SynthError + '_ {
@@ -777,31 +780,6 @@ fn round_to(x: f64, step: f64) -> f64 {
     (x / step).round() * step
 }
 
-/// The critical length (over l) of a constant-speed force history, as the
-/// recording format defines buckling: the force peaks before the stop and
-/// then falls by at least 2 % of the peak before it. Also returns the peak force.
-pub fn critical_length(records: &[crate::simulate::StepRecord]) -> (Option<f64>, f64) {
-    let Some(peak_index) = records
-        .iter()
-        .enumerate()
-        .max_by(|a, b| a.1.force.total_cmp(&b.1.force))
-        .map(|(i, _)| i)
-    else {
-        return (None, 0.0);
-    };
-    let peak = records[peak_index].force;
-    let later_min = records[peak_index..]
-        .iter()
-        .map(|r| r.force)
-        .fold(f64::INFINITY, f64::min);
-    if peak_index + 1 < records.len() && later_min <= 0.98 * peak {
-        let (t, f) = crate::bench::force_peak(records).unwrap_or((records[peak_index].time, peak));
-        (Some(t), f)
-    } else {
-        (None, peak)
-    }
-}
-
 /// Write a whole campaign into `out` (which must not exist, or be an empty
 /// folder), calling `progress` after every frame. Returns its truth.
 pub fn write_campaign(
@@ -809,7 +787,7 @@ pub fn write_campaign(
     seed: u64,
     command: &str,
     out: &Path,
-    progress: &indicatif::ProgressBar,
+    progress: &dyn Progress,
 ) -> Result<Truth, SynthError> {
     cfg.validate("synth config")?;
     if out.exists() {
@@ -845,12 +823,12 @@ pub fn write_campaign(
         .zip(&motions)
         .map(|(p, m)| frame_count(cfg, p, m))
         .sum();
-    progress.set_length(total as u64);
+    progress.start("rendering", total as u64);
 
     write_toml(&layout::setup(root), &cfg.setup())?;
     let mut runs = Vec::with_capacity(plans.len());
     for (plan, motion) in plans.iter().zip(&motions) {
-        progress.set_message(plan.run_id.clone());
+        progress.message(&plan.run_id);
         runs.push(write_run(cfg, plan, motion, seed, root, progress)?);
     }
     let truth = Truth {
@@ -863,12 +841,12 @@ pub fn write_campaign(
         runs,
     };
     let truth_path = root.join("truth.json");
-    crate::output::write_atomic(&truth_path, |w| {
+    crate::outputs::write_atomic(&truth_path, |w| {
         serde_json::to_writer(&mut *w, &truth).map_err(std::io::Error::other)?;
         writeln!(w)
     })?;
     write_toml(&root.join("synth.toml"), cfg)?;
-    crate::plot::truth_curves(&truth, &root.join("preview").join("truth_curves.png"))?;
+    preview::truth_curves(&truth, &root.join("preview").join("truth_curves.png"))?;
     write_frame_preview(cfg, &truth, root)?;
 
     if out.exists() {
@@ -884,7 +862,7 @@ fn write_toml<T: Serialize>(path: &Path, value: &T) -> Result<(), SynthError> {
         path: path.display().to_string(),
         message: e.to_string(),
     })?;
-    crate::output::write_atomic(path, |w| w.write_all(text.as_bytes()))?;
+    crate::outputs::write_atomic(path, |w| w.write_all(text.as_bytes()))?;
     Ok(())
 }
 
@@ -894,7 +872,7 @@ fn write_run(
     motion: &WireMotion,
     seed: u64,
     root: &Path,
-    progress: &indicatif::ProgressBar,
+    progress: &dyn Progress,
 ) -> Result<RunTruth, SynthError> {
     let dir = layout::run_dir(root, &plan.run_id);
     let frames_dir = layout::frames(&dir);
@@ -920,7 +898,7 @@ fn write_run(
         duration_s: plan.led_daq_time_s + motion.stop_time_s + cfg.daq.post_s,
     };
     let rows = daq::daq_log(motion, &look, &mut stream(seed, plan.index, DAQ));
-    crate::output::write_csv_fields(
+    crate::outputs::write_csv_fields(
         &layout::daq(&dir),
         &format::DAQ_HEADER,
         rows.iter()
@@ -935,7 +913,7 @@ fn write_run(
             let (pixels, truth) = frame(cfg, plan, motion, &scene, seed, k);
             let path = layout::frame(&dir, k);
             write_png(&path, &pixels, cfg.camera.width, cfg.camera.height)?;
-            progress.inc(1);
+            progress.advance(1);
             Ok(truth)
         })
         .collect::<Result<_, SynthError>>()?;
@@ -1002,6 +980,6 @@ fn write_frame_preview(cfg: &SynthConfig, truth: &Truth, root: &Path) -> Result<
         })?
         .into_luma8();
     let out = root.join("preview").join("frames.png");
-    crate::plot::view_strip(&img, &cfg.camera.view, 3, &out)?;
+    preview::view_strip(&img, &cfg.camera.view, 3, &out)?;
     Ok(())
 }

@@ -21,7 +21,7 @@
 use rand::Rng;
 use rand_distr::{Distribution, Normal};
 
-use crate::format::View;
+use crate::recording::format::View;
 
 /// The standard normal cumulative distribution function.
 pub fn phi(x: f64) -> f64 {

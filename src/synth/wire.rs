@@ -345,7 +345,7 @@ mod tests {
         let m = motion(360.0, 1e-2);
         for t in [0.05, 0.3, 0.5, m.stop_time_s] {
             let c = m.centreline(t, 0.1);
-            let arc = crate::geometry::arc_length(&c);
+            let arc = crate::physics::geometry::arc_length(&c);
             let l = m.length_mm(t);
             assert!((arc - l).abs() < 2e-3 * l, "t {t}: arc {arc} vs {l}");
             assert_eq!(c[0], [0.0, 0.0, 0.0]);

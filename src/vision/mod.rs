@@ -12,7 +12,7 @@
 //! refined to sub-pixel precision by a fit through it and its neighbours. A
 //! row crossed twice by the wire (an overhang) is flagged, not traced.
 
-use crate::format::View;
+use crate::recording::format::View;
 use crate::recording::Frame;
 
 mod smooth;
@@ -250,11 +250,7 @@ pub struct ViewTrace {
 /// Median of a sample of `values` (every `step`-th).
 fn sampled_median(values: &[f32], step: usize) -> f32 {
     let mut s: Vec<f32> = values.iter().step_by(step.max(1)).copied().collect();
-    if s.is_empty() {
-        return 0.0;
-    }
-    let mid = s.len() / 2;
-    *s.select_nth_unstable_by(mid, f32::total_cmp).1
+    crate::stats::median_by(&mut s, f32::total_cmp).unwrap_or(0.0)
 }
 
 /// Trace the wire in one view.
@@ -616,8 +612,7 @@ fn tip(
     let upper = &peaks[n.saturating_sub(TIP_LEVEL_FROM).min(n / 2)
         ..n.saturating_sub(TIP_LEVEL_TO).max(n / 2 + 1)];
     let mut levels: Vec<f32> = upper.iter().map(|p| p.1).collect();
-    levels.sort_by(f32::total_cmp);
-    let half = 0.5 * levels[levels.len() / 2];
+    let half = 0.5 * crate::stats::median_by(&mut levels, f32::total_cmp)?;
     let &(r_last, _, c_last) = peaks.last()?;
     let (w, h) = smooth.size();
     // Below the traced rows, continue the last column.
@@ -655,16 +650,8 @@ fn tip(
         .filter(|&(_, v)| v > f64::from(lo) && v < f64::from(hi))
         .collect();
     if ramp.len() >= 3 {
-        let k = ramp.len() as f64;
-        let (mq, mv) = (
-            ramp.iter().map(|p| p.0).sum::<f64>() / k,
-            ramp.iter().map(|p| p.1).sum::<f64>() / k,
-        );
-        let sqq: f64 = ramp.iter().map(|p| (p.0 - mq).powi(2)).sum();
-        let sqv: f64 = ramp.iter().map(|p| (p.0 - mq) * (p.1 - mv)).sum();
-        let slope = sqv / sqq;
-        if slope < 0.0 {
-            let crossing = mq + (f64::from(half) - mv) / slope;
+        if let Some(line) = crate::stats::line_fit(&ramp).filter(|l| l.slope < 0.0) {
+            let crossing = line.x_at(f64::from(half));
             if (crossing - r as f64).abs() <= 2.0 {
                 return Some([c_last, crossing]);
             }

@@ -3,11 +3,15 @@
 //! Every error names the file and the line, key or frame; what is odd but
 //! usable becomes a warning the run carries to its summary.
 
+pub mod force;
+pub mod format;
+pub mod sync;
+
 use std::path::{Path, PathBuf};
 
 use serde::de::DeserializeOwned;
 
-use crate::format::{layout, RunSettings, Setup, DAQ_HEADER};
+use crate::recording::format::{layout, RunSettings, Setup, DAQ_HEADER};
 
 /// Why a recording cannot be read.
 #[derive(Debug, thiserror::Error)]
@@ -206,6 +210,76 @@ impl Dataset {
     pub fn run_dir(&self, id: &str) -> PathBuf {
         layout::run_dir(&self.root, id)
     }
+
+    /// How many entries the runs' frame folders hold (for progress).
+    pub fn frame_files(&self) -> u64 {
+        self.run_ids
+            .iter()
+            .map(|id| {
+                std::fs::read_dir(layout::frames(&self.run_dir(id))).map_or(0, |d| d.count() as u64)
+            })
+            .sum()
+    }
+}
+
+/// Check the ROIs against the first readable frame of the campaign, before
+/// any work (a run whose frames differ in size fails on its own).
+pub fn check_rois_on_first_frame(dataset: &Dataset) -> Result<(), RecordingError> {
+    if let Some((frame, _)) = dataset
+        .run_ids
+        .iter()
+        .find_map(|id| read_frame(&dataset.run_dir(id), 0).ok())
+    {
+        check_rois(
+            &layout::setup(&dataset.root),
+            &dataset.setup,
+            frame.width,
+            frame.height,
+        )?;
+    }
+    Ok(())
+}
+
+/// An input file's identity, for `provenance.json`.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct InputFile {
+    /// Path relative to the dataset's root.
+    pub path: String,
+    /// Size (bytes).
+    pub bytes: u64,
+    /// SHA-256, hex.
+    pub sha256: String,
+}
+
+/// Every file of the dataset, sorted, with its size and SHA-256.
+pub fn input_files(root: &Path) -> Result<Vec<InputFile>, RecordingError> {
+    use sha2::{Digest, Sha256};
+    fn walk(dir: &Path, out: &mut Vec<PathBuf>) -> std::io::Result<()> {
+        for e in std::fs::read_dir(dir)? {
+            let p = e?.path();
+            if p.is_dir() {
+                walk(&p, out)?;
+            } else {
+                out.push(p);
+            }
+        }
+        Ok(())
+    }
+    let mut files = Vec::new();
+    walk(root, &mut files).map_err(io(root))?;
+    files.sort();
+    files
+        .iter()
+        .map(|p| {
+            let bytes = std::fs::read(p).map_err(io(p))?;
+            let hash = Sha256::digest(&bytes);
+            Ok(InputFile {
+                path: p.strip_prefix(root).unwrap_or(p).display().to_string(),
+                bytes: bytes.len() as u64,
+                sha256: hash.iter().map(|b| format!("{b:02x}")).collect(),
+            })
+        })
+        .collect()
 }
 
 /// A run's settings and files.

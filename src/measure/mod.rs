@@ -8,11 +8,11 @@
 
 use rayon::prelude::*;
 
-use crate::force;
-use crate::format::layout;
-use crate::geometry;
+use crate::physics::geometry;
+use crate::recording::force;
+use crate::recording::format::layout;
+use crate::recording::sync::{self, DaqEdge, SyncError, VideoEdge};
 use crate::recording::{self, Dataset, Frame, FrameNote, RecordingError};
-use crate::sync::{self, DaqEdge, SyncError, VideoEdge};
 use crate::vision::{self, BackgroundMethod, BackgroundSum, TraceSettings, ViewSpec, ViewTrace};
 
 /// Why a run cannot be measured.
@@ -61,7 +61,8 @@ impl Default for MeasureSettings {
     }
 }
 
-/// Why a frame's measurement is incomplete (the `flag` column).
+/// Why a frame's measurement is incomplete (the `flag` column). The order
+/// of the variants is the order the column lists them in.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
 pub enum Flag {
     /// A row crosses the wire twice: the row-wise trace is not the centreline.
@@ -76,9 +77,12 @@ pub enum Flag {
     Unusable,
     /// No DAQ sample near the frame's time.
     NoForce,
+    /// A view was measured but has too few rows for one mode (set by the fit).
+    TooShort,
 }
 
 impl Flag {
+    /// The flag's name in the `flag` column.
     pub fn name(self) -> &'static str {
         match self {
             Flag::Overhang => "overhang",
@@ -87,8 +91,36 @@ impl Flag {
             Flag::NoWire => "no_wire",
             Flag::Unusable => "unusable_frame",
             Flag::NoForce => "no_force",
+            Flag::TooShort => "too_short",
         }
     }
+
+    /// Whether the flag leaves the frame without a trustworthy shape: no
+    /// mode fit, no energy.
+    pub fn spoils_shape(self) -> bool {
+        matches!(
+            self,
+            Flag::Overhang | Flag::Flat | Flag::LeavesRoi | Flag::Unusable | Flag::NoWire
+        )
+    }
+
+    /// Whether the flag leaves the frame without a length (a view without a
+    /// tip has none either).
+    pub fn spoils_length(self) -> bool {
+        matches!(
+            self,
+            Flag::Overhang | Flag::Flat | Flag::LeavesRoi | Flag::Unusable
+        )
+    }
+}
+
+/// Flags as the `flag` column writes them: names joined by `;`.
+pub fn flag_text(flags: impl IntoIterator<Item = Flag>) -> String {
+    flags
+        .into_iter()
+        .map(Flag::name)
+        .collect::<Vec<_>>()
+        .join(";")
 }
 
 /// One frame's measurement.
@@ -111,11 +143,7 @@ pub struct FrameMeasurement {
 impl FrameMeasurement {
     /// The flags as the `flag` column writes them: names joined by `;`.
     pub fn flag_text(&self) -> String {
-        self.flags
-            .iter()
-            .map(|f| f.name())
-            .collect::<Vec<_>>()
-            .join(";")
+        flag_text(self.flags.iter().copied())
     }
 }
 
@@ -354,7 +382,7 @@ pub fn measure_run(
         let mut to_trace = Vec::new();
         for (k, frame) in frames {
             if ready.is_none() {
-                let dark = median(&dark_means);
+                let dark = crate::stats::median(&dark_means);
                 let lit = !dark_means.is_empty() && means[k] > dark + LIT_STEP;
                 if !lit {
                     dark_means.push(means[k]);
@@ -493,21 +521,12 @@ pub fn measure_run(
     })
 }
 
-fn median(v: &[f64]) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    let mut s = v.to_vec();
-    s.sort_by(f64::total_cmp);
-    s[s.len() / 2]
-}
-
 fn frame_measurement(
     index: usize,
     time_s: f64,
     force_n: Option<f64>,
     traces: Vec<ViewTrace>,
-    setup: &crate::format::Setup,
+    setup: &crate::recording::format::Setup,
     settings: &MeasureSettings,
 ) -> FrameMeasurement {
     let mut flags = Vec::new();
@@ -540,12 +559,7 @@ fn frame_measurement(
         })
         .collect();
     let measurable = traces.len() == 2
-        && !flags.iter().any(|f| {
-            matches!(
-                f,
-                Flag::Overhang | Flag::Flat | Flag::LeavesRoi | Flag::Unusable
-            )
-        })
+        && !flags.iter().any(|f| f.spoils_length())
         && traces.iter().all(|t| t.tip_px.is_some());
     let front = setup.camera.front_view();
     let length_mm = measurable.then(|| {
@@ -595,14 +609,7 @@ fn fit_speed(frames: &[FrameMeasurement], min_length_mm: f64) -> Option<f64> {
     if pts.len() < 3 {
         return None;
     }
-    let n = pts.len() as f64;
-    let (mt, ml) = (
-        pts.iter().map(|p| p.0).sum::<f64>() / n,
-        pts.iter().map(|p| p.1).sum::<f64>() / n,
-    );
-    let stt: f64 = pts.iter().map(|p| (p.0 - mt).powi(2)).sum();
-    let stl: f64 = pts.iter().map(|p| (p.0 - mt) * (p.1 - ml)).sum();
-    (stt > 0.0).then(|| stl / stt)
+    crate::stats::line_fit(&pts).map(|line| line.slope)
 }
 
 #[cfg(test)]

@@ -4,7 +4,7 @@
 //! on x in mm, never on row index: both are resampled on one x grid, where
 //! the front view gives y(x) and the mirror view z(x).
 
-use crate::format::View;
+use crate::recording::format::View;
 
 /// A view's centreline in mm: `[x, lateral]` pairs (x down from the
 /// nozzle, lateral = y in the front view and z in the mirror), x increasing,

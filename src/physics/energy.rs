@@ -7,8 +7,8 @@
 //! curvature at its free tip). Beside it, the paper's small-slope estimator
 //! `B/2 * integral of (y''^2 + z''^2) dx`.
 
-use crate::fit::ModeFit;
-use crate::modes::composite_gauss;
+use crate::physics::fit::ModeFit;
+use crate::physics::modes::composite_gauss;
 
 /// Curvature (1/mm) of `r = (x, y, z)` from the derivatives of y and z.
 pub fn curvature(dy: f64, ddy: f64, dz: f64, ddz: f64) -> f64 {
@@ -70,14 +70,18 @@ mod tests {
         // [0, 1] is beta^4), and the exact one a little less (ds, slopes).
         let (a, l, b) = (0.5, 200.0, 22.0);
         for n in [1, 3, 6] {
-            let mode = crate::modes::Mode::new(n);
+            let mode = crate::physics::modes::Mode::new(n);
             let pts: Vec<[f64; 2]> = (1..=300)
                 .map(|i| i as f64 * l / 300.0)
                 .map(|x| [x, a * mode.eval(x / l)[0]])
                 .collect();
             let flat: Vec<[f64; 2]> = pts.iter().map(|p| [p[0], 0.0]).collect();
-            let front = crate::fit::fit_modes(&pts, l, 10, crate::fit::ModeChoice::Bic).unwrap();
-            let mirror = crate::fit::fit_modes(&flat, l, 10, crate::fit::ModeChoice::Bic).unwrap();
+            let front =
+                crate::physics::fit::fit_modes(&pts, l, 10, crate::physics::fit::ModeChoice::Bic)
+                    .unwrap();
+            let mirror =
+                crate::physics::fit::fit_modes(&flat, l, 10, crate::physics::fit::ModeChoice::Bic)
+                    .unwrap();
             let e = energies(&front, &mirror, b);
             let exact = 0.5 * b * a * a * mode.beta.powi(4) / l.powi(3);
             assert!(

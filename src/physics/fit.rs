@@ -11,7 +11,7 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use crate::modes::{self, Mode, MAX_MODES};
+use crate::physics::modes::{self, Mode, MAX_MODES};
 
 /// A fitted view.
 #[derive(Debug, Clone)]

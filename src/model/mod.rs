@@ -3,6 +3,11 @@
 //! critical lengths (real wires differ in their imperfection; the critical
 //! length falls as kappa0 grows).
 
+use serde::Serialize;
+
+use crate::campaign::master::{self, Curve, Master, MasterCurves};
+use crate::campaign::scaling::ScaledRun;
+use crate::config::SimulationConfig;
 use crate::simulate::elastica::KAPPA;
 use crate::simulate::{self, Scheme, SimError, SimParams, Space, StepRecord};
 
@@ -24,6 +29,7 @@ pub struct ModelSettings {
 pub struct Model {
     /// Initial curvature at t* = 1 (1/l).
     pub kappa0: f64,
+    /// Force*, energy*, base curvature* and tip per time step (t* from 1).
     pub records: Vec<StepRecord>,
     /// Length at the force peak (l), when it peaks and falls 2 % before `t_end`.
     pub critical_length_star: Option<f64>,
@@ -68,7 +74,7 @@ pub fn model(kappa0: f64, t_end: f64, settings: &ModelSettings) -> Result<Model,
         }
         step += 1;
     })?;
-    let (critical, _) = crate::synth::critical_length(&records);
+    let (critical, _) = crate::physics::buckling::critical_length(&records);
     Ok(Model {
         kappa0,
         records,
@@ -104,6 +110,96 @@ pub fn fit_kappa0(target: f64, t_end: f64, settings: &ModelSettings) -> Option<f
         }
     }
     Some(10f64.powf(0.5 * (lo + hi)))
+}
+
+/// The model against the campaign (`provenance.json`'s `comparison`).
+#[derive(Debug, Clone, Serialize)]
+pub struct Comparison {
+    /// The model's initial curvature (1/l), from `[simulation] kappa0`.
+    pub kappa0: f64,
+    /// The model's critical length (l).
+    pub model_critical_length_star: Option<f64>,
+    /// Mean of the buckling runs' critical lengths (l).
+    pub measured_critical_length_star_mean: Option<f64>,
+    /// Their sample standard deviation (l).
+    pub measured_critical_length_star_std: Option<f64>,
+    /// RMS of the master force curve minus the model's (B/l^2), over t* >= 1.
+    pub force_rms_difference_star: Option<f64>,
+    /// kappa0 (1/l) whose model buckles at the measured mean critical length.
+    pub fitted_kappa0: Option<f64>,
+    /// The RMS force difference (B/l^2) of the model at the fitted kappa0.
+    pub fitted_force_rms_difference_star: Option<f64>,
+}
+
+/// The models a campaign is compared with, and the comparison.
+#[derive(Debug, Clone)]
+pub struct ModelComparison {
+    /// The model at `[simulation] kappa0`; `None` if it failed.
+    pub model: Option<Model>,
+    /// The model at the fitted kappa0.
+    pub fitted: Option<Model>,
+    /// The numbers.
+    pub comparison: Comparison,
+}
+
+/// RMS over t* >= 1 of the master force* curve minus the model's (B/l^2).
+fn rms_difference(m: &Master, model: &Model) -> Option<f64> {
+    let curve: Curve = model.records.iter().map(|r| (r.time, r.force)).collect();
+    let diffs: Vec<f64> = m
+        .grid
+        .iter()
+        .zip(&m.mean)
+        .filter(|(t, _)| **t >= 1.0)
+        .filter_map(|(t, v)| Some(v - master::interpolate(&curve, *t)?))
+        .collect();
+    (!diffs.is_empty())
+        .then(|| (diffs.iter().map(|d| d * d).sum::<f64>() / diffs.len() as f64).sqrt())
+}
+
+/// Simulate the campaign's extent at `[simulation]`'s settings, fit kappa0
+/// to the runs' mean critical length when asked, and compare both models
+/// with the master force* curve.
+pub fn compare(
+    runs: &[ScaledRun],
+    curves: &MasterCurves,
+    sim: &SimulationConfig,
+) -> ModelComparison {
+    let criticals: Vec<f64> = runs
+        .iter()
+        .filter_map(|p| p.scaled.critical_length_star())
+        .collect();
+    let (lc_mean, lc_std) = crate::stats::mean_std(&criticals);
+    let settings = ModelSettings {
+        dt: sim.dt,
+        resolution: sim.resolution,
+        space: sim.space,
+        drag_ratio: sim.drag_ratio,
+    };
+    let t_star_max = curves.t_star_max;
+    let model = model(sim.kappa0, t_star_max.max(2.0), &settings).ok();
+    let fitted_kappa0 = if sim.fit_kappa0 {
+        lc_mean.and_then(|lc| fit_kappa0(lc, t_star_max.max(lc + 1.0), &settings))
+    } else {
+        None
+    };
+    let fitted = fitted_kappa0.and_then(|k| self::model(k, t_star_max.max(2.0), &settings).ok());
+    let force_star = &curves.all[1];
+    let comparison = Comparison {
+        kappa0: sim.kappa0,
+        model_critical_length_star: model.as_ref().and_then(|m| m.critical_length_star),
+        measured_critical_length_star_mean: lc_mean,
+        measured_critical_length_star_std: lc_std,
+        force_rms_difference_star: model.as_ref().and_then(|m| rms_difference(force_star, m)),
+        fitted_kappa0,
+        fitted_force_rms_difference_star: fitted
+            .as_ref()
+            .and_then(|m| rms_difference(force_star, m)),
+    };
+    ModelComparison {
+        model,
+        fitted,
+        comparison,
+    }
 }
 
 /// The paper's trichocyst estimate: bending rigidity (N um^2) of a filament

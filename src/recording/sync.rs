@@ -145,15 +145,7 @@ pub fn video_edge(means: &[f64], fps: f64, exposure_s: f64) -> Result<VideoEdge,
         return Err(SyncError::VideoNeverOn { span });
     };
     // Dark and lit levels from the frames clear of the switch.
-    let median = |v: &[f64]| {
-        let mut s = v.to_vec();
-        s.sort_by(f64::total_cmp);
-        if s.is_empty() {
-            f64::NAN
-        } else {
-            s[s.len() / 2]
-        }
-    };
+    let median = crate::stats::median;
     let dark = if k >= 2 {
         median(&means[..k - 1])
     } else {

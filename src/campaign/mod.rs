@@ -1,0 +1,7 @@
+//! What only a whole campaign gives: the friction coefficient from the slow
+//! runs ([`friction`]), each run's scaling by its bending length, and the
+//! master curves with their collapse ([`master`]).
+
+pub mod friction;
+pub mod master;
+pub mod scaling;

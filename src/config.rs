@@ -1,0 +1,213 @@
+//! `pipeline.toml`: the settings of `spaghetti run`, each checked before any
+//! work. Unknown keys are refused (they are typos); a missing key takes its
+//! default, the value in the committed `pipeline.toml`.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::measure::MeasureSettings;
+use crate::physics::fit::ModeChoice;
+use crate::simulate::{self, Space};
+
+/// `pipeline.toml`. Unknown keys are refused: they are typos.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PipelineConfig {
+    /// The campaign (relative paths are relative to the config file's folder).
+    pub data: PathBuf,
+    /// The output folder (never inside the campaign).
+    pub out: PathBuf,
+    pub measure: MeasureSettings,
+    pub modes: ModesConfig,
+    pub friction: FrictionConfig,
+    pub simulation: SimulationConfig,
+}
+
+impl Default for PipelineConfig {
+    fn default() -> Self {
+        Self {
+            data: PathBuf::from("data-samples"),
+            out: PathBuf::from("out"),
+            measure: MeasureSettings::default(),
+            modes: ModesConfig::default(),
+            friction: FrictionConfig::default(),
+            simulation: SimulationConfig::default(),
+        }
+    }
+}
+
+/// `[modes]`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ModesConfig {
+    /// At most this many modes per view (1 to 10).
+    pub max_modes: usize,
+    /// `gcv`: chosen per frame by generalised cross-validation; `fixed`: always `max_modes`.
+    pub choice: ModeChoice,
+}
+
+impl Default for ModesConfig {
+    fn default() -> Self {
+        Self {
+            max_modes: 10,
+            choice: ModeChoice::Bic,
+        }
+    }
+}
+
+/// `[friction]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FrictionConfig {
+    /// Run ids to fit zeta from; empty: every run at the slowest nominal speed.
+    pub runs: Vec<String>,
+    /// Use this zeta (Pa s) instead of fitting one.
+    pub zeta_pa_s: Option<f64>,
+    /// The fit window starts after the motor's ramp (s).
+    pub min_time_s: f64,
+    /// ... and where the wire is at least this long (mm).
+    pub min_length_mm: f64,
+    /// It ends at the first frame whose bending energy exceeds this (N mm):
+    /// the wire is no longer straight.
+    pub max_energy_n_mm: f64,
+    /// Frames per bootstrap block.
+    pub block_frames: usize,
+    /// Bootstrap resamples.
+    pub bootstrap_samples: usize,
+    /// Seed of the bootstrap.
+    pub seed: u64,
+}
+
+impl Default for FrictionConfig {
+    fn default() -> Self {
+        Self {
+            runs: Vec::new(),
+            zeta_pa_s: None,
+            min_time_s: 0.2,
+            min_length_mm: 30.0,
+            max_energy_n_mm: 0.01,
+            block_frames: 5,
+            bootstrap_samples: 1000,
+            seed: 1,
+        }
+    }
+}
+
+/// `[simulation]`: the model the campaign is compared with.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SimulationConfig {
+    /// Initial curvature at t* = 1 (1/l): the paper's 0.001.
+    pub kappa0: f64,
+    /// zeta_perp / zeta_par.
+    pub drag_ratio: f64,
+    /// Time step (l/U) and nodes per l.
+    pub dt: f64,
+    pub resolution: f64,
+    /// The rule on the mesh's intervals: "hermite-simpson" or "trapezoid".
+    pub space: Space,
+    /// Also fit kappa0 to the campaign's mean critical length.
+    pub fit_kappa0: bool,
+}
+
+impl Default for SimulationConfig {
+    fn default() -> Self {
+        Self {
+            kappa0: 0.001,
+            drag_ratio: 2.0,
+            dt: simulate::DEFAULT_DT,
+            resolution: simulate::DEFAULT_RESOLUTION,
+            space: simulate::DEFAULT_SPACE,
+            fit_kappa0: true,
+        }
+    }
+}
+
+/// Why the pipeline cannot start (exit status 1).
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("{path}: {message}")]
+    Invalid { path: PathBuf, message: String },
+    #[error(transparent)]
+    Recording(#[from] crate::recording::RecordingError),
+    #[error("{0}")]
+    Refused(String),
+}
+
+impl PipelineConfig {
+    /// Read `pipeline.toml`; relative paths become relative to its folder.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Invalid {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        let mut cfg: Self = toml::from_str(&text).map_err(|e| ConfigError::Invalid {
+            path: path.to_path_buf(),
+            message: e.to_string().trim_end().replace('\n', " "),
+        })?;
+        let base = path.parent().unwrap_or(Path::new(""));
+        for p in [&mut cfg.data, &mut cfg.out] {
+            if p.is_relative() {
+                *p = base.join(&*p);
+            }
+        }
+        cfg.validate(path)?;
+        Ok(cfg)
+    }
+
+    /// Check the settings.
+    pub fn validate(&self, path: &Path) -> Result<(), ConfigError> {
+        let bad = |message: String| ConfigError::Invalid {
+            path: path.to_path_buf(),
+            message,
+        };
+        if !(1..=crate::physics::modes::MAX_MODES).contains(&self.modes.max_modes) {
+            return Err(bad(format!(
+                "modes.max_modes = {}: must be 1 to 10",
+                self.modes.max_modes
+            )));
+        }
+        if let Some(z) = self.friction.zeta_pa_s {
+            if !(z.is_finite() && z > 0.0) {
+                return Err(bad(format!("friction.zeta_pa_s = {z}: must be positive")));
+            }
+        }
+        if !(self.simulation.kappa0.is_finite() && self.simulation.kappa0 != 0.0) {
+            return Err(bad("simulation.kappa0 must be a non-zero number".into()));
+        }
+        Ok(())
+    }
+}
+
+/// Refuse an output folder that is the dataset or inside it.
+pub fn check_out_folder(data: &Path, out: &Path) -> Result<(), ConfigError> {
+    let canon = |p: &Path| -> PathBuf {
+        // The out folder may not exist yet: resolve its deepest existing ancestor.
+        let mut existing = p.to_path_buf();
+        let mut rest = Vec::new();
+        while !existing.exists() {
+            match (existing.parent(), existing.file_name()) {
+                (Some(parent), Some(name)) => {
+                    rest.push(name.to_os_string());
+                    existing = parent.to_path_buf();
+                }
+                _ => break,
+            }
+        }
+        let mut c = std::fs::canonicalize(&existing).unwrap_or(existing);
+        for name in rest.iter().rev() {
+            c.push(name);
+        }
+        c
+    };
+    let (d, o) = (canon(data), canon(out));
+    if o.starts_with(&d) {
+        return Err(ConfigError::Refused(format!(
+            "the output folder {} is inside the dataset {}: the dataset is never written to",
+            out.display(),
+            data.display()
+        )));
+    }
+    Ok(())
+}

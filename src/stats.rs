@@ -1,0 +1,85 @@
+//! The few statistics every stage shares, written once: the median, the
+//! mean with its sample standard deviation, and the least-squares line.
+
+use std::cmp::Ordering;
+
+/// The upper median of `values` (the element at `len / 2` once sorted by
+/// `cmp`), found by selection in place; `None` when empty.
+pub fn median_by<T: Copy>(values: &mut [T], cmp: impl FnMut(&T, &T) -> Ordering) -> Option<T> {
+    if values.is_empty() {
+        return None;
+    }
+    let mid = values.len() / 2;
+    Some(*values.select_nth_unstable_by(mid, cmp).1)
+}
+
+/// The upper median of `values` (same unit); NaN when empty.
+pub fn median(values: &[f64]) -> f64 {
+    median_by(&mut values.to_vec(), f64::total_cmp).unwrap_or(f64::NAN)
+}
+
+/// Mean and sample standard deviation (n - 1) of `v`; the deviation needs two values.
+pub fn mean_std(v: &[f64]) -> (Option<f64>, Option<f64>) {
+    if v.is_empty() {
+        return (None, None);
+    }
+    let n = v.len() as f64;
+    let mean = v.iter().sum::<f64>() / n;
+    let std = (v.len() > 1)
+        .then(|| (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt());
+    (Some(mean), std)
+}
+
+/// A least-squares line `y = mean_y + slope (x - mean_x)`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Line {
+    /// dy/dx (y unit per x unit).
+    pub slope: f64,
+    /// Mean of the x values.
+    pub mean_x: f64,
+    /// Mean of the y values.
+    pub mean_y: f64,
+}
+
+impl Line {
+    /// The x where the line reaches `y`.
+    pub fn x_at(&self, y: f64) -> f64 {
+        self.mean_x + (y - self.mean_y) / self.slope
+    }
+}
+
+/// The least-squares line through `points` `(x, y)`; `None` when the x
+/// values do not spread (fewer than two distinct).
+pub fn line_fit(points: &[(f64, f64)]) -> Option<Line> {
+    let n = points.len() as f64;
+    let (mean_x, mean_y) = (
+        points.iter().map(|p| p.0).sum::<f64>() / n,
+        points.iter().map(|p| p.1).sum::<f64>() / n,
+    );
+    let sxx: f64 = points.iter().map(|p| (p.0 - mean_x).powi(2)).sum();
+    let sxy: f64 = points.iter().map(|p| (p.0 - mean_x) * (p.1 - mean_y)).sum();
+    (sxx > 0.0).then(|| Line {
+        slope: sxy / sxx,
+        mean_x,
+        mean_y,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn median_mean_std_and_line_by_hand() {
+        assert_eq!(median(&[3.0, 1.0, 2.0]), 2.0);
+        assert_eq!(median(&[4.0, 1.0, 3.0, 2.0]), 3.0);
+        assert!(median(&[]).is_nan());
+        let (m, s) = mean_std(&[1.0, 2.0, 3.0, 4.0]);
+        assert_eq!(m, Some(2.5));
+        assert!((s.unwrap() - (5.0f64 / 3.0).sqrt()).abs() < 1e-15);
+        assert_eq!(mean_std(&[7.0]), (Some(7.0), None));
+        let line = line_fit(&[(0.0, 1.0), (1.0, 3.0), (2.0, 5.0)]).unwrap();
+        assert!((line.slope - 2.0).abs() < 1e-15 && (line.x_at(4.0) - 1.5).abs() < 1e-15);
+        assert_eq!(line_fit(&[(1.0, 1.0), (1.0, 2.0)]), None);
+    }
+}
