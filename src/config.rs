@@ -18,9 +18,13 @@ pub struct PipelineConfig {
     pub data: PathBuf,
     /// The output folder (never inside the campaign).
     pub out: PathBuf,
+    /// `[measure]`: reading, sync and tracing.
     pub measure: MeasureSettings,
+    /// `[modes]`: the mode fit.
     pub modes: ModesConfig,
+    /// `[friction]`: the zeta fit.
     pub friction: FrictionConfig,
+    /// `[simulation]`: the model.
     pub simulation: SimulationConfig,
 }
 
@@ -43,7 +47,8 @@ impl Default for PipelineConfig {
 pub struct ModesConfig {
     /// At most this many modes per view (1 to 10).
     pub max_modes: usize,
-    /// `gcv`: chosen per frame by generalised cross-validation; `fixed`: always `max_modes`.
+    /// `bic` (default): chosen per frame by the effective-sample BIC; `gcv`:
+    /// by generalised cross-validation; `fixed`: always `max_modes`.
     pub choice: ModeChoice,
 }
 
@@ -102,8 +107,9 @@ pub struct SimulationConfig {
     pub kappa0: f64,
     /// zeta_perp / zeta_par.
     pub drag_ratio: f64,
-    /// Time step (l/U) and nodes per l.
+    /// Time step (l/U).
     pub dt: f64,
+    /// Nodes per bending length.
     pub resolution: f64,
     /// The rule on the mesh's intervals: "hermite-simpson" or "trapezoid".
     pub space: Space,
@@ -127,12 +133,22 @@ impl Default for SimulationConfig {
 /// Why the pipeline cannot start (exit status 1).
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
+    /// pipeline.toml cannot be read, or holds a wrong key or value.
     #[error("{path}: {message}")]
-    Invalid { path: PathBuf, message: String },
-    #[error(transparent)]
-    Recording(#[from] crate::recording::RecordingError),
-    #[error("{0}")]
-    Refused(String),
+    Invalid {
+        /// The configuration file.
+        path: PathBuf,
+        /// What is wrong, naming the key.
+        message: String,
+    },
+    /// The output folder is the dataset or inside it.
+    #[error("the output folder {} is inside the dataset {}: the dataset is never written to", out.display(), data.display())]
+    OutInsideDataset {
+        /// The output folder, as given.
+        out: PathBuf,
+        /// The dataset, as given.
+        data: PathBuf,
+    },
 }
 
 impl PipelineConfig {
@@ -203,11 +219,10 @@ pub fn check_out_folder(data: &Path, out: &Path) -> Result<(), ConfigError> {
     };
     let (d, o) = (canon(data), canon(out));
     if o.starts_with(&d) {
-        return Err(ConfigError::Refused(format!(
-            "the output folder {} is inside the dataset {}: the dataset is never written to",
-            out.display(),
-            data.display()
-        )));
+        return Err(ConfigError::OutInsideDataset {
+            out: out.to_path_buf(),
+            data: data.to_path_buf(),
+        });
     }
     Ok(())
 }

@@ -1,3 +1,4 @@
+#![warn(missing_docs)]
 //! `spaghetti`: the inverse spaghetti problem, an elastic wire extruded at
 //! constant speed into a very viscous fluid.
 //!

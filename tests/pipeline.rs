@@ -225,7 +225,7 @@ fn energies_follow_the_truth_on_bent_frames() {
 
 /// A view of the sample rig, with its look fixed.
 fn look(view: View, axis: usize) -> ViewLook {
-    let [c0, _, w, _] = view.roi;
+    let [c0, _, w, _]: [u32; 4] = view.roi.into();
     ViewLook {
         lateral_axis: axis,
         sigma_px: 0.95,
@@ -246,9 +246,9 @@ fn look(view: View, axis: usize) -> ViewLook {
 fn views() -> Vec<View> {
     let mut v = spaghetti::synth::SynthConfig::default().camera.view;
     // Wider views for a strongly bent wire.
-    v[0].roi = [0, 0, 160, 322];
+    v[0].roi = [0, 0, 160, 322].into();
     v[0].nozzle_px = [79.6, 7.3];
-    v[1].roi = [160, 0, 160, 322];
+    v[1].roi = [160, 0, 160, 322].into();
     v[1].nozzle_px = [239.3, 9.8];
     v
 }
@@ -261,7 +261,7 @@ fn measured_energy(shape: &[[f64; 3]], seed: u64) -> f64 {
         322,
         vec![look(views[0].clone(), 1), look(views[1].clone(), 2)],
         LedLook {
-            roi: [300, 2, 12, 12],
+            roi: [300, 2, 12, 12].into(),
             peak: 180.0,
         },
         2.5,
@@ -274,7 +274,7 @@ fn measured_energy(shape: &[[f64; 3]], seed: u64) -> f64 {
     };
     let specs: Vec<ViewSpec> = views
         .iter()
-        .map(|v| ViewSpec::new(v, [300, 2, 12, 12]))
+        .map(|v| ViewSpec::new(v, [300, 2, 12, 12].into()))
         .collect();
     let mut bg = vision::BackgroundSum::new(&specs);
     for _ in 0..8 {

@@ -233,11 +233,11 @@ fn overhanging_wire_is_flagged() {
     cfg.campaign.kappa0_range = [0.02, 0.02];
     cfg.rig.extrusion_length_mm = 330.0;
     cfg.camera.width = 400;
-    cfg.camera.view[0].roi = [0, 0, 200, 322];
+    cfg.camera.view[0].roi = [0, 0, 200, 322].into();
     cfg.camera.view[0].nozzle_px = [99.6, 7.3];
-    cfg.camera.view[1].roi = [200, 0, 200, 322];
+    cfg.camera.view[1].roi = [200, 0, 200, 322].into();
     cfg.camera.view[1].nozzle_px = [299.3, 9.8];
-    cfg.camera.led_roi = [382, 2, 12, 12];
+    cfg.camera.led_roi = [382, 2, 12, 12].into();
     // A short exposure: the tracer's accuracy, not the motion's smear.
     cfg.camera.exposure_s = 0.004;
     let c = make(&cfg, 4);

@@ -9,6 +9,7 @@ use crate::outputs::plot::{self, Figure};
 /// One measured setting.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Point {
+    /// The setting it stands for.
     pub name: String,
     /// Cost (s, or s per frame).
     pub cost: f64,
@@ -66,9 +67,13 @@ pub fn non_dominated(objectives: &[Vec<f64>]) -> Vec<bool> {
 
 /// A log-log scatter of error against cost with the front drawn.
 pub struct ParetoFigure<'a> {
+    /// Figure title.
     pub title: String,
+    /// Label of the cost (x) axis, with its unit.
     pub cost_label: String,
+    /// Label of the error (y) axis, with its unit.
     pub error_label: String,
+    /// The settings measured.
     pub points: &'a [Point],
 }
 

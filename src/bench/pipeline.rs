@@ -21,9 +21,13 @@ use crate::vision::{BackgroundMethod, Subpixel};
 /// One setting of the pipeline.
 #[derive(Debug, Clone)]
 pub struct Setting {
+    /// Name in the table.
     pub name: String,
+    /// Measurement settings.
     pub measure: MeasureSettings,
+    /// Mode-fit settings.
     pub modes: ModesConfig,
+    /// Whether these are the defaults of pipeline.toml.
     pub default: bool,
 }
 
@@ -83,7 +87,9 @@ pub fn grid() -> Vec<Setting> {
 /// One setting's errors and speed.
 #[derive(Debug, Clone)]
 pub struct Row {
+    /// The setting's name.
     pub name: String,
+    /// Whether it is the default.
     pub default: bool,
     /// Measuring and fitting every run (s).
     pub wall_s: f64,
@@ -115,6 +121,7 @@ pub const HEADER: [&str; 9] = [
 ];
 
 impl Row {
+    /// The row as CSV fields, in the order of [`HEADER`].
     pub fn fields(&self) -> Vec<String> {
         vec![
             self.name.clone(),
@@ -128,12 +135,14 @@ impl Row {
             self.default.to_string(),
         ]
     }
+    /// The header of the printed table.
     pub fn table_header() -> String {
         format!(
             "{:<34} {:>8} {:>8} {:>11} {:>9} {:>9} {:>9} {:>6}",
             "setting", "wall s", "frames/s", "line px", "energy", "zeta", "L_cr/l", "modes"
         )
     }
+    /// The row as a line of the printed table.
     pub fn table_line(&self) -> String {
         format!(
             "{:<34} {:>8.3} {:>8.0} {:>11.4} {:>9.4} {:>9.5} {:>9.4} {:>6.2}",

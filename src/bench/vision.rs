@@ -13,7 +13,9 @@ use crate::recording::{self, Dataset};
 /// One thread count's figures.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct VisionRow {
+    /// Rayon threads.
     pub threads: usize,
+    /// Frames decoded (all runs).
     pub frames: usize,
     /// Read and decode every frame (frames/s).
     pub decode_fps: f64,

@@ -16,7 +16,9 @@ use crate::physics::RunResult;
 /// One frame's contribution: the product U L (mm^2/s) and the force (N).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Point {
+    /// U L (mm^2/s).
     pub u_l_mm2_s: f64,
+    /// Extrusion force (N).
     pub force_n: f64,
 }
 

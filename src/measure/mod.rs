@@ -10,7 +10,7 @@ use rayon::prelude::*;
 
 use crate::physics::geometry;
 use crate::recording::force;
-use crate::recording::format::layout;
+use crate::recording::format::{layout, Roi};
 use crate::recording::sync::{self, DaqEdge, SyncError, VideoEdge};
 use crate::recording::{self, Dataset, Frame, FrameNote, RecordingError};
 use crate::vision::{self, BackgroundMethod, BackgroundSum, TraceSettings, ViewSpec, ViewTrace};
@@ -18,14 +18,19 @@ use crate::vision::{self, BackgroundMethod, BackgroundSum, TraceSettings, ViewSp
 /// Why a run cannot be measured.
 #[derive(Debug, thiserror::Error)]
 pub enum RunError {
+    /// A file of the run cannot be read.
     #[error(transparent)]
     Recording(#[from] RecordingError),
+    /// The LED switch-on cannot be placed.
     #[error("{path}: {source}")]
     Sync {
+        /// The file it was looked for in.
         path: std::path::PathBuf,
+        /// Why not.
         #[source]
         source: SyncError,
     },
+    /// The run holds nothing to measure: why, naming the file.
     #[error("{0}")]
     Unusable(String),
 }
@@ -34,6 +39,7 @@ pub enum RunError {
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct MeasureSettings {
+    /// `[measure.trace]`: the centreline tracer.
     pub trace: TraceSettings,
     /// How the frames before the LED make the background.
     pub background: BackgroundMethod,
@@ -126,6 +132,7 @@ pub fn flag_text(flags: impl IntoIterator<Item = Flag>) -> String {
 /// One frame's measurement.
 #[derive(Debug, Clone)]
 pub struct FrameMeasurement {
+    /// Frame number (from 0, as in its file name).
     pub index: usize,
     /// Run time of the exposure's centre (s).
     pub time_s: f64,
@@ -137,6 +144,7 @@ pub struct FrameMeasurement {
     pub centreline_mm: Vec<Vec<[f64; 2]>>,
     /// Extruded length from the 3-D centreline (mm).
     pub length_mm: Option<f64>,
+    /// What is missing or doubtful, sorted.
     pub flags: Vec<Flag>,
 }
 
@@ -150,25 +158,36 @@ impl FrameMeasurement {
 /// Where the stop came from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum StopSource {
+    /// Where the tared force drops fastest.
     Force,
+    /// Where the wire stops growing in the video.
     Video,
+    /// Extrusion length / nominal speed: neither showed it.
     Nominal,
 }
 
 /// One run's measurement.
 #[derive(Debug, Clone)]
 pub struct RunMeasurement {
+    /// The run's folder name.
     pub run_id: String,
+    /// run.toml's nominal speed (mm/s).
     pub nominal_speed_mm_s: f64,
+    /// run.toml's repeat number.
     pub repeat: u32,
+    /// What is odd but usable, for the summary's message.
     pub warnings: Vec<String>,
+    /// The LED's switch-on in the DAQ log.
     pub daq_edge: DaqEdge,
+    /// The LED's switch-on in the video.
     pub video_edge: VideoEdge,
     /// DAQ time minus video time of the switch-on (s).
     pub sync_offset_s: f64,
+    /// Mean load count before the switch-on (counts).
     pub tare_count: f64,
     /// Run time of the motor's stop (s).
     pub stop_time_s: f64,
+    /// Where the stop came from.
     pub stop_source: StopSource,
     /// Extrusion speed fitted to the measured lengths (mm/s), if enough frames.
     pub measured_speed_mm_s: Option<f64>,
@@ -194,8 +213,13 @@ struct Decoded {
 }
 
 /// Mean brightness of the LED's ROI.
-fn led_mean(frame: &Frame, roi: [u32; 4]) -> f64 {
-    let [c, r, w, h] = roi;
+fn led_mean(frame: &Frame, roi: Roi) -> f64 {
+    let Roi {
+        col: c,
+        row: r,
+        width: w,
+        height: h,
+    } = roi;
     let mut sum = 0.0;
     for y in r..r + h {
         let start = (y * frame.width + c) as usize;
@@ -232,7 +256,9 @@ fn is_flat(pixels: &[f32]) -> bool {
 /// from all frames.
 const LIT_STEP: f64 = 3.0;
 
-/// Measure one run.
+/// Measure one run: its DAQ log and LED edge, its frames streamed and
+/// traced, the switch-on in the video, each frame's force and centreline
+/// from time zero, the motor's stop and the speed.
 pub fn measure_run(
     dataset: &Dataset,
     run_id: &str,
@@ -242,83 +268,226 @@ pub fn measure_run(
     let setup = &dataset.setup;
     let files = recording::open_run(dataset, run_id)?;
     let mut warnings = files.warnings.clone();
-    let fps = setup.camera.fps;
-    let exposure = setup.camera.exposure();
-    let daq_path = layout::daq(&files.dir);
-    let (log, daq_warnings) =
-        recording::read_daq(&daq_path, setup.daq.bits, setup.daq.rate_hz, 1.0 / fps)?;
-    warnings.extend(daq_warnings);
-    let daq_edge =
-        sync::daq_edge(&log.time_s, &log.led_count).map_err(|source| RunError::Sync {
-            path: daq_path.clone(),
-            source,
+    let daq = read_daq(dataset, &files, &mut warnings)?;
+    let streamed = stream_frames(dataset, &files, settings, progress, &mut warnings)?;
+    let means = fill_flat_led_means(streamed.led_means);
+    let video_edge =
+        sync::video_edge(&means, setup.camera.fps, setup.camera.exposure()).map_err(|source| {
+            RunError::Sync {
+                path: layout::frames(&files.dir),
+                source,
+            }
         })?;
-    let tare = force::tare(&log, daq_edge.time_s).ok_or_else(|| {
+    let sync_offset_s = daq.edge.time_s - video_edge.time_s;
+    let all = frames_from_zero(streamed.traces, &daq, &video_edge, setup, settings);
+    let (stop_time_s, stop_source) = find_stop(&daq, &all, &files, setup, &mut warnings);
+    let frames: Vec<FrameMeasurement> = all
+        .into_iter()
+        .filter(|f| f.time_s <= stop_time_s)
+        .collect();
+    let measured_speed_mm_s = fit_speed(&frames, settings.speed_fit_min_length_mm);
+    let n_per_count = setup.daq.load_n_per_count;
+    let force_series = daq
+        .log
+        .time_s
+        .iter()
+        .zip(&daq.log.load_count)
+        .map(|(t, c)| (t - daq.edge.time_s, (c - daq.tare) * n_per_count))
+        .filter(|(t, _)| (0.0..=stop_time_s).contains(t))
+        .collect();
+    Ok(RunMeasurement {
+        run_id: run_id.to_string(),
+        nominal_speed_mm_s: files.settings.nominal_speed_mm_s,
+        repeat: files.settings.repeat,
+        warnings,
+        daq_edge: daq.edge,
+        video_edge,
+        sync_offset_s,
+        tare_count: daq.tare,
+        stop_time_s,
+        stop_source,
+        measured_speed_mm_s,
+        frames,
+        frames_decoded: files.frame_count,
+        force_series,
+    })
+}
+
+/// A run's DAQ log with its LED edge and tare.
+struct Daq {
+    log: recording::DaqLog,
+    edge: DaqEdge,
+    /// Mean load count before the switch-on (counts).
+    tare: f64,
+}
+
+/// Read `daq.csv`, find the LED's edge in it and the tare before it.
+fn read_daq(
+    dataset: &Dataset,
+    files: &recording::RunFiles,
+    warnings: &mut Vec<String>,
+) -> Result<Daq, RunError> {
+    let setup = &dataset.setup;
+    let daq_path = layout::daq(&files.dir);
+    let (log, daq_warnings) = recording::read_daq(
+        &daq_path,
+        setup.daq.bits,
+        setup.daq.rate_hz,
+        1.0 / setup.camera.fps,
+    )?;
+    warnings.extend(daq_warnings);
+    let edge = sync::daq_edge(&log.time_s, &log.led_count).map_err(|source| RunError::Sync {
+        path: daq_path.clone(),
+        source,
+    })?;
+    let tare = force::tare(&log, edge.time_s).ok_or_else(|| {
         RunError::Unusable(format!(
             "{}: fewer than 10 samples before the LED switches on: no baseline to tare from",
             daq_path.display()
         ))
     })?;
+    Ok(Daq { log, edge, tare })
+}
 
+/// What streaming a run's frames gives.
+struct Streamed {
+    /// Per frame, the LED ROI's mean brightness (grey levels); NaN if flat.
+    led_means: Vec<f64>,
+    /// Per frame, its traces (`None`: before the LED, or not traced).
+    traces: Vec<Option<Vec<ViewTrace>>>,
+}
+
+/// The streaming's state between chunks.
+struct Stream<'a> {
+    specs: Vec<ViewSpec>,
+    settings: &'a MeasureSettings,
+    background: BackgroundSum,
+    /// The background, once the LED has lit.
+    ready: Option<Vec<vision::Background>>,
+    led_means: Vec<f64>,
+    /// LED brightness of the frames before it lit (grey levels).
+    dark_means: Vec<f64>,
+    traces: Vec<Option<Vec<ViewTrace>>>,
+    /// Frame 0's size (px), which every frame must have.
+    size: Option<(u32, u32)>,
+    colour_warned: bool,
+    flat_frames: Vec<usize>,
+}
+
+/// Decode every frame once, in chunks of `settings.chunk_frames`: the
+/// frames before the LED lights make the background, every later frame is
+/// traced.
+fn stream_frames(
+    dataset: &Dataset,
+    files: &recording::RunFiles,
+    settings: &MeasureSettings,
+    progress: &(dyn Fn(usize) + Sync),
+    warnings: &mut Vec<String>,
+) -> Result<Streamed, RunError> {
+    let setup = &dataset.setup;
     let specs: Vec<ViewSpec> = setup
         .camera
         .view
         .iter()
         .map(|v| ViewSpec::new(v, setup.camera.led.roi))
         .collect();
-    let mut background = BackgroundSum::with_method(&specs, settings.background);
-    let mut ready: Option<Vec<vision::Background>> = None;
-    let mut means = Vec::with_capacity(files.frame_count);
-    let mut dark_means: Vec<f64> = Vec::new();
-    let mut traces: Vec<Option<Vec<ViewTrace>>> = vec![None; files.frame_count];
-    let mut size: Option<(u32, u32)> = None;
-    let mut colour_warned = false;
-    let mut flat_frames = Vec::new();
+    let mut st = Stream {
+        background: BackgroundSum::with_method(&specs, settings.background),
+        specs,
+        settings,
+        ready: None,
+        led_means: Vec::with_capacity(files.frame_count),
+        dark_means: Vec::new(),
+        traces: vec![None; files.frame_count],
+        size: None,
+        colour_warned: false,
+        flat_frames: Vec::new(),
+    };
     let chunk = settings.chunk_frames.max(1);
     for start in (0..files.frame_count).step_by(chunk) {
         let end = (start + chunk).min(files.frame_count);
-        // Per frame, in parallel: decode, judge whether it is flat and how
-        // bright its LED is, and once the background is known trace it
-        // there and then (one pass, no wait between decoding and tracing).
-        let trace = |frame: &Frame, bg: &[vision::Background]| -> Vec<ViewTrace> {
-            specs
-                .iter()
-                .zip(bg)
-                .map(|(spec, b)| vision::trace_view(frame, b, spec, &settings.trace))
-                .collect()
-        };
-        let decoded: Vec<Result<Decoded, RecordingError>> = (start..end)
-            .into_par_iter()
-            .map(|k| {
-                let (frame, note) = recording::read_frame(&files.dir, k)?;
-                let flat = is_flat(&frame.pixels);
-                let led = if flat {
-                    f64::NAN
-                } else {
-                    led_mean(&frame, setup.camera.led.roi)
-                };
-                // A frame of the wrong size is refused below, not traced.
-                let traced = match &ready {
-                    Some(bg)
-                        if !flat
-                            && size == Some((frame.width, frame.height))
-                            && k % settings.trace_every.max(1) == 0 =>
-                    {
-                        Some(trace(&frame, bg))
-                    }
-                    _ => None,
-                };
-                Ok(Decoded {
-                    frame,
-                    note,
-                    flat,
-                    led,
-                    traced,
-                })
+        let decoded = decode_chunk(&st, files, setup, start..end);
+        let untraced = st.sort_chunk(dataset, files, start, decoded, warnings)?;
+        st.trace_after_background(files, untraced)?;
+        progress(end - start);
+    }
+    if !st.flat_frames.is_empty() {
+        warnings.push(format!(
+            "{} all-white or all-black frame(s) flagged unusable: {:?}",
+            st.flat_frames.len(),
+            &st.flat_frames[..st.flat_frames.len().min(10)]
+        ));
+    }
+    Ok(Streamed {
+        led_means: st.led_means,
+        traces: st.traces,
+    })
+}
+
+/// Per frame, in parallel: decode, judge whether it is flat and how bright
+/// its LED is, and once the background is known trace it there and then
+/// (one pass, no wait between decoding and tracing).
+fn decode_chunk(
+    st: &Stream,
+    files: &recording::RunFiles,
+    setup: &crate::recording::format::Setup,
+    frames: std::ops::Range<usize>,
+) -> Vec<Result<Decoded, RecordingError>> {
+    frames
+        .into_par_iter()
+        .map(|k| {
+            let (frame, note) = recording::read_frame(&files.dir, k)?;
+            let flat = is_flat(&frame.pixels);
+            let led = if flat {
+                f64::NAN
+            } else {
+                led_mean(&frame, setup.camera.led.roi)
+            };
+            // A frame of the wrong size is refused later, not traced.
+            let traced = match &st.ready {
+                Some(bg)
+                    if !flat
+                        && st.size == Some((frame.width, frame.height))
+                        && k % st.settings.trace_every.max(1) == 0 =>
+                {
+                    Some(st.trace(&frame, bg))
+                }
+                _ => None,
+            };
+            Ok(Decoded {
+                frame,
+                note,
+                flat,
+                led,
+                traced,
             })
-            .collect();
+        })
+        .collect()
+}
+
+impl Stream<'_> {
+    /// Both views of a frame traced on the background.
+    fn trace(&self, frame: &Frame, bg: &[vision::Background]) -> Vec<ViewTrace> {
+        self.specs
+            .iter()
+            .zip(bg)
+            .map(|(spec, b)| vision::trace_view(frame, b, spec, &self.settings.trace))
+            .collect()
+    }
+
+    /// Take a decoded chunk in frame order: check its size, keep its LED
+    /// brightness and traces, flag flat frames. Returns the frames decoded
+    /// before the background was known, still to be sorted and traced.
+    fn sort_chunk(
+        &mut self,
+        dataset: &Dataset,
+        files: &recording::RunFiles,
+        start: usize,
+        decoded: Vec<Result<Decoded, RecordingError>>,
+        warnings: &mut Vec<String>,
+    ) -> Result<Vec<(usize, Frame)>, RunError> {
         let mut frames = Vec::with_capacity(decoded.len());
-        for (k, result) in (start..end).zip(decoded) {
+        for (k, result) in (start..).zip(decoded) {
             let Decoded {
                 frame,
                 note,
@@ -326,102 +495,120 @@ pub fn measure_run(
                 led,
                 traced,
             } = result?;
-            match size {
-                None => {
-                    recording::check_rois(
-                        &layout::setup(&dataset.root),
-                        setup,
-                        frame.width,
-                        frame.height,
-                    )?;
-                    size = Some((frame.width, frame.height));
-                }
-                Some((w, h)) if (w, h) != (frame.width, frame.height) => {
-                    return Err(RecordingError::Frame {
-                        path: layout::frame(&files.dir, k),
-                        frame: k,
-                        message: format!(
-                            "{}x{} px, but frame 0 is {w}x{h}",
-                            frame.width, frame.height
-                        ),
-                    }
-                    .into())
-                }
-                _ => {}
-            }
-            if note == FrameNote::Colour && !colour_warned {
+            self.check_size(dataset, files, k, &frame)?;
+            if note == FrameNote::Colour && !self.colour_warned {
                 warnings.push(format!(
                     "frame {k} and maybe others: colour PNG, converted to grey"
                 ));
-                colour_warned = true;
+                self.colour_warned = true;
             }
             // An all-white or all-black frame (a dropped or saturated
             // frame) says nothing: not about the LED, not about the
             // background, not about the wire.
             if flat {
-                means.push(f64::NAN);
-                traces[k] = Some(vec![
+                self.led_means.push(f64::NAN);
+                self.traces[k] = Some(vec![
                     ViewTrace {
                         unusable: true,
                         ..Default::default()
                     };
-                    specs.len()
+                    self.specs.len()
                 ]);
-                flat_frames.push(k);
+                self.flat_frames.push(k);
                 continue;
             }
-            means.push(led);
+            self.led_means.push(led);
             match traced {
-                Some(t) => traces[k] = Some(t),
-                None if ready.is_none() => frames.push((k, frame)),
+                Some(t) => self.traces[k] = Some(t),
+                None if self.ready.is_none() => frames.push((k, frame)),
                 // Not traced (decimation).
                 None => {}
             }
         }
-        // Frames before the LED lights hold no wire: they are the background.
+        Ok(frames)
+    }
+
+    /// Frame 0 sets the size (and the ROIs are checked against it); every
+    /// later frame must have it.
+    fn check_size(
+        &mut self,
+        dataset: &Dataset,
+        files: &recording::RunFiles,
+        k: usize,
+        frame: &Frame,
+    ) -> Result<(), RunError> {
+        match self.size {
+            None => {
+                recording::check_rois(
+                    &layout::setup(&dataset.root),
+                    &dataset.setup,
+                    frame.width,
+                    frame.height,
+                )?;
+                self.size = Some((frame.width, frame.height));
+            }
+            Some((w, h)) if (w, h) != (frame.width, frame.height) => {
+                return Err(RecordingError::Frame {
+                    path: layout::frame(&files.dir, k),
+                    frame: k,
+                    message: format!(
+                        "{}x{} px, but frame 0 is {w}x{h}",
+                        frame.width, frame.height
+                    ),
+                }
+                .into())
+            }
+            _ => {}
+        }
+        Ok(())
+    }
+
+    /// Frames before the LED lights hold no wire: they are the background.
+    /// In the chunk where the LED switches on, the lit frames wait for the
+    /// background, then are traced in parallel.
+    fn trace_after_background(
+        &mut self,
+        files: &recording::RunFiles,
+        frames: Vec<(usize, Frame)>,
+    ) -> Result<(), RunError> {
         let mut to_trace = Vec::new();
         for (k, frame) in frames {
-            if ready.is_none() {
-                let dark = crate::stats::median(&dark_means);
-                let lit = !dark_means.is_empty() && means[k] > dark + LIT_STEP;
+            if self.ready.is_none() {
+                let dark = crate::stats::median(&self.dark_means);
+                let lit = !self.dark_means.is_empty() && self.led_means[k] > dark + LIT_STEP;
                 if !lit {
-                    dark_means.push(means[k]);
-                    background.add(&frame, &specs);
+                    self.dark_means.push(self.led_means[k]);
+                    self.background.add(&frame, &self.specs);
                     continue;
                 }
-                if background.count() < 2 {
+                if self.background.count() < 2 {
                     return Err(RunError::Unusable(format!(
                         "{}: the LED is lit from frame {k}: fewer than 2 frames before it to build the background from",
                         files.dir.join("frames").display()
                     )));
                 }
-                ready = Some(background.background());
+                self.ready = Some(self.background.background());
             }
-            if k % settings.trace_every.max(1) == 0 {
+            if k % self.settings.trace_every.max(1) == 0 {
                 to_trace.push((k, frame));
             }
         }
-        // The chunk where the LED switches on: its lit frames wait for the
-        // background.
-        if let Some(bg) = &ready {
+        if let Some(bg) = &self.ready {
             let traced: Vec<(usize, Vec<ViewTrace>)> = to_trace
                 .par_iter()
-                .map(|(k, frame)| (*k, trace(frame, bg)))
+                .map(|(k, frame)| (*k, self.trace(frame, bg)))
                 .collect();
             for (k, t) in traced {
-                traces[k] = Some(t);
+                self.traces[k] = Some(t);
             }
         }
-        progress(end - start);
+        Ok(())
     }
-    if !flat_frames.is_empty() {
-        warnings.push(format!(
-            "{} all-white or all-black frame(s) flagged unusable: {:?}",
-            flat_frames.len(),
-            &flat_frames[..flat_frames.len().min(10)]
-        ));
-    }
-    // A flat frame's LED brightness is its neighbour's (the one before).
+}
+
+/// A flat frame's LED brightness is its neighbour's (the one before; the
+/// first usable one's for flat frames at the start).
+fn fill_flat_led_means(mut means: Vec<f64>) -> Vec<f64> {
     let mut last = f64::NAN;
     for m in means.iter_mut() {
         if m.is_nan() {
@@ -434,13 +621,20 @@ pub fn measure_run(
         let v = means[first];
         means[..first].iter_mut().for_each(|m| *m = v);
     }
-    let video_edge = sync::video_edge(&means, fps, exposure).map_err(|source| RunError::Sync {
-        path: layout::frames(&files.dir),
-        source,
-    })?;
-    let sync_offset_s = daq_edge.time_s - video_edge.time_s;
+    means
+}
 
-    // Every frame from time zero on, with its force and its centreline.
+/// Every frame from time zero on, with its force averaged over its
+/// exposure and its centreline.
+fn frames_from_zero(
+    traces: Vec<Option<Vec<ViewTrace>>>,
+    daq: &Daq,
+    video_edge: &VideoEdge,
+    setup: &crate::recording::format::Setup,
+    settings: &MeasureSettings,
+) -> Vec<FrameMeasurement> {
+    let fps = setup.camera.fps;
+    let exposure = setup.camera.exposure();
     let n_per_count = setup.daq.load_n_per_count;
     let mut all: Vec<FrameMeasurement> = Vec::new();
     for (k, trace) in traces.into_iter().enumerate() {
@@ -448,10 +642,10 @@ pub fn measure_run(
         if time_s < 0.0 || k % settings.trace_every.max(1) != 0 {
             continue;
         }
-        let daq_t = time_s + daq_edge.time_s;
+        let daq_t = time_s + daq.edge.time_s;
         let force_n = force::mean_force(
-            &log,
-            tare,
+            &daq.log,
+            daq.tare,
             n_per_count,
             daq_t - exposure / 2.0,
             daq_t + exposure / 2.0,
@@ -461,19 +655,38 @@ pub fn measure_run(
             k, time_s, force_n, traces, setup, settings,
         ));
     }
+    all
+}
 
-    // The stop: from the force's drop, checked against the video.
+/// The smallest fall of the tared force (load-cell counts) that can be the
+/// motor's stop.
+const STOP_MIN_DROP_COUNTS: f64 = 10.0;
+
+/// A stop further than this fraction from extrusion length / nominal speed
+/// is warned about.
+const STOP_TOLERANCE: f64 = 0.2;
+
+/// The motor's stop (run time, s): from the force's drop, else from the
+/// video, else extrusion length / nominal speed; checked against the latter.
+fn find_stop(
+    daq: &Daq,
+    frames: &[FrameMeasurement],
+    files: &recording::RunFiles,
+    setup: &crate::recording::format::Setup,
+    warnings: &mut Vec<String>,
+) -> (f64, StopSource) {
+    let n_per_count = setup.daq.load_n_per_count;
     let nominal_stop = setup.wire.extrusion_length_mm / files.settings.nominal_speed_mm_s;
-    let min_drop = 10.0 * n_per_count;
+    let min_drop = STOP_MIN_DROP_COUNTS * n_per_count;
     let (stop_time_s, stop_source) = match force::stop_from_force(
-        &log,
-        tare,
+        &daq.log,
+        daq.tare,
         n_per_count,
-        daq_edge.time_s,
+        daq.edge.time_s,
         min_drop,
     ) {
-        Some(t) => (t - daq_edge.time_s, StopSource::Force),
-        None => match stop_from_video(&all, fps) {
+        Some(t) => (t - daq.edge.time_s, StopSource::Force),
+        None => match stop_from_video(frames, setup.camera.fps) {
             Some(t) => {
                 warnings.push("no force drop at the motor's stop in daq.csv: stop taken where the wire stops growing".into());
                 (t, StopSource::Video)
@@ -486,39 +699,12 @@ pub fn measure_run(
             }
         },
     };
-    if (stop_time_s / nominal_stop - 1.0).abs() > 0.2 {
+    if (stop_time_s / nominal_stop - 1.0).abs() > STOP_TOLERANCE {
         warnings.push(format!(
             "the motor stops at {stop_time_s:.3} s, not near extrusion length / nominal speed = {nominal_stop:.3} s"
         ));
     }
-    let frames: Vec<FrameMeasurement> = all
-        .into_iter()
-        .filter(|f| f.time_s <= stop_time_s)
-        .collect();
-    let measured_speed_mm_s = fit_speed(&frames, settings.speed_fit_min_length_mm);
-    let force_series = log
-        .time_s
-        .iter()
-        .zip(&log.load_count)
-        .map(|(t, c)| (t - daq_edge.time_s, (c - tare) * n_per_count))
-        .filter(|(t, _)| (0.0..=stop_time_s).contains(t))
-        .collect();
-    Ok(RunMeasurement {
-        run_id: run_id.to_string(),
-        nominal_speed_mm_s: files.settings.nominal_speed_mm_s,
-        repeat: files.settings.repeat,
-        warnings,
-        daq_edge,
-        video_edge,
-        sync_offset_s,
-        tare_count: tare,
-        stop_time_s,
-        stop_source,
-        measured_speed_mm_s,
-        frames,
-        frames_decoded: files.frame_count,
-        force_series,
-    })
+    (stop_time_s, stop_source)
 }
 
 fn frame_measurement(

@@ -5,9 +5,11 @@
 //! have no curvature at the tip, as the wire does. The fit is solved by a
 //! Householder QR of the design matrix (never the normal equations, whose
 //! condition number is the square), and the number of modes is chosen per
-//! frame by generalised cross-validation, `GCV(N) = m RSS / (m - N)^2`,
-//! among the counts the frame supports (at least 8 traced rows per mode),
-//! so a short wire gets few modes and a bent one up to ten.
+//! frame among the counts the frame supports (at least 8 traced rows per
+//! mode), so a short wire gets few modes and a bent one up to ten: by
+//! default by the Bayesian information criterion on the effective number
+//! of independent rows ([`ModeChoice::Bic`]); generalised cross-validation,
+//! `GCV(N) = m RSS / (m - N)^2`, or a fixed count on request.
 
 use nalgebra::{DMatrix, DVector};
 

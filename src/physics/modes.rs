@@ -47,6 +47,7 @@ pub fn betas() -> [f64; MAX_MODES] {
 /// One mode, ready to evaluate.
 #[derive(Debug, Clone, Copy)]
 pub struct Mode {
+    /// Its eigenvalue beta_n, the n-th root of 1 + cos b cosh b = 0.
     pub beta: f64,
     sigma: f64,
     /// `(sin b - cos b - e^-b) / (1 - e^-2b + 2 e^-b sin b)`: (1 - sigma) e^b / 2.
@@ -54,6 +55,7 @@ pub struct Mode {
 }
 
 impl Mode {
+    /// Mode `n` (1-based).
     pub fn new(n: usize) -> Self {
         let b = beta(n);
         let e = (-b).exp();

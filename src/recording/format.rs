@@ -12,9 +12,13 @@ use serde::{Deserialize, Serialize};
 /// `setup.toml`: the rig constants shared by every run of a campaign.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Setup {
+    /// `[wire]`.
     pub wire: Wire,
+    /// `[fluid]`.
     pub fluid: Fluid,
+    /// `[camera]` with its views and LED.
     pub camera: Camera,
+    /// `[daq]`.
     pub daq: Daq,
 }
 
@@ -74,7 +78,7 @@ pub struct View {
     /// `front` (the x-y plane) or `mirror` (the x-z plane).
     pub name: String,
     /// `[col, row, width, height]` in the full frame (px).
-    pub roi: [u32; 4],
+    pub roi: Roi,
     /// `[col, row]` of the nozzle outlet (px, pixel centres, sub-pixel).
     pub nozzle_px: [f64; 2],
     /// Scale along rows and columns alike (mm/px).
@@ -104,11 +108,83 @@ impl View {
     }
 }
 
+/// A rectangle of the frame, written `[col, row, width, height]` (px) in
+/// setup.toml: columns `col..col + width`, rows `row..row + height`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(from = "[u32; 4]", into = "[u32; 4]")]
+pub struct Roi {
+    /// First column (px).
+    pub col: u32,
+    /// First row (px).
+    pub row: u32,
+    /// Width (px).
+    pub width: u32,
+    /// Height (px).
+    pub height: u32,
+}
+
+impl From<[u32; 4]> for Roi {
+    fn from([col, row, width, height]: [u32; 4]) -> Self {
+        Self {
+            col,
+            row,
+            width,
+            height,
+        }
+    }
+}
+
+impl From<Roi> for [u32; 4] {
+    fn from(r: Roi) -> Self {
+        [r.col, r.row, r.width, r.height]
+    }
+}
+
+impl std::fmt::Display for Roi {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "[{}, {}, {}, {}]",
+            self.col, self.row, self.width, self.height
+        )
+    }
+}
+
+impl Roi {
+    /// Pixels inside (px^2).
+    pub fn area(&self) -> usize {
+        self.width as usize * self.height as usize
+    }
+
+    /// Whether it is non-empty and lies inside a `width` x `height` frame
+    /// (in 64 bits: a width near `u32::MAX` must not wrap).
+    pub fn fits_in(&self, width: u32, height: u32) -> bool {
+        self.width > 0
+            && self.height > 0
+            && u64::from(self.col) + u64::from(self.width) <= u64::from(width)
+            && u64::from(self.row) + u64::from(self.height) <= u64::from(height)
+    }
+
+    /// `[col, row, width, height]` as numbers (px).
+    pub fn to_f64(&self) -> [f64; 4] {
+        <[u32; 4]>::from(*self).map(f64::from)
+    }
+
+    /// Whether the point `(col, row)` (px, continuous) lies inside.
+    pub fn contains(&self, col: f64, row: f64) -> bool {
+        let (c0, r0) = (f64::from(self.col), f64::from(self.row));
+        c0 <= col
+            && col < c0 + f64::from(self.width)
+            && r0 <= row
+            && row < r0 + f64::from(self.height)
+    }
+}
+
 /// `[camera.led]`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Led {
     /// `[col, row, width, height]` of the LED's spot in the full frame (px).
-    pub roi: [u32; 4],
+    pub roi: Roi,
 }
 
 /// `[daq]`.
@@ -189,7 +265,7 @@ mod tests {
     fn front() -> View {
         View {
             name: "front".into(),
-            roi: [0, 0, 240, 640],
+            roi: [0, 0, 240, 640].into(),
             nozzle_px: [120.0, 20.0],
             mm_per_px: 0.40,
             mirrored: false,

@@ -16,24 +16,41 @@ use crate::recording::format::{layout, RunSettings, Setup, DAQ_HEADER};
 /// Why a recording cannot be read.
 #[derive(Debug, thiserror::Error)]
 pub enum RecordingError {
+    /// A file or folder cannot be read.
     #[error("{path}: {source}")]
     Io {
+        /// The file or folder.
         path: PathBuf,
+        /// The I/O error.
         #[source]
         source: std::io::Error,
     },
     #[error("{path}: {message}")]
-    Invalid { path: PathBuf, message: String },
-    #[error("{path}, line {line}: {message}")]
-    Line {
+    /// A file is readable but wrong.
+    Invalid {
+        /// The file.
         path: PathBuf,
-        line: u64,
+        /// What is wrong, naming the key.
         message: String,
     },
+    /// A line of a CSV file is wrong.
+    #[error("{path}, line {line}: {message}")]
+    Line {
+        /// The file.
+        path: PathBuf,
+        /// Line number (1 is the header).
+        line: u64,
+        /// What is wrong.
+        message: String,
+    },
+    /// A frame cannot be used.
     #[error("{path} (frame {frame}): {message}")]
     Frame {
+        /// The frame's file.
         path: PathBuf,
+        /// Frame number.
         frame: usize,
+        /// What is wrong.
         message: String,
     },
 }
@@ -131,7 +148,7 @@ fn validate_setup(path: &Path, s: &Setup) -> Result<(), RecordingError> {
                 ),
             ));
         }
-        let [c0, r0, w, h] = v.roi.map(f64::from);
+        let [c0, r0, w, h] = v.roi.to_f64();
         let [c, r] = v.nozzle_px;
         if w < 1.0
             || h < 1.0
@@ -140,7 +157,7 @@ fn validate_setup(path: &Path, s: &Setup) -> Result<(), RecordingError> {
             return Err(invalid(
                 path,
                 format!(
-                    "view `{}`: nozzle_px {:?} is not inside its roi {:?}",
+                    "view `{}`: nozzle_px {:?} is not inside its roi {}",
                     v.name, v.nozzle_px, v.roi
                 ),
             ));
@@ -168,7 +185,9 @@ pub fn parse_run_settings(
 /// An opened dataset: its rig constants and its runs.
 #[derive(Debug, Clone)]
 pub struct Dataset {
+    /// The campaign's folder.
     pub root: PathBuf,
+    /// setup.toml: the rig constants.
     pub setup: Setup,
     /// Warnings about setup.toml, for every run's summary.
     pub setup_warnings: Vec<String>,
@@ -285,11 +304,15 @@ pub fn input_files(root: &Path) -> Result<Vec<InputFile>, RecordingError> {
 /// A run's settings and files.
 #[derive(Debug, Clone)]
 pub struct RunFiles {
+    /// The run's folder name.
     pub id: String,
+    /// The run's folder.
     pub dir: PathBuf,
+    /// run.toml.
     pub settings: RunSettings,
     /// Number of frames, numbered 0..count without gaps.
     pub frame_count: usize,
+    /// What is odd but usable in run.toml.
     pub warnings: Vec<String>,
 }
 
@@ -509,8 +532,11 @@ fn parse_daq_fields(record: &csv::StringRecord) -> Result<[f64; 3], String> {
 /// frame divided by 257), row-major.
 #[derive(Debug, Clone)]
 pub struct Frame {
+    /// Width (px).
     pub width: u32,
+    /// Height (px).
     pub height: u32,
+    /// Grey levels, row-major (0-255 for 8-bit frames, 0-65535 for 16-bit).
     pub pixels: Vec<f32>,
 }
 
@@ -584,23 +610,22 @@ pub fn check_rois(
     width: u32,
     height: u32,
 ) -> Result<(), RecordingError> {
-    let inside = |[c, r, w, h]: [u32; 4]| c + w <= width && r + h <= height;
     for v in &setup.camera.view {
-        if !inside(v.roi) {
+        if !v.roi.fits_in(width, height) {
             return Err(invalid(
                 setup_path,
                 format!(
-                    "view `{}`: roi {:?} lies outside the {width}x{height} frames",
+                    "view `{}`: roi {} lies outside the {width}x{height} frames",
                     v.name, v.roi
                 ),
             ));
         }
     }
-    if !inside(setup.camera.led.roi) {
+    if !setup.camera.led.roi.fits_in(width, height) {
         return Err(invalid(
             setup_path,
             format!(
-                "camera.led roi {:?} lies outside the {width}x{height} frames",
+                "camera.led roi {} lies outside the {width}x{height} frames",
                 setup.camera.led.roi
             ),
         ));

@@ -9,21 +9,43 @@
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SyncError {
     #[error("daq.csv: the LED never switches on (led_count spans only {span} counts)")]
-    DaqNeverOn { span: f64 },
+    /// The LED channel never rises.
+    DaqNeverOn {
+        /// Its span (counts).
+        span: f64,
+    },
+    /// The LED is on at the first sample.
     #[error("daq.csv: the LED is already on at the first sample (line 2): no baseline before the switch-on")]
     DaqOnAtStart,
     #[error(
         "daq.csv: the LED switches on {count} times (lines {lines:?}); a run has one switch-on"
     )]
-    DaqSwitchesAgain { count: usize, lines: Vec<usize> },
+    /// The LED channel rises more than once.
+    DaqSwitchesAgain {
+        /// How many rises.
+        count: usize,
+        /// At which lines of daq.csv.
+        lines: Vec<usize>,
+    },
     #[error(
         "frames: no frame shows the LED on (its ROI brightens by {span:.1} grey levels at most)"
     )]
-    VideoNeverOn { span: f64 },
+    /// No frame shows the LED on.
+    VideoNeverOn {
+        /// The LED ROI's brightening at most (grey levels).
+        span: f64,
+    },
+    /// The LED is on in frame 0.
     #[error("frames: the LED is already on in frame 0: the video must start before the switch-on")]
     VideoOnAtStart,
     #[error("frames: the LED switches on {count} times (frames {frames:?})")]
-    VideoSwitchesAgain { count: usize, frames: Vec<usize> },
+    /// The LED brightens more than once in the video.
+    VideoSwitchesAgain {
+        /// How many switch-ons.
+        count: usize,
+        /// At which frames.
+        frames: Vec<usize>,
+    },
 }
 
 /// Levels of a signal that starts low and switches high: the low level is

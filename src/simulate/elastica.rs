@@ -62,13 +62,20 @@ pub enum NodeLoad {
     /// derivative, linear in the node's new position. `drag_ratio` is
     /// zeta_perp / zeta_par; zeta_par = 1.
     Drag {
+        /// zeta_perp / zeta_par.
         drag_ratio: f64,
+        /// Coefficient of the new position in the velocity (U/l per l).
         a: f64,
+        /// x part of the velocity from older states (U).
         bx: f64,
+        /// y part of the velocity from older states (U).
         by: f64,
     },
     /// A dead load `-q e_x` per unit length (fixed direction), no drag.
-    Dead { q: f64 },
+    Dead {
+        /// Load per unit length (B/l^3).
+        q: f64,
+    },
 }
 
 /// `F_s`, `F_n` and their derivatives with respect to `(theta, x, y)`.

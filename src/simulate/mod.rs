@@ -132,8 +132,11 @@ pub enum SimError {
     /// A setting out of its range.
     #[error("invalid simulator setting {name} = {value}: {why}")]
     InvalidParameter {
+        /// The setting's name.
         name: &'static str,
+        /// Its value.
         value: f64,
+        /// The range it must lie in.
         why: &'static str,
     },
     /// Newton's method failed even at the smallest step allowed.
@@ -152,9 +155,20 @@ pub enum SimError {
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 pub enum NewtonFailure {
     #[error("no convergence in {iterations} Newton iterations (last update {last_update:.3e})")]
-    MaxIterations { iterations: u32, last_update: f64 },
+    /// The iteration did not converge.
+    MaxIterations {
+        /// Iterations done.
+        iterations: u32,
+        /// Size of the last update (scaled max norm).
+        last_update: f64,
+    },
     #[error("the Jacobian is singular at column {column}")]
-    Singular { column: usize },
+    /// The Jacobian is singular.
+    Singular {
+        /// The pivot column where it was found.
+        column: usize,
+    },
+    /// A value became NaN or infinite.
     #[error("the iterate became non-finite")]
     NonFinite,
 }

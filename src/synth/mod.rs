@@ -31,7 +31,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::physics::buckling::critical_length;
 use crate::pipeline::Progress;
-use crate::recording::format::{self, layout, RunSettings, Setup, View};
+use crate::recording::format::{self, layout, Roi, RunSettings, Setup, View};
 use crate::simulate::SimError;
 use render::{Dust, LedLook, Scene, TankEdge, ViewLook};
 use truth::{FrameTruth, RunTruth, Truth, ViewTruth};
@@ -41,29 +41,50 @@ use wire::{SimSettings, WireMotion};
 #[derive(Debug, thiserror::Error)]
 pub enum SynthError {
     #[error("{path}: {message}")]
-    Config { path: String, message: String },
+    /// synth.toml is wrong.
+    Config {
+        /// The file.
+        path: String,
+        /// What is wrong, naming the key.
+        message: String,
+    },
     #[error("{path} exists and is not an empty folder: choose a new one (a campaign is never written over)")]
-    OutputExists { path: PathBuf },
+    /// The output folder exists and is not empty.
+    OutputExists {
+        /// The folder.
+        path: PathBuf,
+    },
+    /// A file cannot be written.
     #[error("cannot write {path}: {source}")]
     Io {
+        /// The file.
         path: PathBuf,
+        /// The I/O error.
         #[source]
         source: std::io::Error,
     },
+    /// A frame cannot be encoded.
     #[error("cannot encode {path}: {source}")]
     Image {
+        /// The file.
         path: PathBuf,
+        /// The encoder's error.
         #[source]
         source: image::ImageError,
     },
+    /// A run's simulation failed.
     #[error("run {run_id}: simulation failed: {source}")]
     Simulation {
+        /// The run.
         run_id: String,
+        /// The simulator's error.
         #[source]
         source: SimError,
     },
+    /// An output could not be written.
     #[error(transparent)]
     Output(#[from] crate::outputs::OutputError),
+    /// A preview figure could not be drawn.
     #[error(transparent)]
     Plot(#[from] crate::outputs::plot::PlotError),
 }
@@ -80,11 +101,17 @@ fn io_error(path: &Path) -> impl FnOnce(std::io::Error) -> SynthError + '_ {
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SynthConfig {
+    /// `[rig]`: wire, fluid, extrusion.
     pub rig: RigConfig,
+    /// `[campaign]`: speeds and repeats.
     pub campaign: CampaignConfig,
+    /// `[camera]`: views, LED, frame rate, exposure.
     pub camera: CameraConfig,
+    /// `[render]`: illumination, noise, dust.
     pub render: RenderConfig,
+    /// `[daq]`: rate, bits, load cell.
     pub daq: DaqConfig,
+    /// `[simulation]`: the simulator behind the truth.
     pub simulation: SimulationConfig,
 }
 
@@ -164,11 +191,12 @@ pub struct CameraConfig {
     pub exposure_s: f64,
     /// Frame size (px).
     pub width: u32,
+    /// Frame height (px).
     pub height: u32,
     /// The views, as setup.toml gives them: the first is the front (x-y), the second the mirror (x-z).
     pub view: Vec<View>,
     /// `[col, row, width, height]` of the LED (px).
-    pub led_roi: [u32; 4],
+    pub led_roi: Roi,
     /// Video time before the LED switches on (s), drawn uniformly.
     pub pre_roll_s_range: [f64; 2],
     /// Video after the motor stops (s), drawn uniformly.
@@ -185,20 +213,20 @@ impl Default for CameraConfig {
             view: vec![
                 View {
                     name: "front".into(),
-                    roi: [0, 0, 96, 322],
+                    roi: [0, 0, 96, 322].into(),
                     nozzle_px: [47.6, 7.3],
                     mm_per_px: 0.73,
                     mirrored: false,
                 },
                 View {
                     name: "mirror".into(),
-                    roi: [96, 0, 96, 322],
+                    roi: [96, 0, 96, 322].into(),
                     nozzle_px: [143.3, 9.8],
                     mm_per_px: 0.76,
                     mirrored: true,
                 },
             ],
-            led_roi: [178, 2, 12, 12],
+            led_roi: [178, 2, 12, 12].into(),
             pre_roll_s_range: [0.2, 0.35],
             post_roll_s_range: [0.08, 0.15],
         }
@@ -222,6 +250,7 @@ pub struct RenderConfig {
     pub flicker: f64,
     /// Dust specks per view, and how many of them lie 2 to 5 px beside the straight wire's path.
     pub dust_per_view: usize,
+    /// How many of the dust specks lie beside the wire's path.
     pub dust_near_wire: usize,
     /// Outer diameter of the nozzle's tube (mm).
     pub nozzle_diameter_mm: f64,
@@ -403,21 +432,16 @@ impl SynthConfig {
                 self.camera.view.len()
             )));
         }
-        let inside = |roi: [u32; 4]| {
-            roi[2] > 0
-                && roi[3] > 0
-                && roi[0] + roi[2] <= self.camera.width
-                && roi[1] + roi[3] <= self.camera.height
-        };
+        let inside = |roi: Roi| roi.fits_in(self.camera.width, self.camera.height);
         for v in &self.camera.view {
             if !inside(v.roi) {
                 return Err(fail(format!(
-                    "camera.view {}: roi {:?} is not inside the frame",
+                    "camera.view {}: roi {} is not inside the frame",
                     v.name, v.roi
                 )));
             }
             let [c, r] = v.nozzle_px;
-            let [c0, r0, w, h] = v.roi.map(f64::from);
+            let [c0, r0, w, h] = v.roi.to_f64();
             let inside_roi = c0 <= c && c < c0 + w && r0 <= r && r < r0 + h;
             if !inside_roi || v.mm_per_px.is_nan() || v.mm_per_px <= 0.0 {
                 return Err(fail(format!(
@@ -428,7 +452,7 @@ impl SynthConfig {
         }
         if !inside(self.camera.led_roi) {
             return Err(fail(format!(
-                "camera.led_roi {:?} is not inside the frame",
+                "camera.led_roi {} is not inside the frame",
                 self.camera.led_roi
             )));
         }
@@ -478,9 +502,13 @@ impl SynthConfig {
 /// Everything drawn at random for one run.
 #[derive(Debug, Clone)]
 pub struct RunPlan {
+    /// Position in the campaign (0-based).
     pub index: usize,
+    /// The run's folder name.
     pub run_id: String,
+    /// Nominal speed (mm/s).
     pub nominal_speed_mm_s: f64,
+    /// Repeat number at this speed (1-based).
     pub repeat: u32,
     /// True steady speed (mm/s).
     pub speed_mm_s: f64,
@@ -505,9 +533,13 @@ pub struct RunPlan {
 /// One view's random look in one run.
 #[derive(Debug, Clone)]
 pub struct ViewPlan {
+    /// Optical blur (px).
     pub sigma_px: f64,
+    /// Illumination `[slope across, slope down, vignetting]`.
     pub illumination: [f64; 3],
+    /// The tank's edge in this view.
     pub tank_edge: TankEdge,
+    /// Dust specks in this view.
     pub dust: Vec<Dust>,
 }
 
@@ -586,7 +618,7 @@ pub fn plan_runs(cfg: &SynthConfig, seed: u64) -> Vec<RunPlan> {
 
 fn plan_view(cfg: &SynthConfig, view: &View, rng: &mut impl Rng) -> ViewPlan {
     let r = &cfg.render;
-    let [c0, r0, w, h] = view.roi.map(f64::from);
+    let [c0, r0, w, h] = view.roi.to_f64();
     let [nc, nr] = view.nozzle_px;
     let illumination = [
         signed(rng, r.illumination_slope_range),

@@ -77,12 +77,12 @@ pub fn view_strip(
     path: &Path,
 ) -> Result<(), PlotError> {
     let gap = 4 * scale;
-    let width: u32 = views.iter().map(|v| v.roi[2] * scale + gap).sum::<u32>() - gap;
-    let height: u32 = views.iter().map(|v| v.roi[3]).max().unwrap_or(0) * scale * 2 + gap;
+    let width: u32 = views.iter().map(|v| v.roi.width * scale + gap).sum::<u32>() - gap;
+    let height: u32 = views.iter().map(|v| v.roi.height).max().unwrap_or(0) * scale * 2 + gap;
     let mut out = image::GrayImage::from_pixel(width.max(1), height.max(1), image::Luma([255]));
     let mut x0 = 0;
     for v in views {
-        let [c0, r0, w, h] = v.roi;
+        let [c0, r0, w, h]: [u32; 4] = v.roi.into();
         let crop = image::imageops::crop_imm(frame, c0, r0, w, h).to_image();
         let (lo, hi) = crop
             .pixels()

@@ -86,6 +86,7 @@ pub struct TankEdge {
 /// What a view shows apart from the wire.
 #[derive(Debug, Clone)]
 pub struct ViewLook {
+    /// The view's geometry.
     pub view: View,
     /// Which centreline component is this view's lateral axis (1: y, 2: z).
     pub lateral_axis: usize,
@@ -100,7 +101,9 @@ pub struct ViewLook {
     pub illumination: [f64; 3],
     /// Diameter of the nozzle's tube (px).
     pub nozzle_width_px: f64,
+    /// The tank's edge.
     pub tank_edge: TankEdge,
+    /// Dust specks.
     pub dust: Vec<Dust>,
 }
 
@@ -108,16 +111,20 @@ pub struct ViewLook {
 #[derive(Debug, Clone, Copy)]
 pub struct LedLook {
     /// `[col, row, width, height]` (px).
-    pub roi: [u32; 4],
+    pub roi: crate::recording::format::Roi,
     /// Grey levels the lit spot adds at its centre.
     pub peak: f64,
 }
 
 /// Everything that is the same in every frame of a run.
 pub struct Scene {
+    /// Frame width (px).
     pub width: u32,
+    /// Frame height (px).
     pub height: u32,
+    /// Per view, what it shows.
     pub views: Vec<ViewLook>,
+    /// The sync LED.
     pub led: LedLook,
     /// Sensor noise (grey levels).
     pub noise_sigma: f64,
@@ -132,6 +139,7 @@ pub struct Scene {
 const OUTSIDE: f64 = 20.0;
 
 impl Scene {
+    /// Precompute what every frame of a run shares.
     pub fn new(
         width: u32,
         height: u32,
@@ -143,7 +151,7 @@ impl Scene {
         let (w, h) = (width as usize, height as usize);
         let mut base = vec![OUTSIDE as f32; w * h];
         for look in &views {
-            let [c0, r0, vw, vh] = look.view.roi;
+            let [c0, r0, vw, vh]: [u32; 4] = look.view.roi.into();
             for r in r0..(r0 + vh).min(height) {
                 for c in c0..(c0 + vw).min(width) {
                     base[r as usize * w + c as usize] =
@@ -155,7 +163,7 @@ impl Scene {
         // it, never bright enough to saturate (the partly lit frame's
         // brightness must stay proportional to its lit time).
         let mut led_light = vec![0.0f32; w * h];
-        let [lc, lr, lw, lh] = led.roi;
+        let [lc, lr, lw, lh]: [u32; 4] = led.roi.into();
         let (cx, cy) = (
             lc as f64 + (lw as f64 - 1.0) / 2.0,
             lr as f64 + (lh as f64 - 1.0) / 2.0,
@@ -196,7 +204,7 @@ impl Scene {
         let mut light: Vec<f64> = self.base.iter().map(|&b| gain * b as f64).collect();
         for look in &self.views {
             let darkening = self.wire_darkening(look, shapes);
-            let [c0, r0, vw, vh] = look.view.roi;
+            let [c0, r0, vw, vh]: [u32; 4] = look.view.roi.into();
             for (k, d) in darkening.iter().enumerate() {
                 let (r, c) = (r0 as usize + k / vw as usize, c0 as usize + k % vw as usize);
                 light[r * w + c] *= 1.0 - d.min(0.95);
@@ -218,7 +226,7 @@ impl Scene {
     /// Fraction of light the wire stops in each pixel of a view's ROI
     /// (row-major), averaged over the exposure's shapes.
     fn wire_darkening(&self, look: &ViewLook, shapes: &[Vec<[f64; 3]>]) -> Vec<f64> {
-        let [c0, r0, vw, vh] = look.view.roi;
+        let [c0, r0, vw, vh]: [u32; 4] = look.view.roi.into();
         let (vw, vh) = (vw as usize, vh as usize);
         let mut dark = vec![0.0; vw * vh];
         if shapes.is_empty() {
@@ -291,7 +299,7 @@ fn fill_box_weights(table: &PhiTable, x: f64, sigma: f64, a: i64, b: i64, out: &
 impl ViewLook {
     /// The static image at pixel (c, r) of the full frame (grey levels).
     fn static_value(&self, c: f64, r: f64, table: &PhiTable) -> f64 {
-        let [c0, r0, vw, vh] = self.view.roi;
+        let [c0, r0, vw, vh]: [u32; 4] = self.view.roi.into();
         let u = (c - c0 as f64) / vw as f64 - 0.5;
         let v = (r - r0 as f64) / vh as f64 - 0.5;
         let [a, b, vig] = self.illumination;
@@ -343,7 +351,7 @@ mod tests {
         ViewLook {
             view: View {
                 name: "front".into(),
-                roi: [0, 0, 40, 60],
+                roi: [0, 0, 40, 60].into(),
                 nozzle_px: [20.3, 5.0],
                 mm_per_px: 0.5,
                 mirrored: false,
@@ -375,7 +383,7 @@ mod tests {
             60,
             vec![look(sigma)],
             LedLook {
-                roi: [0, 0, 0, 0],
+                roi: [0, 0, 0, 0].into(),
                 peak: 0.0,
             },
             1.0,
@@ -407,7 +415,7 @@ mod tests {
             60,
             vec![look(0.9)],
             LedLook {
-                roi: [30, 50, 8, 8],
+                roi: [30, 50, 8, 8].into(),
                 peak: 150.0,
             },
             2.5,

@@ -19,12 +19,14 @@ pub struct Truth {
     pub drag_ratio: f64,
     /// Bending rigidity B (N mm^2).
     pub bending_rigidity_n_mm2: f64,
+    /// Per run.
     pub runs: Vec<RunTruth>,
 }
 
 /// One run's truth.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct RunTruth {
+    /// The run's folder name.
     pub run_id: String,
     /// The speed written in run.toml (mm/s).
     pub nominal_speed_mm_s: f64,
@@ -58,12 +60,14 @@ pub struct RunTruth {
     pub blur_sigma_px: Vec<f64>,
     /// Sensor noise (grey levels).
     pub noise_sigma: f64,
+    /// Per frame.
     pub frames: Vec<FrameTruth>,
 }
 
 /// One frame's truth, at the centre of its exposure.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct FrameTruth {
+    /// Frame number.
     pub frame: usize,
     /// Run time (s): video time k / fps minus the LED's video time.
     pub time_s: f64,

@@ -12,7 +12,7 @@
 //! refined to sub-pixel precision by a fit through it and its neighbours. A
 //! row crossed twice by the wire (an overhang) is flagged, not traced.
 
-use crate::recording::format::View;
+use crate::recording::format::{Roi, View};
 use crate::recording::Frame;
 
 mod smooth;
@@ -40,6 +40,7 @@ pub struct TraceSettings {
     pub smoothing_across_px: f32,
     /// Threshold over the darkness's noise (standard deviations).
     pub threshold_sigma: f32,
+    /// How the darkest pixel of a row is refined to sub-pixel.
     pub subpixel: Subpixel,
     /// Half-width (rows) of the local quadratic fit of column against row
     /// that smooths the per-row positions along the wire; 0 for none. It
@@ -66,6 +67,7 @@ impl Default for TraceSettings {
 /// A view's geometry in the frame and what to ignore in it.
 #[derive(Debug, Clone)]
 pub struct ViewSpec {
+    /// The view's geometry.
     pub view: View,
     /// Pixels of the ROI (row-major) to ignore: the LED and the nozzle's rows.
     pub ignore: Vec<bool>,
@@ -74,9 +76,19 @@ pub struct ViewSpec {
 impl ViewSpec {
     /// The view, ignoring the LED's ROI where it overlaps and every row at
     /// or above the nozzle's outlet.
-    pub fn new(view: &View, led_roi: [u32; 4]) -> Self {
-        let [c0, r0, w, h] = view.roi;
-        let [lc, lr, lw, lh] = led_roi;
+    pub fn new(view: &View, led_roi: Roi) -> Self {
+        let Roi {
+            col: c0,
+            row: r0,
+            width: w,
+            height: h,
+        } = view.roi;
+        let Roi {
+            col: lc,
+            row: lr,
+            width: lw,
+            height: lh,
+        } = led_roi;
         let first = first_row(view);
         let mut ignore = vec![false; (w * h) as usize];
         for r in 0..h {
@@ -100,7 +112,12 @@ pub fn first_row(view: &View) -> i64 {
 
 /// Crop a view's ROI out of a frame.
 pub fn crop(frame: &Frame, view: &View) -> Vec<f32> {
-    let [c0, r0, w, h] = view.roi;
+    let Roi {
+        col: c0,
+        row: r0,
+        width: w,
+        height: h,
+    } = view.roi;
     let mut out = Vec::with_capacity((w * h) as usize);
     for r in r0..r0 + h {
         let start = (r * frame.width + c0) as usize;
@@ -139,13 +156,11 @@ impl BackgroundSum {
     pub fn new(views: &[ViewSpec]) -> Self {
         Self::with_method(views, BackgroundMethod::Mean)
     }
+    /// An empty sum for `views`, combined by `method`.
     pub fn with_method(views: &[ViewSpec], method: BackgroundMethod) -> Self {
         Self {
             method,
-            sums: views
-                .iter()
-                .map(|v| vec![0.0; (v.view.roi[2] * v.view.roi[3]) as usize])
-                .collect(),
+            sums: views.iter().map(|v| vec![0.0; v.view.roi.area()]).collect(),
             kept: std::collections::VecDeque::new(),
             count: 0,
         }
@@ -261,54 +276,19 @@ pub fn trace_view(
     settings: &TraceSettings,
 ) -> ViewTrace {
     let view = &spec.view;
-    let [c0, r0, w, h] = view.roi;
-    let (wu, hu) = (w as usize, h as usize);
+    let (c0, r0) = (view.roi.col, view.roi.row);
+    let (wu, hu) = (view.roi.width as usize, view.roi.height as usize);
     let width = frame.width as usize;
-    if wu == 0 || hu == 0 {
-        return ViewTrace {
-            unusable: true,
-            ..Default::default()
-        };
+    let unusable = ViewTrace {
+        unusable: true,
+        ..Default::default()
+    };
+    if wu == 0 || hu == 0 || view_is_flat(frame, view.roi) {
+        return unusable;
     }
-    // A flat view (grey levels spanning less than 1) is unusable. A usable
-    // one shows it within its first rows, where the scan stops.
-    let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
-    for r in 0..hu {
-        let start = (r0 as usize + r) * width + c0 as usize;
-        for &p in &frame.pixels[start..start + wu] {
-            lo = if p < lo { p } else { lo };
-            hi = if p > hi { p } else { hi };
-        }
-        if hi - lo >= 1.0 {
-            break;
-        }
-    }
-    if hi - lo < 1.0 {
-        return ViewTrace {
-            unusable: true,
-            ..Default::default()
-        };
-    }
-    // Darkness: the fraction of light stopped, after the frame's overall
-    // gain (flicker), the median ratio to the background of a sample of
-    // pixels, is divided out.
-    // Every 6th pixel of every 3rd row, the columns shifted from row to row.
-    let mut ratios: Vec<f32> = Vec::with_capacity(wu * hu / 18 + hu);
-    for r in (0..hu).step_by(3) {
-        let row = &frame.pixels[(r0 as usize + r) * width + c0 as usize..][..wu];
-        let inverse = &background.inverse[r * wu..(r + 1) * wu];
-        for c in ((r / 3) % 6..wu).step_by(6) {
-            ratios.push(row[c] * inverse[c]);
-        }
-    }
-    let gain = sampled_median(&ratios, 1);
-    if gain < 0.05 {
-        return ViewTrace {
-            unusable: true,
-            ..Default::default()
-        };
-    }
-    let inv_gain = 1.0 / gain;
+    let Some(inv_gain) = inverse_gain(frame, background, view.roi) else {
+        return unusable;
+    };
     let across = gaussian_kernel(settings.smoothing_across_px);
     let along = gaussian_kernel(settings.smoothing_px);
     let mut smooth = Smoothed::new(wu, hu, &across, &along, |r, out| {
@@ -326,25 +306,8 @@ pub fn trace_view(
             *d = if skip { 0.0 } else { v };
         }
     });
-    // The darkness's noise, robustly (the wire covers a few % of the
-    // view), from every other pixel of bands of rows spread over the
-    // view: the median needs no more, and the smoothing of other rows is
-    // then left to where the wire is.
     let first = (first_row(view) - i64::from(r0)).max(0) as usize;
-    let mut considered: Vec<f32> = Vec::new();
-    for r in (first..hu)
-        .filter(|r| (r - first + NOISE_BAND_EVERY / 2) % NOISE_BAND_EVERY < NOISE_BAND_ROWS)
-    {
-        for c in (0..wu).step_by(2) {
-            if !spec.ignore[r * wu + c] {
-                considered.push(smooth.get(r, c));
-            }
-        }
-    }
-    let centre = sampled_median(&considered, 1);
-    let deviations: Vec<f32> = considered.iter().map(|d| (d - centre).abs()).collect();
-    let sigma = 1.4826 * sampled_median(&deviations, 1);
-    let threshold = centre + settings.threshold_sigma * sigma.max(1e-4);
+    let threshold = darkness_threshold(&mut smooth, spec, first, settings.threshold_sigma);
 
     // The wire is what is connected to the outlet: the dark pixels of the
     // first rows below the nozzle, within a few pixels of its column, and
@@ -363,10 +326,109 @@ pub fn trace_view(
         };
     }
     let (wire, bounds) = flood_fill(&mut smooth, threshold, &seeds);
-    let is_wire = |c: u32, r: u32| wire[r as usize * wu + c as usize];
+    let (mut trace, peaks, last_row) = trace_rows(&mut smooth, &wire, &bounds, first, settings);
+    let offset = |[c, r]: [f64; 2]| [c + f64::from(c0), r + f64::from(r0)];
+    trace.points = trace.points.into_iter().map(offset).collect();
+    trace.tip_px = tip(&mut smooth, &peaks, last_row).map(offset);
+    trace.raw_points = trace.points.clone();
+    if settings.fit_half_rows > 0 {
+        trace.points = local_quadratic(&trace.points, settings.fit_half_rows);
+    }
+    // Rows past the tip hold only its blur.
+    if let Some([_, tip_row]) = trace.tip_px {
+        trace.points.retain(|p| p[1] <= tip_row);
+        trace.raw_points.retain(|p| p[1] <= tip_row);
+    }
+    trace
+}
 
+/// A view whose grey levels span less than this is flat (grey levels).
+const FLAT_VIEW_SPAN: f32 = 1.0;
+
+/// Whether a view's grey levels span less than [`FLAT_VIEW_SPAN`]. A usable
+/// view shows it within its first rows, where the scan stops.
+fn view_is_flat(frame: &Frame, roi: Roi) -> bool {
+    let width = frame.width as usize;
+    let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+    for r in 0..roi.height as usize {
+        let start = (roi.row as usize + r) * width + roi.col as usize;
+        for &p in &frame.pixels[start..start + roi.width as usize] {
+            lo = if p < lo { p } else { lo };
+            hi = if p > hi { p } else { hi };
+        }
+        if hi - lo >= FLAT_VIEW_SPAN {
+            break;
+        }
+    }
+    hi - lo < FLAT_VIEW_SPAN
+}
+
+/// A frame whose light is below this fraction of its background's is too
+/// dark to trace.
+const MIN_GAIN: f32 = 0.05;
+
+/// The inverse of the frame's overall gain against its background
+/// (flicker): the median ratio of a sample of pixels, every 6th pixel of
+/// every 3rd row, the columns shifted from row to row. `None` when the
+/// frame is too dark ([`MIN_GAIN`]).
+fn inverse_gain(frame: &Frame, background: &Background, roi: Roi) -> Option<f32> {
+    let (wu, hu) = (roi.width as usize, roi.height as usize);
+    let width = frame.width as usize;
+    let mut ratios: Vec<f32> = Vec::with_capacity(wu * hu / 18 + hu);
+    for r in (0..hu).step_by(3) {
+        let row = &frame.pixels[(roi.row as usize + r) * width + roi.col as usize..][..wu];
+        let inverse = &background.inverse[r * wu..(r + 1) * wu];
+        for c in ((r / 3) % 6..wu).step_by(6) {
+            ratios.push(row[c] * inverse[c]);
+        }
+    }
+    let gain = sampled_median(&ratios, 1);
+    (gain >= MIN_GAIN).then(|| 1.0 / gain)
+}
+
+/// The darkness a wire pixel exceeds: the median darkness plus
+/// `threshold_sigma` robust noise sigmas (1.4826 median absolute
+/// deviations), measured on every other pixel of bands of rows spread over
+/// the view below row `first` (the wire covers a few % of the view, and the
+/// smoothing of other rows is then left to where the wire is).
+fn darkness_threshold(
+    smooth: &mut Smoothed<impl FnMut(usize, &mut [f32])>,
+    spec: &ViewSpec,
+    first: usize,
+    threshold_sigma: f32,
+) -> f32 {
+    let (wu, hu) = smooth.size();
+    let mut considered: Vec<f32> = Vec::new();
+    for r in (first..hu)
+        .filter(|r| (r - first + NOISE_BAND_EVERY / 2) % NOISE_BAND_EVERY < NOISE_BAND_ROWS)
+    {
+        for c in (0..wu).step_by(2) {
+            if !spec.ignore[r * wu + c] {
+                considered.push(smooth.get(r, c));
+            }
+        }
+    }
+    let centre = sampled_median(&considered, 1);
+    let deviations: Vec<f32> = considered.iter().map(|d| (d - centre).abs()).collect();
+    let sigma = 1.4826 * sampled_median(&deviations, 1);
+    centre + threshold_sigma * sigma.max(1e-4)
+}
+
+/// Row by row from `first`, the wire's pixels: a row with two runs of wire
+/// flags an overhang, one wider than `max_run_px` a flat wire, one at the
+/// view's side a wire leaving it; otherwise its darkest pixel, refined to
+/// sub-pixel. Returns the trace with its points in view coordinates (px),
+/// the peaks `(row, darkness, col)` and the last row with wire.
+fn trace_rows(
+    smooth: &mut Smoothed<impl FnMut(usize, &mut [f32])>,
+    wire: &[bool],
+    bounds: &[Option<(usize, usize)>],
+    first: usize,
+    settings: &TraceSettings,
+) -> (ViewTrace, Vec<(usize, f32, f64)>, usize) {
+    let (wu, _) = smooth.size();
     let mut trace = ViewTrace::default();
-    let mut peaks: Vec<(usize, f32, f64)> = Vec::new(); // (row, peak darkness, col)
+    let mut peaks: Vec<(usize, f32, f64)> = Vec::new();
     let mut last_row = first;
     // Runs of wire pixels in a row.
     let mut runs: Vec<(usize, usize)> = Vec::new();
@@ -376,7 +438,7 @@ pub fn trace_view(
             continue;
         };
         for c in from..=to {
-            if is_wire(c as u32, r as u32) {
+            if wire[r * wu + c] {
                 match runs.last_mut() {
                     Some((_, end)) if *end + 2 >= c => *end = c,
                     _ => runs.push((c, c)),
@@ -411,22 +473,9 @@ pub fn trace_view(
         }
         let col = best as f64 + refine(&around[..=hi - lo], best - lo, settings.subpixel);
         peaks.push((r, peak, col));
-        trace
-            .points
-            .push([col + f64::from(c0), r as f64 + f64::from(r0)]);
+        trace.points.push([col, r as f64]);
     }
-    trace.tip_px =
-        tip(&mut smooth, &peaks, last_row).map(|[c, r]| [c + f64::from(c0), r + f64::from(r0)]);
-    trace.raw_points = trace.points.clone();
-    if settings.fit_half_rows > 0 {
-        trace.points = local_quadratic(&trace.points, settings.fit_half_rows);
-    }
-    // Rows past the tip hold only its blur.
-    if let Some([_, tip_row]) = trace.tip_px {
-        trace.points.retain(|p| p[1] <= tip_row);
-        trace.raw_points.retain(|p| p[1] <= tip_row);
-    }
-    trace
+    (trace, peaks, last_row)
 }
 
 /// Smooth per-row positions `[col, row]` along the wire: each column is
@@ -691,12 +740,12 @@ mod tests {
     fn median_background_ignores_what_passes_through_a_few_frames() {
         let view = View {
             name: "front".into(),
-            roi: [0, 0, 4, 3],
+            roi: [0, 0, 4, 3].into(),
             nozzle_px: [2.0, 0.0],
             mm_per_px: 1.0,
             mirrored: false,
         };
-        let specs = [ViewSpec::new(&view, [100, 100, 2, 2])];
+        let specs = [ViewSpec::new(&view, [100, 100, 2, 2].into())];
         let frame = |level: f32, blob: bool| Frame {
             width: 4,
             height: 3,

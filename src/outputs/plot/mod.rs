@@ -12,7 +12,14 @@ use plotters::prelude::*;
 #[derive(Debug, thiserror::Error)]
 pub enum PlotError {
     #[error("cannot draw {path}: {message}")]
-    Draw { path: String, message: String },
+    /// Drawing failed.
+    Draw {
+        /// The figure's file.
+        path: String,
+        /// The backend's message.
+        message: String,
+    },
+    /// Writing the file failed.
     #[error(transparent)]
     Output(#[from] crate::outputs::OutputError),
 }
@@ -34,18 +41,25 @@ fn register_font() {
 
 /// One curve of a panel.
 pub struct Series {
+    /// Legend entry; `None`: not in the legend.
     pub label: Option<String>,
+    /// Line colour.
     pub colour: RGBColor,
     /// Line width (px).
     pub width: u32,
+    /// `(x, y)` in the axes' units.
     pub points: Vec<(f64, f64)>,
 }
 
 /// One panel: axes and curves.
 pub struct Panel {
+    /// Caption.
     pub title: String,
+    /// x-axis label, with its unit.
     pub x_label: String,
+    /// y-axis label, with its unit.
     pub y_label: String,
+    /// The curves.
     pub series: Vec<Series>,
 }
 
@@ -85,7 +99,9 @@ pub trait Figure {
 
 /// Panels of line plots side by side.
 pub struct Panels {
+    /// Figure size (px).
     pub size: (u32, u32),
+    /// Panels, side by side.
     pub panels: Vec<Panel>,
 }
 
