@@ -102,7 +102,7 @@ impl Flag {
     }
 
     /// Whether the flag leaves the frame without a trustworthy shape: no
-    /// mode fit, no energy.
+    /// length, no mode fit, no energy.
     pub fn spoils_shape(self) -> bool {
         matches!(
             self,
@@ -110,14 +110,6 @@ impl Flag {
         )
     }
 
-    /// Whether the flag leaves the frame without a length (a view without a
-    /// tip has none either).
-    pub fn spoils_length(self) -> bool {
-        matches!(
-            self,
-            Flag::Overhang | Flag::Flat | Flag::LeavesRoi | Flag::Unusable
-        )
-    }
 }
 
 /// Flags as the `flag` column writes them: names joined by `;`.
@@ -231,10 +223,7 @@ fn led_mean(frame: &Frame, roi: Roi) -> f64 {
     sum / f64::from(w * h)
 }
 
-/// A frame whose grey levels span less than this is flat (all white or black).
-const FLAT_FRAME: f32 = 2.0;
-
-/// Whether the grey levels of `pixels` span less than [`FLAT_FRAME`]. A
+/// Whether the grey levels of `pixels` span less than [`vision::FLAT_SPAN`]. A
 /// usable frame shows it within its first few hundred pixels, so the scan
 /// stops there instead of visiting the whole frame.
 fn is_flat(pixels: &[f32]) -> bool {
@@ -244,7 +233,7 @@ fn is_flat(pixels: &[f32]) -> bool {
             lo = if p < lo { p } else { lo };
             hi = if p > hi { p } else { hi };
         }
-        if hi - lo >= FLAT_FRAME {
+        if hi - lo >= vision::FLAT_SPAN {
             return false;
         }
     }
@@ -745,7 +734,7 @@ fn frame_measurement(
         })
         .collect();
     let measurable = traces.len() == 2
-        && !flags.iter().any(|f| f.spoils_length())
+        && !flags.iter().any(|f| f.spoils_shape())
         && traces.iter().all(|t| t.tip_px.is_some());
     let front = setup.camera.front_view();
     let length_mm = measurable.then(|| {

@@ -342,10 +342,11 @@ pub fn trace_view(
     trace
 }
 
-/// A view whose grey levels span less than this is flat (grey levels).
-const FLAT_VIEW_SPAN: f32 = 1.0;
+/// A frame or a view whose grey levels span less than this is flat (all
+/// white or all black: a dropped or saturated frame), grey levels.
+pub const FLAT_SPAN: f32 = 2.0;
 
-/// Whether a view's grey levels span less than [`FLAT_VIEW_SPAN`]. A usable
+/// Whether a view's grey levels span less than [`FLAT_SPAN`]. A usable
 /// view shows it within its first rows, where the scan stops.
 fn view_is_flat(frame: &Frame, roi: Roi) -> bool {
     let width = frame.width as usize;
@@ -356,11 +357,11 @@ fn view_is_flat(frame: &Frame, roi: Roi) -> bool {
             lo = if p < lo { p } else { lo };
             hi = if p > hi { p } else { hi };
         }
-        if hi - lo >= FLAT_VIEW_SPAN {
+        if hi - lo >= FLAT_SPAN {
             break;
         }
     }
-    hi - lo < FLAT_VIEW_SPAN
+    hi - lo < FLAT_SPAN
 }
 
 /// A frame whose light is below this fraction of its background's is too
