@@ -71,11 +71,11 @@ pub struct FrictionConfig {
     pub zeta_pa_s: Option<f64>,
     /// The fit window starts after the motor's ramp (s).
     pub min_time_s: f64,
-    /// ... and where the wire is at least this long (mm).
-    pub min_length_mm: f64,
-    /// It ends at the first frame whose bending energy exceeds this (N mm):
-    /// the wire is no longer straight.
-    pub max_energy_n_mm: f64,
+    /// ... where the wire is at least this many bending lengths long ...
+    pub min_length_l: f64,
+    /// ... and at most this many: the pre-buckling regime, where
+    /// `C0 = zeta U L` holds (the wire buckles near 7 bending lengths).
+    pub max_length_l: f64,
     /// Frames per bootstrap block.
     pub block_frames: usize,
     /// Bootstrap resamples.
@@ -89,9 +89,9 @@ impl Default for FrictionConfig {
         Self {
             runs: Vec::new(),
             zeta_pa_s: None,
-            min_time_s: 0.2,
-            min_length_mm: 30.0,
-            max_energy_n_mm: 0.01,
+            min_time_s: 0.1,
+            min_length_l: 1.0,
+            max_length_l: 5.0,
             block_frames: 5,
             bootstrap_samples: 1000,
             seed: 1,

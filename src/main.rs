@@ -6,7 +6,7 @@ use std::process::ExitCode;
 use anyhow::Context;
 use clap::{Parser, Subcommand, ValueEnum};
 use spaghetti::config::PipelineConfig;
-use spaghetti::pipeline::Progress;
+use spaghetti::pipeline::{Counts, Progress};
 use spaghetti::simulate::elastica::{KAPPA, X, Y};
 use spaghetti::simulate::{self, Scheme, SimParams};
 
@@ -259,19 +259,21 @@ fn run_campaign(
     let campaign = spaghetti::pipeline::run(&cfg, &progress)?;
     progress.0.finish_and_clear();
     spaghetti::outputs::write(&campaign)?;
-    if let Some(Err(e)) = &campaign.friction {
-        anyhow::bail!("{e}");
-    }
-    let ok = campaign.runs_ok();
-    let total = campaign.outcomes.len();
+    let Counts { ok, failed } = campaign.counts();
     eprintln!(
-        "{ok} of {total} runs processed in {:.1} s; outputs in {}",
+        "{ok} of {} runs processed in {:.1} s; outputs in {}",
+        ok + failed,
         start.elapsed().as_secs_f64(),
         cfg.out.display()
     );
+    for p in &campaign.problems {
+        eprintln!("not made: {p}");
+    }
+    // 0: everything made; 2: some run failed or a campaign-level result
+    // could not be made; 1: nothing (a wrong configuration is an error above).
     Ok(if ok == 0 {
         ExitCode::from(1)
-    } else if ok < total {
+    } else if failed > 0 || !campaign.problems.is_empty() {
         ExitCode::from(2)
     } else {
         ExitCode::SUCCESS

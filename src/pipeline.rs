@@ -24,7 +24,7 @@ use serde::Serialize;
 
 use crate::campaign::friction::{self, FrictionError, FrictionReport};
 use crate::campaign::master::{self, MasterCurves};
-use crate::campaign::scaling::{self, Scaled, ScaledRun};
+use crate::campaign::scaling::{self, Scaled, ScaledRun, Scales};
 use crate::config::{self, ConfigError, PipelineConfig};
 use crate::measure::{self, RunError};
 use crate::model::{self, ModelComparison};
@@ -68,7 +68,7 @@ pub struct StageTimes {
 /// One run's outcome.
 #[derive(Debug)]
 pub enum RunOutcome {
-    /// Measured and fitted; `scaled` once zeta is known.
+    /// Measured and fitted; `scaled` once its peak is found.
     Ok {
         /// The run's measurement and physics.
         run: Box<RunResult>,
@@ -118,8 +118,10 @@ pub struct Campaign {
     pub friction: Option<Result<FrictionReport, FrictionError>>,
     /// Master curves and collapse, once the runs are scaled.
     pub curves: Option<MasterCurves>,
-    /// The model against the campaign.
+    /// The model against the campaign (once zeta is known).
     pub model: Option<ModelComparison>,
+    /// Campaign-level results that could not be made, and why.
+    pub problems: Vec<String>,
     /// The dataset's files, with their sizes and SHA-256.
     pub inputs: Vec<InputFile>,
     /// Wall time per stage (s).
@@ -129,7 +131,8 @@ pub struct Campaign {
 }
 
 impl Campaign {
-    /// The runs that were measured and scaled, in run-id order.
+    /// The runs that were measured, with their peaks (and scales once zeta
+    /// is known), in run-id order.
     pub fn scaled_runs(&self) -> Vec<ScaledRun<'_>> {
         self.outcomes
             .iter()
@@ -192,6 +195,7 @@ pub fn run(cfg: &PipelineConfig, progress: &dyn Progress) -> Result<Campaign, Pi
         friction: None,
         curves: None,
         model: None,
+        problems: Vec::new(),
         inputs: Vec::new(),
         times: StageTimes::default(),
         started,
@@ -206,50 +210,68 @@ pub fn run(cfg: &PipelineConfig, progress: &dyn Progress) -> Result<Campaign, Pi
         return Ok(campaign);
     }
 
-    // 3. Friction.
+    // 3. Peaks: each run's force peak and buckling (no zeta needed).
+    let b = campaign.dataset.setup.wire.bending_rigidity_n_mm2;
+    let extrusion = campaign.dataset.setup.wire.extrusion_length_mm;
+    for o in &mut campaign.outcomes {
+        if let RunOutcome::Ok { run, scaled } = o {
+            *scaled = Some(scaling::peak(run, extrusion));
+        }
+    }
+
+    // 4. Friction.
     let t = Instant::now();
     let friction = match cfg.friction.zeta_pa_s {
         Some(z) => Ok(FrictionReport::given(z, &cfg.friction)),
-        None => {
-            let ok: Vec<&RunResult> = campaign
-                .outcomes
-                .iter()
-                .filter_map(|o| match o {
-                    RunOutcome::Ok { run, .. } => Some(run.as_ref()),
-                    RunOutcome::Failed { .. } => None,
-                })
-                .collect();
-            friction::from_slow_runs(&ok, &cfg.friction)
-        }
+        None => friction::from_slow_runs(&campaign.scaled_runs(), b, &cfg.friction),
     };
     campaign.times.friction_s = since(t);
     let zeta = match &friction {
-        Ok(f) => f.zeta_n_s_mm2(),
-        Err(_) => {
-            campaign.friction = Some(friction);
-            return Ok(campaign);
+        Ok(f) => {
+            if f.doubtful {
+                campaign.problems.push(format!(
+                    "zeta rests on only {} frames (fewer than {}): every dimensionless result is doubtful",
+                    f.fit.as_ref().map_or(0, |x| x.frames),
+                    friction::MIN_TRUSTED_FRAMES
+                ));
+            }
+            Some(f.zeta_n_s_mm2())
+        }
+        Err(e) => {
+            campaign.problems.push(format!(
+                "zeta could not be fitted ({e}): no dimensionless result; give it as friction.zeta_pa_s in pipeline.toml to go on"
+            ));
+            None
         }
     };
     campaign.friction = Some(friction);
 
-    // 4. Scaling, 5. master curves.
+    // 5. Scaling, master curves.
     let t = Instant::now();
-    let b = campaign.dataset.setup.wire.bending_rigidity_n_mm2;
-    for o in &mut campaign.outcomes {
-        if let RunOutcome::Ok { run, scaled } = o {
-            *scaled = Some(scaling::scale(run, zeta, b));
+    if let Some(zeta) = zeta {
+        for o in &mut campaign.outcomes {
+            if let RunOutcome::Ok {
+                scaled: Some(s), ..
+            } = o
+            {
+                s.scales = Some(Scales::new(b, zeta, s.speed_mm_s));
+            }
         }
     }
     let curves = master::curves(&campaign.scaled_runs());
     campaign.times.scaling_s = since(t);
 
-    // 6. Model.
+    // 6. Model, on dimensionless axes.
     let t = Instant::now();
-    campaign.model = Some(model::compare(
-        &campaign.scaled_runs(),
-        &curves,
-        &cfg.simulation,
-    ));
+    if zeta.is_some() {
+        let model = model::compare(&campaign.scaled_runs(), &curves, &cfg.simulation);
+        if model.model.is_none() {
+            campaign
+                .problems
+                .push("the model could not be simulated at [simulation]'s settings".into());
+        }
+        campaign.model = Some(model);
+    }
     campaign.curves = Some(curves);
     campaign.times.simulation_s = since(t);
 

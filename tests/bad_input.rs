@@ -532,10 +532,56 @@ fn a_wire_leaving_the_roi_is_flagged() {
 // --- physics ---
 
 #[test]
-fn no_slow_run_to_fit_zeta_from_is_refused_unless_zeta_is_given() {
+fn without_zeta_every_run_keeps_its_dimensional_results_and_the_exit_says_so() {
+    // No run named in friction.runs exists: zeta cannot be fitted.
     let o = run_damaged(|_| {}, &["[friction]", "runs = [\"nope\"]"]);
-    assert_eq!(o.code, 1);
+    assert_eq!(o.code, 2, "{}", o.stderr);
     assert!(o.stderr.contains("zeta"), "{}", o.stderr);
+    let mut r = csv::Reader::from_path(o.out.join("summary.csv")).unwrap();
+    let header = r.headers().unwrap().clone();
+    let col = |name: &str| header.iter().position(|h| h == name).unwrap();
+    for row in r.records().map(|x| x.unwrap()) {
+        assert_eq!(&row[col("status")], "ok", "{row:?}");
+        assert!(
+            row[col("message")].contains("friction.zeta_pa_s"),
+            "{row:?}"
+        );
+        assert!(row[col("bending_length_mm")].is_empty(), "{row:?}");
+        assert!(row[col("peak_force_star")].is_empty(), "{row:?}");
+        // The dimensional columns are there.
+        assert!(
+            row[col("speed_mm_s")].parse::<f64>().unwrap() > 50.0,
+            "{row:?}"
+        );
+        assert!(
+            row[col("peak_force_n")].parse::<f64>().unwrap() > 0.0,
+            "{row:?}"
+        );
+        let ts = std::fs::read_to_string(o.out.join("runs").join(&row[0]).join("timeseries.csv"))
+            .unwrap();
+        let line = ts.lines().nth(6).unwrap();
+        let fields: Vec<&str> = line.split(',').collect();
+        // length_mm and force_n filled, time_star and force_star empty.
+        assert!(!fields[2].is_empty() && !fields[3].is_empty(), "{line}");
+        assert!(fields[6].is_empty() && fields[8].is_empty(), "{line}");
+    }
+    let f: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(o.out.join("friction.json")).unwrap())
+            .unwrap();
+    assert!(f["zeta_pa_s"].is_null(), "{f}");
+    assert!(
+        f["how_to_go_on"].as_str().unwrap().contains("zeta_pa_s"),
+        "{f}"
+    );
+    let html = std::fs::read_to_string(o.out.join("report.html")).unwrap();
+    assert!(html.contains("zeta could not be fitted"), "{html}");
+    assert!(o
+        .out
+        .join("runs")
+        .join(FAST)
+        .join("force_energy.png")
+        .is_file());
+    // Given, it goes through.
     let o = run_damaged(
         |_| {},
         &["[friction]", "runs = [\"nope\"]", "zeta_pa_s = 6.12"],
@@ -544,12 +590,34 @@ fn no_slow_run_to_fit_zeta_from_is_refused_unless_zeta_is_given() {
 }
 
 #[test]
-fn a_slow_run_that_buckles_shrinks_the_window() {
-    // Only the fastest run: it is the slowest, and it buckles.
+fn a_slow_run_that_buckles_is_fitted_below_five_bending_lengths_and_before_its_peak() {
+    // Only the fastest run: it is the slowest, and it buckles. Between 1
+    // and 5 bending lengths (21.6 to 108 mm) at 360 mm/s and 30 fps it has
+    // 7 frames: the fit is made, and called doubtful (exit 2).
     let o = fast_sample_run(|_| {});
-    assert_eq!(o.code, 0, "{}", o.stderr);
-    let f = std::fs::read_to_string(o.out.join("friction.json")).unwrap();
-    assert!(f.contains("the friction window ends there"), "{f}");
+    assert_eq!(o.code, 2, "{}", o.stderr);
+    assert!(o.stderr.contains("doubtful"), "{}", o.stderr);
+    let f: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(o.out.join("friction.json")).unwrap())
+            .unwrap();
+    let mut r = csv::Reader::from_path(o.out.join("summary.csv")).unwrap();
+    let header = r.headers().unwrap().clone();
+    let row = r.records().next().unwrap().unwrap();
+    let get = |name: &str| -> f64 {
+        row[header.iter().position(|h| h == name).unwrap()]
+            .parse()
+            .unwrap()
+    };
+    let (l, peak_s) = (get("bending_length_mm"), get("peak_time_s"));
+    let [lo, hi] = [0, 1].map(|i| f["windows_mm"][0][i].as_f64().unwrap());
+    assert!(
+        (lo - l).abs() < 1e-6 * l && (hi - 5.0 * l).abs() < 1e-6 * l,
+        "{lo} {hi} {l}"
+    );
+    assert!(f["windows_s"][0][1].as_f64().unwrap() < peak_s, "{f}");
+    // data-samples' truth: 6.12 Pa s.
+    let zeta = f["zeta_pa_s"].as_f64().unwrap();
+    assert!((zeta / 6.12 - 1.0).abs() < 0.02, "{zeta}");
 }
 
 #[test]
@@ -731,4 +799,93 @@ fn a_run_that_fails_on_a_rerun_loses_its_old_timeseries() {
         !series.exists(),
         "a failed run keeps no time series from an earlier run"
     );
+}
+
+// --- plausibility ---
+
+#[test]
+fn a_scale_typo_in_one_view_fails_every_run_naming_mm_per_px() {
+    // The front view's 0.73 mm/px typed 7.3 (data-samples' rig has 0.7x):
+    // its tip moves ten times faster along x than the mirror's.
+    let o = run_damaged(
+        |d| {
+            edit(&d.join("setup.toml"), |t| {
+                let at = t.find("mm_per_px = ").unwrap() + "mm_per_px = ".len();
+                let end = at + t[at..].find('\n').unwrap();
+                let value: f64 = t[at..end].trim().parse().unwrap();
+                format!("{}{}{}", &t[..at], value * 10.0, &t[end..])
+            })
+        },
+        &[],
+    );
+    assert_eq!(o.code, 1, "{}", o.stderr);
+    for id in [SLOW, FAST] {
+        let (status, message) = o.row(id);
+        assert_eq!(status, "failed");
+        assert!(message.contains("mm_per_px"), "{message}");
+    }
+}
+
+#[test]
+fn a_daq_log_that_ends_before_the_stop_reports_no_peak_and_says_why() {
+    // Cut the fast run's log at 60 % of its length: before the motor stops.
+    let o = run_damaged(
+        |d| {
+            edit(&daq(d), |t| {
+                let lines: Vec<&str> = t.lines().collect();
+                let keep = lines.len() * 6 / 10;
+                lines[..keep].join("\n") + "\n"
+            })
+        },
+        &[],
+    );
+    assert!(o.code == 0 || o.code == 2, "{}", o.stderr);
+    let mut r = csv::Reader::from_path(o.out.join("summary.csv")).unwrap();
+    let header = r.headers().unwrap().clone();
+    let row = r
+        .records()
+        .map(|x| x.unwrap())
+        .find(|x| &x[0] == FAST)
+        .unwrap();
+    let get = |name: &str| row[header.iter().position(|h| h == name).unwrap()].to_string();
+    assert_eq!(get("status"), "ok");
+    assert!(get("message").contains("the DAQ log ends"), "{row:?}");
+    assert!(
+        get("peak_force_n").is_empty() && get("critical_length_star").is_empty(),
+        "{row:?}"
+    );
+}
+
+#[test]
+fn an_exposure_written_rounded_is_a_full_period_with_a_warning() {
+    // 30 fps: 1/30 = 0.0333333...; 0.033334 is 0.002 % longer.
+    let o = run_damaged(
+        |d| {
+            edit(&d.join("setup.toml"), |t| {
+                let at = t.find("exposure_s = ").unwrap();
+                let end = at + t[at..].find('\n').unwrap();
+                format!("{}exposure_s = 0.033334{}", &t[..at], &t[end..])
+            })
+        },
+        &[],
+    );
+    assert!(o.code == 0 || o.code == 2, "{}", o.stderr);
+    assert!(
+        o.row(SLOW).1.contains("taken as a full period"),
+        "{:?}",
+        o.row(SLOW)
+    );
+    // 1 % longer is refused, naming the key.
+    let o = run_damaged(
+        |d| {
+            edit(&d.join("setup.toml"), |t| {
+                let at = t.find("exposure_s = ").unwrap();
+                let end = at + t[at..].find('\n').unwrap();
+                format!("{}exposure_s = 0.0337{}", &t[..at], &t[end..])
+            })
+        },
+        &[],
+    );
+    assert_eq!(o.code, 1);
+    assert!(o.stderr.contains("exposure_s"), "{}", o.stderr);
 }

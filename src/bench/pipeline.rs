@@ -215,14 +215,25 @@ pub fn bench_setting(dataset: &Dataset, truth: &Truth, setting: &Setting) -> Res
             }
         }
     }
-    let refs: Vec<&RunResult> = runs.iter().collect();
+    let peaks: Vec<scaling::Scaled> = runs
+        .iter()
+        .map(|r| scaling::peak(r, dataset.setup.wire.extrusion_length_mm))
+        .collect();
+    let refs: Vec<scaling::ScaledRun> = runs
+        .iter()
+        .zip(&peaks)
+        .map(|(run, scaled)| scaling::ScaledRun { run, scaled })
+        .collect();
     // A setting too noisy to find straight frames cannot fit zeta: its
     // error is NaN, and the critical lengths are scaled with the truth's.
-    let (zeta_rel_err, zeta_pa_s) =
-        match friction::from_slow_runs(&refs, &FrictionConfig::default()) {
-            Ok(f) => ((f.zeta_pa_s / truth.zeta_pa_s - 1.0).abs(), f.zeta_pa_s),
-            Err(_) => (f64::NAN, truth.zeta_pa_s),
-        };
+    let (zeta_rel_err, zeta_pa_s) = match friction::from_slow_runs(
+        &refs,
+        truth.bending_rigidity_n_mm2,
+        &FrictionConfig::default(),
+    ) {
+        Ok(f) => ((f.zeta_pa_s / truth.zeta_pa_s - 1.0).abs(), f.zeta_pa_s),
+        Err(_) => (f64::NAN, truth.zeta_pa_s),
+    };
     let zeta = zeta_pa_s / crate::campaign::friction::PA_S_PER_N_S_MM2;
     let (mut ce, mut cn) = (0.0, 0usize);
     for r in &runs {
@@ -231,7 +242,12 @@ pub fn bench_setting(dataset: &Dataset, truth: &Truth, setting: &Setting) -> Res
             .iter()
             .find(|t| t.run_id == r.measurement.run_id)
             .expect("checked above");
-        let s = scaling::scale(r, zeta, truth.bending_rigidity_n_mm2);
+        let s = scaling::scale(
+            r,
+            zeta,
+            truth.bending_rigidity_n_mm2,
+            dataset.setup.wire.extrusion_length_mm,
+        );
         match (t.critical_length_star, s.critical_length_star()) {
             (Some(a), Some(b)) => {
                 ce += (a - b).abs();

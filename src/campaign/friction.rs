@@ -10,8 +10,8 @@
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+use crate::campaign::scaling::ScaledRun;
 use crate::config::FrictionConfig;
-use crate::physics::RunResult;
 
 /// One frame's contribution: the product U L (mm^2/s) and the force (N).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -149,14 +149,18 @@ pub struct FrictionReport {
     pub fit: Option<FrictionFit>,
     /// Runs used.
     pub runs: Vec<String>,
+    /// Whether the fit rests on fewer than [`MIN_TRUSTED_FRAMES`] frames.
+    pub doubtful: bool,
     /// Fit window per run: `[first, last]` time (s).
     pub windows_s: Vec<[f64; 2]>,
-    /// The window's settings: start after this run time (s) ...
+    /// Fit window per run: `[shortest, longest]` extruded length (mm).
+    pub windows_mm: Vec<[f64; 2]>,
+    /// The window's settings: after this run time (s) ...
     pub min_time_s: f64,
-    /// ... where the wire is at least this long (mm) ...
-    pub min_length_mm: f64,
-    /// ... and end at the first frame above this bending energy (N mm).
-    pub max_energy_n_mm: f64,
+    /// ... from this many bending lengths ...
+    pub min_length_l: f64,
+    /// ... to this many.
+    pub max_length_l: f64,
     /// Warnings (e.g. a slow run that buckles).
     pub warnings: Vec<String>,
 }
@@ -173,47 +177,90 @@ impl FrictionReport {
             zeta_pa_s,
             source: ZetaSource::Given,
             fit: None,
+            doubtful: false,
             runs: vec![],
             windows_s: vec![],
+            windows_mm: vec![],
             min_time_s: cfg.min_time_s,
-            min_length_mm: cfg.min_length_mm,
-            max_energy_n_mm: cfg.max_energy_n_mm,
+            min_length_l: cfg.min_length_l,
+            max_length_l: cfg.max_length_l,
             warnings: vec![],
         }
     }
 }
 
+/// A campaign's friction window holds at least this many frames, or the
+/// fit is made but called doubtful (a campaign-level problem: exit 2).
+pub const MIN_TRUSTED_FRAMES: usize = 12;
+
+/// A point whose force residual exceeds this many robust sigmas (1.4826
+/// median absolute deviations) is an outlier: left out of the fit.
+const OUTLIER_SIGMAS: f64 = 5.0;
+
+/// The window's passes at most (it converges in two or three).
+const MAX_PASSES: usize = 20;
+
+/// One slow run's candidates for the window: `(time (s), length (mm),
+/// force (N))` per frame after `min_time_s`, and its speed (mm/s).
+struct Candidates {
+    run_id: String,
+    speed_mm_s: f64,
+    frames: Vec<(f64, f64, f64)>,
+}
+
 /// Fit zeta from the slow runs: every run at the slowest nominal speed (or
-/// those `cfg.runs` names), over its frames after `cfg.min_time_s`, at
-/// least `cfg.min_length_mm` long, up to the first whose bending energy
-/// exceeds `cfg.max_energy_n_mm`.
+/// those `cfg.runs` names), over the frames of the pre-buckling regime,
+/// where `C0 = zeta U L` holds whether the wire is straight or naturally
+/// curved: after `cfg.min_time_s` (the motor's ramp), between
+/// `cfg.min_length_l` and `cfg.max_length_l` bending lengths, and before
+/// the force peak of a run that buckles. The bending length needs zeta, so
+/// the window is iterated from a first guess (the lengths up to half the
+/// critical length, or half the longest), to a fixed point. Outliers
+/// (beyond [`OUTLIER_SIGMAS`] robust sigmas of the force residual) are left
+/// out; a run without a measured speed is left out.
 pub fn from_slow_runs(
-    runs: &[&RunResult],
+    runs: &[ScaledRun],
+    b_n_mm2: f64,
     cfg: &FrictionConfig,
 ) -> Result<FrictionReport, FrictionError> {
-    let chosen: Vec<&RunResult> = if cfg.runs.is_empty() {
-        let slowest = runs
+    let mut warnings = Vec::new();
+    // A run a plausibility check caught is kept out.
+    let plausible: Vec<&ScaledRun> = runs
+        .iter()
+        .filter(|r| {
+            let m = &r.run.measurement;
+            let named = cfg.runs.is_empty() || cfg.runs.contains(&m.run_id);
+            if named && !m.implausible.is_empty() {
+                warnings.push(format!(
+                    "run {}: left out of the friction fit: {}",
+                    m.run_id,
+                    m.implausible.join("; ")
+                ));
+            }
+            m.implausible.is_empty()
+        })
+        .collect();
+    let chosen: Vec<&ScaledRun> = if cfg.runs.is_empty() {
+        let slowest = plausible
             .iter()
-            .map(|r| r.measurement.nominal_speed_mm_s)
+            .map(|r| r.run.measurement.nominal_speed_mm_s)
             .fold(f64::INFINITY, f64::min);
-        runs.iter()
-            .copied()
-            .filter(|r| r.measurement.nominal_speed_mm_s <= slowest * (1.0 + 1e-9))
+        plausible
+            .into_iter()
+            .filter(|r| r.run.measurement.nominal_speed_mm_s <= slowest * (1.0 + 1e-9))
             .collect()
     } else {
-        runs.iter()
-            .copied()
-            .filter(|r| cfg.runs.contains(&r.measurement.run_id))
+        plausible
+            .into_iter()
+            .filter(|r| cfg.runs.contains(&r.run.measurement.run_id))
             .collect()
     };
     if chosen.is_empty() {
         return Err(FrictionError::NoSlowRun);
     }
-    let mut points = Vec::new();
-    let mut windows = Vec::new();
-    let mut warnings = Vec::new();
+    let mut candidates = Vec::new();
     for r in &chosen {
-        let m = &r.measurement;
+        let m = &r.run.measurement;
         let Some(u) = m.measured_speed_mm_s else {
             warnings.push(format!(
                 "run {}: no measured speed, left out of the friction fit",
@@ -221,55 +268,168 @@ pub fn from_slow_runs(
             ));
             continue;
         };
-        let mut run_points = Vec::new();
-        let (mut first, mut last) = (f64::NAN, f64::NAN);
-        for f in &r.frames {
-            let fm = &f.measurement;
-            if fm.time_s < cfg.min_time_s {
-                continue;
-            }
-            let Some(e) = f.energies else { continue };
-            if e.energy_n_mm > cfg.max_energy_n_mm {
-                warnings.push(format!(
-                    "run {}: the wire bends from {:.3} s (energy {:.3} N mm): the friction window ends there",
-                    m.run_id, fm.time_s, e.energy_n_mm
-                ));
-                break;
-            }
-            let (Some(l), Some(force)) = (fm.length_mm, fm.force_n) else {
-                continue;
-            };
-            if l < cfg.min_length_mm {
-                continue;
-            }
-            if first.is_nan() {
-                first = fm.time_s;
-            }
-            last = fm.time_s;
-            run_points.push(Point {
-                u_l_mm2_s: u * l,
-                force_n: force,
-            });
-        }
-        windows.push([first, last]);
-        points.push(run_points);
+        // Before the peak of a run that buckles: past it C0 = zeta U L fails.
+        let end_s = r
+            .scaled
+            .peak
+            .filter(|p| p.buckles)
+            .map_or(f64::INFINITY, |p| p.time_s);
+        let frames: Vec<(f64, f64, f64)> = r
+            .run
+            .frames
+            .iter()
+            .filter(|f| f.measurement.time_s >= cfg.min_time_s && f.measurement.time_s <= end_s)
+            .filter_map(|f| {
+                let fm = &f.measurement;
+                Some((fm.time_s, fm.length_mm?, fm.force_n?))
+            })
+            .collect();
+        candidates.push(Candidates {
+            run_id: m.run_id.clone(),
+            speed_mm_s: u,
+            frames,
+        });
     }
-    let fit = fit(&points, cfg.block_frames, cfg.bootstrap_samples, cfg.seed)
+    // First guess: half the critical length (or of the longest frame).
+    let mut limits: Vec<[f64; 2]> = chosen
+        .iter()
+        .filter(|r| r.run.measurement.measured_speed_mm_s.is_some())
+        .zip(&candidates)
+        .map(|(r, c)| {
+            let longest = c.frames.iter().map(|f| f.1).fold(0.0, f64::max);
+            let upper = r.scaled.critical_length_mm().unwrap_or(longest);
+            [0.0, 0.5 * upper]
+        })
+        .collect();
+    let mut result = None;
+    for _ in 0..MAX_PASSES {
+        let points = window_points(&candidates, &limits);
+        let Some(zeta) = robust_slope(&points) else {
+            break;
+        };
+        let new_limits: Vec<[f64; 2]> = candidates
+            .iter()
+            .map(|c| {
+                let l = crate::campaign::master::bending_length_mm(b_n_mm2, zeta, c.speed_mm_s);
+                [cfg.min_length_l * l, cfg.max_length_l * l]
+            })
+            .collect();
+        let settled = new_limits == limits;
+        limits = new_limits;
+        result = Some(zeta);
+        if settled {
+            break;
+        }
+    }
+    result.ok_or(FrictionError::TooFewFrames)?;
+    let points = window_points(&candidates, &limits);
+    let kept = without_outliers(&points);
+    let outliers: usize = points
+        .iter()
+        .zip(&kept)
+        .map(|(p, k)| p.len() - k.len())
+        .sum();
+    if outliers > 0 {
+        warnings.push(format!(
+            "{outliers} frame(s) of the friction window left out as outliers (force more than {OUTLIER_SIGMAS} robust sigmas off the line)"
+        ));
+    }
+    let fit = fit(&kept, cfg.block_frames, cfg.bootstrap_samples, cfg.seed)
         .ok_or(FrictionError::TooFewFrames)?;
+    if fit.frames < MIN_TRUSTED_FRAMES {
+        warnings.push(format!(
+            "only {} frames in the friction window (fewer than {MIN_TRUSTED_FRAMES}): zeta is doubtful",
+            fit.frames
+        ));
+    }
+    let windows_s = candidates
+        .iter()
+        .zip(&limits)
+        .map(|(c, lim)| {
+            let inside: Vec<f64> = c
+                .frames
+                .iter()
+                .filter(|f| f.1 >= lim[0] && f.1 <= lim[1])
+                .map(|f| f.0)
+                .collect();
+            [
+                inside.first().copied().unwrap_or(f64::NAN),
+                inside.last().copied().unwrap_or(f64::NAN),
+            ]
+        })
+        .collect();
     Ok(FrictionReport {
         zeta_pa_s: fit.zeta_pa_s,
         source: ZetaSource::Fitted,
+        doubtful: fit.frames < MIN_TRUSTED_FRAMES,
         fit: Some(fit),
-        runs: chosen
-            .iter()
-            .map(|r| r.measurement.run_id.clone())
-            .collect(),
-        windows_s: windows,
+        runs: candidates.iter().map(|c| c.run_id.clone()).collect(),
+        windows_s,
+        windows_mm: limits,
         min_time_s: cfg.min_time_s,
-        min_length_mm: cfg.min_length_mm,
-        max_energy_n_mm: cfg.max_energy_n_mm,
+        min_length_l: cfg.min_length_l,
+        max_length_l: cfg.max_length_l,
         warnings,
     })
+}
+
+/// The points of each run inside its length window `[lo, hi]` (mm).
+fn window_points(candidates: &[Candidates], limits: &[[f64; 2]]) -> Vec<Vec<Point>> {
+    candidates
+        .iter()
+        .zip(limits)
+        .map(|(c, [lo, hi])| {
+            c.frames
+                .iter()
+                .filter(|f| f.1 >= *lo && f.1 <= *hi)
+                .map(|f| Point {
+                    u_l_mm2_s: c.speed_mm_s * f.1,
+                    force_n: f.2,
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// Each run's points without the outliers of the line through the origin
+/// fitted to all of them.
+fn without_outliers(points: &[Vec<Point>]) -> Vec<Vec<Point>> {
+    let Some(zeta) = slope(points.iter().flatten().copied()) else {
+        return points.to_vec();
+    };
+    let residuals: Vec<f64> = points
+        .iter()
+        .flatten()
+        .map(|p| p.force_n - zeta * p.u_l_mm2_s)
+        .collect();
+    let centre = crate::stats::median(&residuals);
+    let mad: Vec<f64> = residuals.iter().map(|r| (r - centre).abs()).collect();
+    let sigma = 1.4826 * crate::stats::median(&mad);
+    if !(sigma > 0.0) {
+        return points.to_vec();
+    }
+    points
+        .iter()
+        .map(|run| {
+            run.iter()
+                .copied()
+                .filter(|p| {
+                    (p.force_n - zeta * p.u_l_mm2_s - centre).abs() <= OUTLIER_SIGMAS * sigma
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// The slope through the origin after outliers are left out (N s/mm^2);
+/// `None` with fewer than 3 points.
+fn robust_slope(points: &[Vec<Point>]) -> Option<f64> {
+    let kept = without_outliers(points);
+    let all: Vec<Point> = kept.iter().flatten().copied().collect();
+    if all.len() < 3 {
+        return None;
+    }
+    slope(all.into_iter())
 }
 
 #[cfg(test)]

@@ -147,7 +147,7 @@ pub fn curves(runs: &[ScaledRun]) -> MasterCurves {
         .fold(0.0, f64::max);
     let t_star_max = runs
         .iter()
-        .map(|p| p.run.measurement.stop_time_s / p.scaled.time_scale_s)
+        .filter_map(|p| Some(p.run.measurement.stop_time_s / p.scaled.scales?.time_scale_s))
         .fold(0.0, f64::max);
     let grid_s = grid(0.0, t_max_s, GRID_POINTS);
     let grid_star = grid(0.0, t_star_max, GRID_POINTS);

@@ -1,7 +1,7 @@
-//! Each run on dimensionless axes, with its own bending length
-//! `l = (B / (zeta U))^(1/3)`: times by `l / U`, forces by `B / l^2`,
-//! energies by `B / l`; its force peak and, when it buckles, its critical
-//! length `L_cr / l`.
+//! Each run's force peak and critical length, and on dimensionless axes
+//! with its own bending length `l = (B / (zeta U))^(1/3)`: times by `l / U`,
+//! forces by `B / l^2`, energies by `B / l`, lengths by `l`. The
+//! dimensional part needs no zeta; the scales need it.
 
 use crate::campaign::master::{self, Curve};
 use crate::physics::{buckling, RunResult};
@@ -25,13 +25,9 @@ impl SpeedSource {
     }
 }
 
-/// A run's scales, force peak and buckling.
-#[derive(Debug, Clone)]
-pub struct Scaled {
-    /// The speed used (mm/s): measured, or nominal when it could not be measured.
-    pub speed_mm_s: f64,
-    /// Which of the two.
-    pub speed_source: SpeedSource,
+/// A run's scales, from zeta.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Scales {
     /// `l = (B / (zeta U))^(1/3)` (mm).
     pub bending_length_mm: f64,
     /// Time scale l/U (s).
@@ -40,59 +36,124 @@ pub struct Scaled {
     pub force_scale_n: f64,
     /// Energy scale B/l (N mm).
     pub energy_scale_n_mm: f64,
-    /// Run time of the force peak (s), from the DAQ at its rate.
-    pub peak_time_s: f64,
-    /// The force at the peak (N).
-    pub peak_force_n: f64,
-    /// Whether the run buckles (the force peaks before the stop and falls
-    /// by [`buckling::DROP_FRACTION`] of the peak before it).
-    pub buckles: bool,
-    /// Extruded length at the peak (mm).
-    pub peak_length_mm: Option<f64>,
 }
 
-impl Scaled {
-    /// The critical length over l, for a run that buckles.
-    pub fn critical_length_star(&self) -> Option<f64> {
-        self.buckles
-            .then_some(self.peak_length_mm? / self.bending_length_mm)
+impl Scales {
+    /// The scales of a run at speed `u` (mm/s) of a wire of rigidity `b`
+    /// (N mm^2) in a fluid of friction `zeta` (N s/mm^2).
+    pub fn new(b_n_mm2: f64, zeta_n_s_mm2: f64, u_mm_s: f64) -> Self {
+        let l = master::bending_length_mm(b_n_mm2, zeta_n_s_mm2, u_mm_s);
+        Self {
+            bending_length_mm: l,
+            time_scale_s: l / u_mm_s,
+            force_scale_n: b_n_mm2 / (l * l),
+            energy_scale_n_mm: b_n_mm2 / l,
+        }
     }
 }
 
-/// Scale a run with zeta (N s/mm^2) and the wire's rigidity B (N mm^2).
-pub fn scale(r: &RunResult, zeta_n_s_mm2: f64, b_n_mm2: f64) -> Scaled {
+/// A run's speed, force peak and buckling, and its scales once zeta is known.
+#[derive(Debug, Clone)]
+pub struct Scaled {
+    /// The speed used (mm/s): measured, or nominal when it could not be measured.
+    pub speed_mm_s: f64,
+    /// Which of the two.
+    pub speed_source: SpeedSource,
+    /// The force peak; `None` when it cannot be decided (`undecided` says why).
+    pub peak: Option<buckling::MeasuredPeak>,
+    /// Why the peak and the buckling cannot be decided.
+    pub undecided: Option<String>,
+    /// Extruded length at the peak (mm).
+    pub peak_length_mm: Option<f64>,
+    /// The scales; `None` while zeta is unknown.
+    pub scales: Option<Scales>,
+}
+
+impl Scaled {
+    /// Whether the run buckles (the force peaks before the stop and falls
+    /// by [`buckling::DROP_FRACTION`] of the peak before it); `false` when
+    /// it cannot be decided.
+    pub fn buckles(&self) -> bool {
+        self.peak.is_some_and(|p| p.buckles)
+    }
+
+    /// The critical length (mm), for a run that buckles.
+    pub fn critical_length_mm(&self) -> Option<f64> {
+        self.buckles().then_some(self.peak_length_mm).flatten()
+    }
+
+    /// The critical length over l, for a run that buckles, once zeta is known.
+    pub fn critical_length_star(&self) -> Option<f64> {
+        Some(self.critical_length_mm()? / self.scales?.bending_length_mm)
+    }
+
+    /// The peak force over B/l^2.
+    pub fn peak_force_star(&self) -> Option<f64> {
+        Some(self.peak?.force_n / self.scales?.force_scale_n)
+    }
+}
+
+/// A length at the force peak beyond the extrusion length by more than this
+/// fraction is implausible (a wrong scale).
+const EXTRUSION_TOLERANCE: f64 = 0.05;
+
+/// A run's speed and force peak (no zeta needed), for a wire extruded to
+/// `extrusion_length_mm` (mm).
+pub fn peak(r: &RunResult, extrusion_length_mm: f64) -> Scaled {
     let m = &r.measurement;
     let (speed, source) = match m.measured_speed_mm_s {
         Some(u) if u.is_finite() && u > 0.0 => (u, SpeedSource::Measured),
         _ => (m.nominal_speed_mm_s, SpeedSource::Nominal),
     };
-    let l = master::bending_length_mm(b_n_mm2, zeta_n_s_mm2, speed);
-    let peak = buckling::measured_peak(&m.force_series);
+    // A log that ends before the stop may hide the peak or the fall after it.
+    let undecided = (m.daq_end_s < m.stop_time_s).then(|| {
+        format!(
+            "the DAQ log ends at {:.3} s, before the motor's stop at {:.3} s: whether and where the run buckles cannot be decided",
+            m.daq_end_s, m.stop_time_s
+        )
+    });
+    let peak = undecided
+        .is_none()
+        .then(|| buckling::measured_peak(&m.force_series));
     let lengths: Vec<(f64, f64)> = r
         .frames
         .iter()
         .filter_map(|f| Some((f.measurement.time_s, f.measurement.length_mm?)))
         .collect();
+    let mut peak_length_mm = peak.and_then(|p| master::interpolate(&lengths, p.time_s));
+    let mut undecided = undecided;
+    if let Some(l) =
+        peak_length_mm.filter(|&l| l > extrusion_length_mm * (1.0 + EXTRUSION_TOLERANCE))
+    {
+        undecided = Some(format!(
+            "the length at the force peak, {l:.1} mm, exceeds the extrusion length {extrusion_length_mm} mm: check mm_per_px; no critical length"
+        ));
+        peak_length_mm = None;
+    }
     Scaled {
         speed_mm_s: speed,
         speed_source: source,
-        bending_length_mm: l,
-        time_scale_s: l / speed,
-        force_scale_n: b_n_mm2 / (l * l),
-        energy_scale_n_mm: b_n_mm2 / l,
-        peak_time_s: peak.time_s,
-        peak_force_n: peak.force_n,
-        buckles: peak.buckles,
-        peak_length_mm: master::interpolate(&lengths, peak.time_s),
+        peak_length_mm,
+        peak,
+        undecided,
+        scales: None,
     }
 }
 
-/// A processed run with its scales: what every campaign-level stage reads.
+/// A run's speed, force peak and scales with zeta (N s/mm^2) and the
+/// wire's rigidity B (N mm^2), extruded to `extrusion_length_mm` (mm).
+pub fn scale(r: &RunResult, zeta_n_s_mm2: f64, b_n_mm2: f64, extrusion_length_mm: f64) -> Scaled {
+    let mut s = peak(r, extrusion_length_mm);
+    s.scales = Some(Scales::new(b_n_mm2, zeta_n_s_mm2, s.speed_mm_s));
+    s
+}
+
+/// A processed run with its peak and scales: what every campaign-level stage reads.
 #[derive(Debug, Clone, Copy)]
 pub struct ScaledRun<'a> {
     /// The run's measurement and physics.
     pub run: &'a RunResult,
-    /// Its scales.
+    /// Its peak and scales.
     pub scaled: &'a Scaled,
 }
 
@@ -120,19 +181,22 @@ impl ScaledRun<'_> {
             .collect()
     }
 
-    fn star(&self, c: Curve, scale: f64) -> Curve {
+    fn star(&self, c: Curve, scale: impl Fn(&Scales) -> f64) -> Curve {
+        let Some(s) = self.scaled.scales else {
+            return Curve::new();
+        };
         c.iter()
-            .map(|(t, v)| (t / self.scaled.time_scale_s, v / scale))
+            .map(|(t, v)| (t / s.time_scale_s, v / scale(&s)))
             .collect()
     }
 
-    /// `(t U / l, F l^2 / B)`.
+    /// `(t U / l, F l^2 / B)`; empty while zeta is unknown.
     pub fn force_star(&self) -> Curve {
-        self.star(self.force(), self.scaled.force_scale_n)
+        self.star(self.force(), |s| s.force_scale_n)
     }
 
-    /// `(t U / l, K l / B)`.
+    /// `(t U / l, K l / B)`; empty while zeta is unknown.
     pub fn energy_star(&self) -> Curve {
-        self.star(self.energy(), self.scaled.energy_scale_n_mm)
+        self.star(self.energy(), |s| s.energy_scale_n_mm)
     }
 }

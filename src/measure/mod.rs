@@ -47,8 +47,9 @@ pub struct MeasureSettings {
     pub chunk_frames: usize,
     /// Grid spacing for pairing the views (mm).
     pub pairing_step_mm: f64,
-    /// Shortest extruded length the speed fit uses (mm).
-    pub speed_fit_min_length_mm: f64,
+    /// Shortest extruded length the speed fit uses, as a fraction of the
+    /// extrusion length (the motor's ramp makes the first lengths lag).
+    pub speed_fit_min_fraction: f64,
     /// Trace every n-th frame only (1: all). Every frame is still decoded
     /// (the LED needs them); the others get no row. For benchmarks.
     pub trace_every: usize,
@@ -61,7 +62,7 @@ impl Default for MeasureSettings {
             background: BackgroundMethod::Mean,
             chunk_frames: 16,
             pairing_step_mm: 2.0,
-            speed_fit_min_length_mm: 50.0,
+            speed_fit_min_fraction: 0.2,
             trace_every: 1,
         }
     }
@@ -109,7 +110,6 @@ impl Flag {
             Flag::Overhang | Flag::Flat | Flag::LeavesRoi | Flag::Unusable | Flag::NoWire
         )
     }
-
 }
 
 /// Flags as the `flag` column writes them: names joined by `;`.
@@ -190,6 +190,12 @@ pub struct RunMeasurement {
     /// The load-cell force at the DAQ's rate: `(run time (s), force (N))`
     /// from time zero to the stop.
     pub force_series: Vec<(f64, f64)>,
+    /// Run time of the DAQ log's last sample (s): a log that ends before
+    /// the stop cannot say whether the run buckled.
+    pub daq_end_s: f64,
+    /// What a plausibility check caught (also in `warnings`): such a run
+    /// is kept out of the friction fit.
+    pub implausible: Vec<String>,
 }
 
 /// One frame after the parallel step of the streaming.
@@ -274,7 +280,20 @@ pub fn measure_run(
         .into_iter()
         .filter(|f| f.time_s <= stop_time_s)
         .collect();
-    let measured_speed_mm_s = fit_speed(&frames, settings.speed_fit_min_length_mm);
+    let min_length_mm = settings.speed_fit_min_fraction * setup.wire.extrusion_length_mm;
+    let measured_speed_mm_s = fit_speed(&frames, min_length_mm);
+    let mut implausible = Vec::new();
+    check_views_agree(&frames, min_length_mm, &files)?;
+    if let Some(u) = measured_speed_mm_s {
+        let nominal = files.settings.nominal_speed_mm_s;
+        if (u / nominal - 1.0).abs() > SPEED_TOLERANCE {
+            implausible.push(format!(
+                "the measured speed {u:.1} mm/s is more than {:.0} % off the nominal {nominal} mm/s: check run.toml and mm_per_px; left out of the friction fit",
+                100.0 * SPEED_TOLERANCE
+            ));
+        }
+    }
+    warnings.extend(implausible.iter().cloned());
     let n_per_count = setup.daq.load_n_per_count;
     let force_series = daq
         .log
@@ -299,6 +318,12 @@ pub fn measure_run(
         frames,
         frames_decoded: files.frame_count,
         force_series,
+        daq_end_s: daq
+            .log
+            .time_s
+            .last()
+            .map_or(f64::NAN, |t| t - daq.edge.time_s),
+        implausible,
     })
 }
 
@@ -771,6 +796,44 @@ fn stop_from_video(frames: &[FrameMeasurement], fps: f64) -> Option<f64> {
         .windows(2)
         .find(|w| w[1].1 - w[0].1 < 0.1 * growth && w[0].1 > 0.5 * l_max)?;
     (first_flat[1].0 < lengths.last()?.0 + 1e-9).then_some(first_flat[0].0)
+}
+
+/// A measured speed further than this fraction from the nominal one is
+/// implausible (a wrong run.toml or scale).
+const SPEED_TOLERANCE: f64 = 0.1;
+
+/// The two views see one wire: the x of its tip in each agree to this
+/// fraction (median over the frames), or a scale (mm_per_px) is wrong.
+const VIEW_TIP_TOLERANCE: f64 = 0.1;
+
+/// Fail a run whose two views disagree on how far down the tip is (the
+/// median ratio of each view's tip x, over frames at least `min_length_mm`
+/// long): a typo in one view's `mm_per_px` or `nozzle_px`.
+fn check_views_agree(
+    frames: &[FrameMeasurement],
+    min_length_mm: f64,
+    files: &recording::RunFiles,
+) -> Result<(), RunError> {
+    let tip_x = |f: &FrameMeasurement, v: usize| Some(f.centreline_mm.get(v)?.last()?[0]);
+    let ratios: Vec<f64> = frames
+        .iter()
+        .filter(|f| f.length_mm.is_some_and(|l| l >= min_length_mm))
+        .filter_map(|f| Some(tip_x(f, 0)? / tip_x(f, 1)?))
+        .filter(|r| r.is_finite())
+        .collect();
+    if ratios.is_empty() {
+        return Ok(());
+    }
+    let ratio = crate::stats::median(&ratios);
+    if (ratio - 1.0).abs() > VIEW_TIP_TOLERANCE {
+        return Err(RunError::Unusable(format!(
+            "{}: the two views disagree on the wire: the tip is {ratio:.3} times as far from the nozzle in the first view as in the second (median over {} frames; more than {:.0} % off): check each view's mm_per_px and nozzle_px in setup.toml",
+            files.dir.display(),
+            ratios.len(),
+            100.0 * VIEW_TIP_TOLERANCE
+        )));
+    }
+    Ok(())
 }
 
 /// Least-squares slope of length against time (mm/s) over frames longer

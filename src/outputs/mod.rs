@@ -15,6 +15,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use crate::campaign::friction::FrictionReport;
 use crate::pipeline::{since, Campaign, RunOutcome};
 
 /// Why an output could not be written.
@@ -141,46 +142,63 @@ pub fn write(campaign: &Campaign) -> Result<f64, OutputError> {
         }
     }
     let summary = out.join("summary.csv");
-    let (Some(Ok(friction)), Some(curves), Some(model)) =
-        (&campaign.friction, &campaign.curves, &campaign.model)
-    else {
-        let why = match &campaign.friction {
-            Some(Err(e)) => e.to_string(),
-            _ => String::new(),
-        };
-        tables::write_summary(&summary, &campaign.outcomes, &why)?;
+    let Some(curves) = &campaign.curves else {
+        // No run was measured: the summary says why each failed.
+        tables::write_summary(&summary, &campaign.outcomes, "")?;
         return Ok(since(t));
     };
     let runs = campaign.scaled_runs();
     let setup = &campaign.dataset.setup;
     std::fs::create_dir_all(out).map_err(io(out))?;
-    tables::write_json(&out.join("friction.json"), friction)?;
+    let friction: Result<&FrictionReport, String> = match &campaign.friction {
+        Some(Ok(f)) => Ok(f),
+        Some(Err(e)) => Err(e.to_string()),
+        None => Err("no run was measured".into()),
+    };
+    match &friction {
+        Ok(f) => tables::write_json(&out.join("friction.json"), f)?,
+        Err(why) => tables::write_json(
+            &out.join("friction.json"),
+            &tables::NoFriction {
+                zeta_pa_s: None,
+                error: why,
+                how_to_go_on: "give zeta as friction.zeta_pa_s in pipeline.toml (Pa s), or name the runs to fit it from in friction.runs",
+            },
+        )?,
+    }
+    let note = campaign.problems.join("; ");
     for p in &runs {
         let dir = out.join("runs").join(p.id());
         tables::timeseries(&dir.join("timeseries.csv"), p)?;
         figures::run_figures(&dir, p, setup)?;
     }
-    tables::write_summary(&summary, &campaign.outcomes, "")?;
+    tables::write_summary(&summary, &campaign.outcomes, &note)?;
     tables::write_master_csv(&out.join("master_curves.csv"), curves)?;
     let figures_dir = out.join("figures");
+    let model = campaign.model.as_ref();
     figures::master_figures(
         &figures_dir,
         &runs,
         &curves.all,
-        model.model.as_ref(),
-        model.fitted.as_ref(),
+        model.and_then(|m| m.model.as_ref()),
+        model.and_then(|m| m.fitted.as_ref()),
     )?;
-    if let Some(m) = &model.model {
+    let simulation = model.and_then(|m| m.model.as_ref());
+    if let Some(m) = simulation {
         figures::simulation_figure(&figures_dir.join("simulation"), m)?;
     }
     let outputs_s = since(t);
     html::write_html(
         &out.join("report.html"),
-        friction,
-        &runs,
-        &campaign.outcomes,
-        &curves.collapse,
-        &model.comparison,
+        &html::Page {
+            friction,
+            runs: &runs,
+            outcomes: &campaign.outcomes,
+            collapse: &curves.collapse,
+            comparison: model.map(|m| &m.comparison),
+            problems: &campaign.problems,
+            simulation_figure: simulation.is_some(),
+        },
     )?;
     let mut stage_times_s = campaign.times.clone();
     stage_times_s.outputs_s = outputs_s;
@@ -190,7 +208,8 @@ pub fn write(campaign: &Campaign) -> Result<f64, OutputError> {
         inputs: &campaign.inputs,
         stage_times_s,
         collapse: &curves.collapse,
-        comparison: &model.comparison,
+        comparison: model.map(|m| &m.comparison),
+        problems: &campaign.problems,
         total_s: since(campaign.started),
     };
     tables::write_json(&out.join("provenance.json"), &provenance)?;

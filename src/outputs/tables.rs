@@ -8,7 +8,7 @@ use serde::Serialize;
 
 use super::{num, opt, OutputError};
 use crate::campaign::master::{Collapse, MasterCurves, CURVE_NAMES};
-use crate::campaign::scaling::{ScaledRun, SpeedSource};
+use crate::campaign::scaling::{Scaled, ScaledRun, Scales, SpeedSource};
 use crate::config::PipelineConfig;
 use crate::model::Comparison;
 use crate::pipeline::{RunOutcome, StageTimes};
@@ -34,7 +34,7 @@ pub const TIMESERIES_HEADER: [&str; 15] = [
 ];
 
 /// The header of `summary.csv`: the contract's columns first.
-pub const SUMMARY_HEADER: [&str; 17] = [
+pub const SUMMARY_HEADER: [&str; 18] = [
     "run_id",
     "status",
     "message",
@@ -52,11 +52,15 @@ pub const SUMMARY_HEADER: [&str; 17] = [
     "critical_length_mm",
     "frames",
     "frames_with_energy",
+    "peak_drop",
 ];
 
-/// `runs/<id>/timeseries.csv`: one row per frame from time zero to the stop.
+/// `runs/<id>/timeseries.csv`: one row per frame from time zero to the
+/// stop; the dimensionless columns are empty while zeta is unknown.
 pub(super) fn timeseries(path: &Path, p: &ScaledRun) -> Result<(), OutputError> {
-    let s = p.scaled;
+    let s = p.scaled.scales;
+    let star =
+        |x: Option<f64>, scale: fn(&Scales) -> f64| opt(x.zip(s).map(|(x, s)| x / scale(&s)));
     let rows = p.run.frames.iter().map(|f| {
         let m = &f.measurement;
         let e = f.energies;
@@ -74,11 +78,11 @@ pub(super) fn timeseries(path: &Path, p: &ScaledRun) -> Result<(), OutputError> 
             opt(m.force_n),
             opt(e.map(|e| e.energy_n_mm)),
             opt(e.map(|e| e.energy_paper_n_mm)),
-            num(m.time_s / s.time_scale_s),
-            opt(m.length_mm.map(|l| l / s.bending_length_mm)),
-            opt(m.force_n.map(|x| x / s.force_scale_n)),
-            opt(e.map(|e| e.energy_n_mm / s.energy_scale_n_mm)),
-            opt(e.map(|e| e.energy_paper_n_mm / s.energy_scale_n_mm)),
+            star(Some(m.time_s), |s| s.time_scale_s),
+            star(m.length_mm, |s| s.bending_length_mm),
+            star(m.force_n, |s| s.force_scale_n),
+            star(e.map(|e| e.energy_n_mm), |s| s.energy_scale_n_mm),
+            star(e.map(|e| e.energy_paper_n_mm), |s| s.energy_scale_n_mm),
             mode(0),
             mode(1),
             opt(e.map(|e| e.base_curvature_per_mm)),
@@ -96,12 +100,13 @@ pub(super) fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), Out
     })
 }
 
-/// `summary.csv`: one row per run; a measured run that could not be scaled
-/// (zeta unknown: `why`) is written as failed.
+/// `summary.csv`: one row per run. A measured run keeps its dimensional
+/// columns whatever else failed; its dimensionless ones are empty while
+/// zeta is unknown, and `campaign_note` (why) joins its message.
 pub(super) fn write_summary(
     path: &Path,
     outcomes: &[RunOutcome],
-    why: &str,
+    campaign_note: &str,
 ) -> Result<(), OutputError> {
     let rows = outcomes.iter().map(|o| match o {
         RunOutcome::Failed { run_id, message } => {
@@ -109,46 +114,43 @@ pub(super) fn write_summary(
             row.resize(SUMMARY_HEADER.len(), String::new());
             row
         }
-        RunOutcome::Ok { run, scaled: None } => {
-            let mut row = vec![
-                run.measurement.run_id.clone(),
-                "failed".into(),
-                format!("not scaled: {why}"),
-            ];
-            row.resize(SUMMARY_HEADER.len(), String::new());
-            row
-        }
-        RunOutcome::Ok {
-            run,
-            scaled: Some(s),
-        } => {
+        RunOutcome::Ok { run, scaled } => {
             let m = &run.measurement;
             let mut warnings = m.warnings.clone();
-            if s.speed_source == SpeedSource::Nominal {
+            let s = scaled.as_ref();
+            if s.is_some_and(|s| s.speed_source == SpeedSource::Nominal) {
                 warnings.push("the speed could not be measured: the nominal speed is used".into());
             }
+            if let Some(why) = s.and_then(|s| s.undecided.clone()) {
+                warnings.push(why);
+            }
+            if s.is_none_or(|s| s.scales.is_none()) && !campaign_note.is_empty() {
+                warnings.push(campaign_note.to_string());
+            }
+            let peak = s.and_then(|s| s.peak);
             vec![
                 m.run_id.clone(),
                 "ok".into(),
                 warnings.join("; "),
-                num(s.speed_mm_s),
-                num(s.bending_length_mm),
+                opt(s.map(|s| s.speed_mm_s)),
+                opt(s.and_then(|s| Some(s.scales?.bending_length_mm))),
                 num(m.sync_offset_s),
-                opt(s.critical_length_star()),
-                num(s.peak_force_n / s.force_scale_n),
+                opt(s.and_then(Scaled::critical_length_star)),
+                opt(s.and_then(Scaled::peak_force_star)),
                 num(m.nominal_speed_mm_s),
                 m.repeat.to_string(),
-                s.speed_source.name().into(),
+                s.map_or("", |s| s.speed_source.name()).into(),
                 num(m.stop_time_s),
-                num(s.peak_time_s),
-                num(s.peak_force_n),
-                opt(s.buckles.then_some(s.peak_length_mm).flatten()),
+                opt(peak.map(|p| p.time_s)),
+                opt(peak.map(|p| p.force_n)),
+                opt(s.and_then(Scaled::critical_length_mm)),
                 run.frames.len().to_string(),
                 run.frames
                     .iter()
                     .filter(|f| f.energies.is_some())
                     .count()
                     .to_string(),
+                opt(peak.map(|p| p.drop)),
             ]
         }
     });
@@ -191,8 +193,21 @@ pub(super) struct Provenance<'a> {
     pub stage_times_s: StageTimes,
     /// Collapse numbers.
     pub collapse: &'a Collapse,
-    /// The model against the campaign.
-    pub comparison: &'a Comparison,
+    /// The model against the campaign, once zeta is known.
+    pub comparison: Option<&'a Comparison>,
+    /// Campaign-level results that could not be made, and why.
+    pub problems: &'a [String],
     /// Wall time of the whole run (s).
     pub total_s: f64,
+}
+
+/// `friction.json` when zeta could not be had.
+#[derive(Serialize)]
+pub(super) struct NoFriction<'a> {
+    /// Always `null`: no zeta.
+    pub zeta_pa_s: Option<f64>,
+    /// Why.
+    pub error: &'a str,
+    /// What to do about it.
+    pub how_to_go_on: &'a str,
 }

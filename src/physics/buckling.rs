@@ -25,6 +25,9 @@ pub struct MeasuredPeak {
     pub force_n: f64,
     /// Whether the force falls by [`DROP_FRACTION`] of the peak after it.
     pub buckles: bool,
+    /// The smoothed force's fall from the peak to its lowest after it, as a
+    /// fraction of the peak (the run buckles at [`DROP_FRACTION`] or more).
+    pub drop: f64,
 }
 
 /// The peak of a measured force `(run time (s), force (N))` at the DAQ's
@@ -54,10 +57,16 @@ pub fn measured_peak(force: &[(f64, f64)]) -> MeasuredPeak {
         .fold(f64::INFINITY, f64::min);
     let buckles =
         !smooth.is_empty() && peak_i + 1 < smooth.len() && falls_after_peak(peak.1, after_min);
+    let drop = if peak.1 > 0.0 && after_min.is_finite() {
+        (peak.1 - after_min) / peak.1
+    } else {
+        0.0
+    };
     MeasuredPeak {
         time_s: peak.0,
         force_n: peak.1,
         buckles,
+        drop,
     }
 }
 

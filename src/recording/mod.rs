@@ -96,8 +96,18 @@ fn parse_toml<T: DeserializeOwned>(
     Ok((value, warnings))
 }
 
-/// Check the rig constants: positive where they must be.
-fn validate_setup(path: &Path, s: &Setup) -> Result<(), RecordingError> {
+/// An exposure longer than the frame period by at most this fraction is a
+/// full period written rounded (0.0166667 s at 60 fps).
+const EXPOSURE_ROUNDING: f64 = 1e-3;
+
+/// Check the rig constants: positive where they must be, an exposure no
+/// longer than the frame period (a rounded full period is taken as one,
+/// with a warning in `warnings`).
+fn validate_setup(
+    path: &Path,
+    s: &mut Setup,
+    warnings: &mut Vec<String>,
+) -> Result<(), RecordingError> {
     let positive = [
         ("wire.diameter_mm", s.wire.diameter_mm),
         ("wire.bending_rigidity_n_mm2", s.wire.bending_rigidity_n_mm2),
@@ -115,11 +125,19 @@ fn validate_setup(path: &Path, s: &Setup) -> Result<(), RecordingError> {
             ));
         }
     }
-    if s.camera.exposure() > 1.0 / s.camera.fps + 1e-12 {
+    let period = 1.0 / s.camera.fps;
+    if s.camera.exposure() > period && s.camera.exposure() <= period * (1.0 + EXPOSURE_ROUNDING) {
+        warnings.push(format!(
+            "setup.toml: camera.exposure_s = {} is the frame period 1 / fps = {period:.9} as written rounded: taken as a full period",
+            s.camera.exposure()
+        ));
+        s.camera.exposure_s = Some(period);
+    }
+    if s.camera.exposure() > period {
         return Err(invalid(
             path,
             format!(
-                "`camera.exposure_s` = {}: longer than the frame period 1 / fps = {}",
+                "`camera.exposure_s` = {}: longer than the frame period 1 / fps = {} (by more than 0.1 %, so not a rounded full period)",
                 s.camera.exposure(),
                 1.0 / s.camera.fps
             ),
@@ -169,8 +187,8 @@ fn validate_setup(path: &Path, s: &Setup) -> Result<(), RecordingError> {
 /// Parse and check the text of a `setup.toml`: the rig constants and the
 /// warnings about unknown keys.
 pub fn parse_setup(text: &str, path: &Path) -> Result<(Setup, Vec<String>), RecordingError> {
-    let (setup, warnings): (Setup, _) = parse_toml(text, path)?;
-    validate_setup(path, &setup)?;
+    let (mut setup, mut warnings): (Setup, _) = parse_toml(text, path)?;
+    validate_setup(path, &mut setup, &mut warnings)?;
     Ok((setup, warnings))
 }
 
@@ -199,8 +217,8 @@ impl Dataset {
     /// Read `setup.toml` and list `runs/`.
     pub fn open(root: &Path) -> Result<Self, RecordingError> {
         let setup_path = layout::setup(root);
-        let (setup, setup_warnings): (Setup, _) = read_toml(&setup_path)?;
-        validate_setup(&setup_path, &setup)?;
+        let (mut setup, mut setup_warnings): (Setup, _) = read_toml(&setup_path)?;
+        validate_setup(&setup_path, &mut setup, &mut setup_warnings)?;
         let runs = layout::runs(root);
         let mut run_ids = Vec::new();
         for entry in std::fs::read_dir(&runs).map_err(io(&runs))? {
