@@ -405,7 +405,7 @@ fn without_outliers(points: &[Vec<Point>]) -> Vec<Vec<Point>> {
     let centre = crate::stats::median(&residuals);
     let mad: Vec<f64> = residuals.iter().map(|r| (r - centre).abs()).collect();
     let sigma = 1.4826 * crate::stats::median(&mad);
-    if !(sigma > 0.0) {
+    if sigma.is_nan() || sigma <= 0.0 {
         return points.to_vec();
     }
     points

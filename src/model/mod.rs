@@ -83,33 +83,94 @@ pub fn model(kappa0: f64, t_end: f64, settings: &ModelSettings) -> Result<Model,
     })
 }
 
+/// The range of initial curvatures the kappa0 fit searches (1/l).
+pub const KAPPA0_RANGE: [f64; 2] = [1e-6, 1.0];
+
 /// The kappa0 (1/l, positive) whose simulated critical length is `target`
-/// (l): bisection in log kappa0 on [1e-6, 0.5]. `None` when the target
-/// lies outside what that range gives.
-pub fn fit_kappa0(target: f64, t_end: f64, settings: &ModelSettings) -> Option<f64> {
-    let lc = |log_k: f64| -> Option<f64> {
+/// (l): bisection in log kappa0 on [`KAPPA0_RANGE`]. Each trial is
+/// simulated only to `target + 1.5` l: one that has not buckled by then
+/// buckles later than the target, whatever the campaign's own extent.
+/// `None` when the target lies outside what that range gives (longer than
+/// the straightest wire's, or shorter than the most curved one's).
+pub fn fit_kappa0(target: f64, settings: &ModelSettings) -> Option<f64> {
+    let t_end = target + 1.5;
+    // Critical length at log10 kappa0; infinite when not buckled by t_end.
+    let lc = |log_k: f64| -> f64 {
         model(10f64.powf(log_k), t_end, settings)
-            .ok()?
-            .critical_length_star
+            .ok()
+            .and_then(|m| m.critical_length_star)
+            .unwrap_or(f64::INFINITY)
     };
-    let (mut lo, mut hi) = (-6.0f64, 0.5f64.log10());
-    let (l_lo, l_hi) = (lc(lo)?, lc(hi)?);
+    let (mut lo, mut hi) = (KAPPA0_RANGE[0].log10(), KAPPA0_RANGE[1].log10());
     // Larger kappa0, earlier buckling.
-    if !(l_hi <= target && target <= l_lo) {
+    if !(lc(hi) <= target && target <= lc(lo)) {
         return None;
     }
-    for _ in 0..30 {
+    for _ in 0..40 {
         let mid = 0.5 * (lo + hi);
-        match lc(mid) {
-            Some(l) if l > target => lo = mid,
-            Some(_) => hi = mid,
-            None => lo = mid,
+        if lc(mid) > target {
+            lo = mid;
+        } else {
+            hi = mid;
         }
         if hi - lo < 1e-3 {
             break;
         }
     }
     Some(10f64.powf(0.5 * (lo + hi)))
+}
+
+/// How well the critical lengths pin kappa0: the fits at the mean critical
+/// length plus and minus its standard error (1/l); an end is `None` where
+/// that bound lies outside what [`KAPPA0_RANGE`] gives.
+pub fn kappa0_interval(
+    mean: f64,
+    standard_error: f64,
+    settings: &ModelSettings,
+) -> [Option<f64>; 2] {
+    // A longer critical length is a smaller kappa0.
+    let (a, b) = rayon::join(
+        || fit_kappa0(mean + standard_error, settings),
+        || fit_kappa0(mean - standard_error, settings),
+    );
+    [a, b]
+}
+
+/// The kappa0 fitted to the mean critical length (l), its interval from
+/// the standard error, and why it could not be fitted or pinned.
+fn kappa0_from(
+    criticals: &[f64],
+    lc_mean: Option<f64>,
+    lc_std: Option<f64>,
+    settings: &ModelSettings,
+) -> (Option<f64>, [Option<f64>; 2], Option<String>) {
+    let Some(lc) = lc_mean else {
+        return (
+            None,
+            [None, None],
+            Some("no run buckles: nothing to fit kappa0 to".into()),
+        );
+    };
+    let Some(k) = fit_kappa0(lc, settings) else {
+        let note = format!(
+            "no kappa0 in {:e}..{:e} /l buckles at the measured {lc:.3} l",
+            KAPPA0_RANGE[0], KAPPA0_RANGE[1]
+        );
+        return (None, [None, None], Some(note));
+    };
+    let Some(sd) = lc_std else {
+        let note = "one buckling run: no standard error, kappa0 not pinned".to_string();
+        return (Some(k), [None, None], Some(note));
+    };
+    let se = sd / (criticals.len() as f64).sqrt();
+    let interval = kappa0_interval(lc, se, settings);
+    let pinned = matches!(interval, [Some(a), Some(b)] if b / a < 10.0);
+    let note = (!pinned).then(|| {
+        format!(
+            "the critical lengths ({lc:.3} +/- {se:.3} l, standard error) do not pin kappa0 to within a factor of 10"
+        )
+    });
+    (Some(k), interval, note)
 }
 
 /// The model against the campaign (`provenance.json`'s `comparison`).
@@ -127,6 +188,11 @@ pub struct Comparison {
     pub force_rms_difference_star: Option<f64>,
     /// kappa0 (1/l) whose model buckles at the measured mean critical length.
     pub fitted_kappa0: Option<f64>,
+    /// The kappa0 (1/l) at the mean critical length plus and minus its
+    /// standard error: how well the data pin it.
+    pub fitted_kappa0_interval: [Option<f64>; 2],
+    /// Why kappa0 could not be fitted or pinned, when it could not.
+    pub fitted_kappa0_note: Option<String>,
     /// The RMS force difference (B/l^2) of the model at the fitted kappa0.
     pub fitted_force_rms_difference_star: Option<f64>,
 }
@@ -176,13 +242,21 @@ pub fn compare(
         drag_ratio: sim.drag_ratio,
     };
     let t_star_max = curves.t_star_max;
-    let model = model(sim.kappa0, t_star_max.max(2.0), &settings).ok();
-    let fitted_kappa0 = if sim.fit_kappa0 {
-        lc_mean.and_then(|lc| fit_kappa0(lc, t_star_max.max(lc + 1.0), &settings))
-    } else {
-        None
-    };
-    let fitted = fitted_kappa0.and_then(|k| self::model(k, t_star_max.max(2.0), &settings).ok());
+    // The model at the configured kappa0 and the kappa0 fit are
+    // independent: run side by side (the result is the same on any number
+    // of threads).
+    let (model, (fitted_kappa0, interval, note, fitted)) = rayon::join(
+        || model(sim.kappa0, t_star_max.max(2.0), &settings).ok(),
+        || {
+            let (k, interval, note) = if sim.fit_kappa0 {
+                kappa0_from(&criticals, lc_mean, lc_std, &settings)
+            } else {
+                (None, [None, None], None)
+            };
+            let fitted = k.and_then(|k| self::model(k, t_star_max.max(2.0), &settings).ok());
+            (k, interval, note, fitted)
+        },
+    );
     let force_star = &curves.all[1];
     let comparison = Comparison {
         kappa0: sim.kappa0,
@@ -191,6 +265,8 @@ pub fn compare(
         measured_critical_length_star_std: lc_std,
         force_rms_difference_star: model.as_ref().and_then(|m| rms_difference(force_star, m)),
         fitted_kappa0,
+        fitted_kappa0_interval: interval,
+        fitted_kappa0_note: note,
         fitted_force_rms_difference_star: fitted
             .as_ref()
             .and_then(|m| rms_difference(force_star, m)),
@@ -234,9 +310,17 @@ mod tests {
             space: Space::HermiteSimpson,
             drag_ratio: 2.0,
         };
-        let truth = model(0.01, 12.0, &settings).unwrap();
-        let lc = truth.critical_length_star.unwrap();
-        let k = fit_kappa0(lc, 12.0, &settings).unwrap();
-        assert!((k.log10() - (-2.0)).abs() < 0.05, "{k}");
+        // Straight to strongly curved wires, whatever extent the campaign has.
+        for kappa0 in [1e-5, 0.01, 0.15, 0.4, 0.9] {
+            let truth = model(kappa0, 14.0, &settings).unwrap();
+            let lc = truth.critical_length_star.unwrap();
+            let k = fit_kappa0(lc, &settings).unwrap();
+            assert!(
+                (k.log10() - kappa0.log10()).abs() < 0.05,
+                "{kappa0}: {k} (lc {lc})"
+            );
+        }
+        // Longer than the straightest wire's: no kappa0 gives it.
+        assert_eq!(fit_kappa0(12.0, &settings), None);
     }
 }

@@ -123,6 +123,14 @@ pub(super) fn write_html(path: &Path, page: &Page) -> Result<(), OutputError> {
                 .map_or("&ndash;".into(), |k| format!("{k:.2e}")),
             o(comparison.fitted_force_rms_difference_star),
         ));
+        if let [Some(a), Some(b)] = comparison.fitted_kappa0_interval {
+            h.push_str(&format!(
+                "<p>kappa0 at the mean critical length &plusmn; its standard error: {a:.2e} to {b:.2e} /l.</p>\n"
+            ));
+        }
+        if let Some(note) = &comparison.fitted_kappa0_note {
+            h.push_str(&format!("<p><b>kappa0:</b> {}.</p>\n", escape(note)));
+        }
     }
     let mut figures = vec!["master_dimensional", "master_dimensionless"];
     if page.simulation_figure {
