@@ -248,13 +248,21 @@ pub fn run(cfg: &PipelineConfig, progress: &dyn Progress) -> Result<Campaign, Pi
 
     // 5. Scaling, master curves.
     let t = Instant::now();
-    if let Some(zeta) = zeta {
+    if let (Some(zeta), Some(Ok(f))) = (zeta, &campaign.friction) {
+        let interval = f.fit.as_ref().map_or([zeta; 2], |x| {
+            x.interval_95_pa_s.map(|z| z / friction::PA_S_PER_N_S_MM2)
+        });
         for o in &mut campaign.outcomes {
             if let RunOutcome::Ok {
-                scaled: Some(s), ..
+                run,
+                scaled: Some(s),
             } = o
             {
-                s.scales = Some(Scales::new(b, zeta, s.speed_mm_s));
+                let se = match s.speed_source {
+                    scaling::SpeedSource::Measured => run.measurement.speed_se_mm_s.unwrap_or(0.0),
+                    scaling::SpeedSource::Nominal => 0.0,
+                };
+                s.scales = Some(Scales::with_interval(b, zeta, interval, s.speed_mm_s, se));
             }
         }
     }

@@ -39,6 +39,9 @@ pub struct Line {
     pub mean_x: f64,
     /// Mean of the y values.
     pub mean_y: f64,
+    /// Standard error of the slope from the residuals, as if independent
+    /// (NaN with fewer than three points).
+    pub slope_se: f64,
 }
 
 impl Line {
@@ -58,10 +61,23 @@ pub fn line_fit(points: &[(f64, f64)]) -> Option<Line> {
     );
     let sxx: f64 = points.iter().map(|p| (p.0 - mean_x).powi(2)).sum();
     let sxy: f64 = points.iter().map(|p| (p.0 - mean_x) * (p.1 - mean_y)).sum();
-    (sxx > 0.0).then(|| Line {
-        slope: sxy / sxx,
-        mean_x,
-        mean_y,
+    (sxx > 0.0).then(|| {
+        let slope = sxy / sxx;
+        let rss: f64 = points
+            .iter()
+            .map(|p| (p.1 - mean_y - slope * (p.0 - mean_x)).powi(2))
+            .sum();
+        let slope_se = if points.len() > 2 {
+            (rss / (n - 2.0) / sxx).sqrt()
+        } else {
+            f64::NAN
+        };
+        Line {
+            slope,
+            mean_x,
+            mean_y,
+            slope_se,
+        }
     })
 }
 
@@ -81,5 +97,13 @@ mod tests {
         let line = line_fit(&[(0.0, 1.0), (1.0, 3.0), (2.0, 5.0)]).unwrap();
         assert!((line.slope - 2.0).abs() < 1e-15 && (line.x_at(4.0) - 1.5).abs() < 1e-15);
         assert_eq!(line_fit(&[(1.0, 1.0), (1.0, 2.0)]), None);
+        // Residuals +1, -2, +1 about y = x: rss 6, sxx 2, se = sqrt(6 / 1 / 2).
+        let line = line_fit(&[(0.0, 1.0), (1.0, -1.0), (2.0, 3.0)]).unwrap();
+        assert!((line.slope - 1.0).abs() < 1e-15);
+        assert!(
+            (line.slope_se - 3f64.sqrt()).abs() < 1e-12,
+            "{}",
+            line.slope_se
+        );
     }
 }

@@ -36,18 +36,38 @@ pub struct Scales {
     pub force_scale_n: f64,
     /// Energy scale B/l (N mm).
     pub energy_scale_n_mm: f64,
+    /// 95 % interval of l (mm): from zeta's interval and the speed's
+    /// (1.96 standard errors), the two added at their worst.
+    pub bending_length_interval_mm: [f64; 2],
 }
 
 impl Scales {
     /// The scales of a run at speed `u` (mm/s) of a wire of rigidity `b`
     /// (N mm^2) in a fluid of friction `zeta` (N s/mm^2).
     pub fn new(b_n_mm2: f64, zeta_n_s_mm2: f64, u_mm_s: f64) -> Self {
+        Self::with_interval(b_n_mm2, zeta_n_s_mm2, [zeta_n_s_mm2; 2], u_mm_s, 0.0)
+    }
+
+    /// As [`Scales::new`], with zeta's 95 % interval (N s/mm^2) and the
+    /// speed's standard error (mm/s) for the interval of l.
+    pub fn with_interval(
+        b_n_mm2: f64,
+        zeta_n_s_mm2: f64,
+        zeta_interval: [f64; 2],
+        u_mm_s: f64,
+        u_se_mm_s: f64,
+    ) -> Self {
         let l = master::bending_length_mm(b_n_mm2, zeta_n_s_mm2, u_mm_s);
+        let du = 1.96 * u_se_mm_s;
+        // l falls as zeta U grows.
+        let lo = master::bending_length_mm(b_n_mm2, zeta_interval[1], u_mm_s + du);
+        let hi = master::bending_length_mm(b_n_mm2, zeta_interval[0], (u_mm_s - du).max(1e-9));
         Self {
             bending_length_mm: l,
             time_scale_s: l / u_mm_s,
             force_scale_n: b_n_mm2 / (l * l),
             energy_scale_n_mm: b_n_mm2 / l,
+            bending_length_interval_mm: [lo.min(l), hi.max(l)],
         }
     }
 }
@@ -65,6 +85,8 @@ pub struct Scaled {
     pub undecided: Option<String>,
     /// Extruded length at the peak (mm).
     pub peak_length_mm: Option<f64>,
+    /// Extruded lengths (mm) at the ends of the peak's time interval.
+    pub peak_length_interval_mm: Option<[f64; 2]>,
     /// The scales; `None` while zeta is unknown.
     pub scales: Option<Scales>,
 }
@@ -90,6 +112,24 @@ impl Scaled {
     /// The peak force over B/l^2.
     pub fn peak_force_star(&self) -> Option<f64> {
         Some(self.peak?.force_n / self.scales?.force_scale_n)
+    }
+
+    /// 95 % interval of the critical length over l: the lengths where the
+    /// peak may lie, over l's interval.
+    pub fn critical_length_star_interval(&self) -> Option<[f64; 2]> {
+        let lc = self.critical_length_mm()?;
+        let [a, b] = self.peak_length_interval_mm.unwrap_or([lc; 2]);
+        let [lo, hi] = self.scales?.bending_length_interval_mm;
+        Some([a.min(lc) / hi, b.max(lc) / lo])
+    }
+
+    /// 95 % interval of the peak force over B/l^2 (F l^2 / B), from l's.
+    pub fn peak_force_star_interval(&self) -> Option<[f64; 2]> {
+        let f = self.peak?.force_n;
+        let s = self.scales?;
+        let b = s.force_scale_n * s.bending_length_mm * s.bending_length_mm;
+        let [lo, hi] = s.bending_length_interval_mm;
+        Some([f * lo * lo / b, f * hi * hi / b])
     }
 }
 
@@ -121,6 +161,12 @@ pub fn peak(r: &RunResult, extrusion_length_mm: f64) -> Scaled {
         .filter_map(|f| Some((f.measurement.time_s, f.measurement.length_mm?)))
         .collect();
     let mut peak_length_mm = peak.and_then(|p| master::interpolate(&lengths, p.time_s));
+    let at = |t: f64| {
+        master::interpolate(&lengths, t)
+            .or_else(|| lengths.last().filter(|l| t >= l.0).map(|l| l.1))
+    };
+    let peak_length_interval_mm =
+        peak.and_then(|p| Some([at(p.time_interval_s[0])?, at(p.time_interval_s[1])?]));
     let mut undecided = undecided;
     if let Some(l) =
         peak_length_mm.filter(|&l| l > extrusion_length_mm * (1.0 + EXTRUSION_TOLERANCE))
@@ -134,6 +180,7 @@ pub fn peak(r: &RunResult, extrusion_length_mm: f64) -> Scaled {
         speed_mm_s: speed,
         speed_source: source,
         peak_length_mm,
+        peak_length_interval_mm,
         peak,
         undecided,
         scales: None,

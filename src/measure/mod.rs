@@ -183,6 +183,8 @@ pub struct RunMeasurement {
     pub stop_source: StopSource,
     /// Extrusion speed fitted to the measured lengths (mm/s), if enough frames.
     pub measured_speed_mm_s: Option<f64>,
+    /// Its standard error from the residuals (mm/s).
+    pub speed_se_mm_s: Option<f64>,
     /// Frames from time zero to the stop.
     pub frames: Vec<FrameMeasurement>,
     /// Frames decoded.
@@ -281,7 +283,8 @@ pub fn measure_run(
         .filter(|f| f.time_s <= stop_time_s)
         .collect();
     let min_length_mm = settings.speed_fit_min_fraction * setup.wire.extrusion_length_mm;
-    let measured_speed_mm_s = fit_speed(&frames, min_length_mm);
+    let speed_fit = fit_speed(&frames, min_length_mm);
+    let measured_speed_mm_s = speed_fit.map(|f| f.0);
     let mut implausible = Vec::new();
     check_views_agree(&frames, min_length_mm, &files)?;
     if let Some(u) = measured_speed_mm_s {
@@ -315,6 +318,7 @@ pub fn measure_run(
         stop_time_s,
         stop_source,
         measured_speed_mm_s,
+        speed_se_mm_s: speed_fit.map(|f| f.1),
         frames,
         frames_decoded: files.frame_count,
         force_series,
@@ -836,9 +840,10 @@ fn check_views_agree(
     Ok(())
 }
 
-/// Least-squares slope of length against time (mm/s) over frames longer
+/// Least-squares slope of length against time and its standard error
+/// (mm/s) over frames longer
 /// than `min_length_mm`, before the stop.
-fn fit_speed(frames: &[FrameMeasurement], min_length_mm: f64) -> Option<f64> {
+fn fit_speed(frames: &[FrameMeasurement], min_length_mm: f64) -> Option<(f64, f64)> {
     let pts: Vec<(f64, f64)> = frames
         .iter()
         .filter_map(|f| Some((f.time_s, f.length_mm?)))
@@ -847,7 +852,7 @@ fn fit_speed(frames: &[FrameMeasurement], min_length_mm: f64) -> Option<f64> {
     if pts.len() < 3 {
         return None;
     }
-    crate::stats::line_fit(&pts).map(|line| line.slope)
+    crate::stats::line_fit(&pts).map(|line| (line.slope, line.slope_se))
 }
 
 #[cfg(test)]

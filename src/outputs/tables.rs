@@ -34,7 +34,7 @@ pub const TIMESERIES_HEADER: [&str; 15] = [
 ];
 
 /// The header of `summary.csv`: the contract's columns first.
-pub const SUMMARY_HEADER: [&str; 18] = [
+pub const SUMMARY_HEADER: [&str; 24] = [
     "run_id",
     "status",
     "message",
@@ -53,6 +53,12 @@ pub const SUMMARY_HEADER: [&str; 18] = [
     "frames",
     "frames_with_energy",
     "peak_drop",
+    "bending_length_lo_mm",
+    "bending_length_hi_mm",
+    "critical_length_star_lo",
+    "critical_length_star_hi",
+    "peak_force_star_lo",
+    "peak_force_star_hi",
 ];
 
 /// `runs/<id>/timeseries.csv`: one row per frame from time zero to the
@@ -151,6 +157,12 @@ pub(super) fn write_summary(
                     .count()
                     .to_string(),
                 opt(peak.map(|p| p.drop)),
+                opt(s.and_then(|s| Some(s.scales?.bending_length_interval_mm[0]))),
+                opt(s.and_then(|s| Some(s.scales?.bending_length_interval_mm[1]))),
+                opt(s.and_then(|s| Some(s.critical_length_star_interval()?[0]))),
+                opt(s.and_then(|s| Some(s.critical_length_star_interval()?[1]))),
+                opt(s.and_then(|s| Some(s.peak_force_star_interval()?[0]))),
+                opt(s.and_then(|s| Some(s.peak_force_star_interval()?[1]))),
             ]
         }
     });

@@ -28,6 +28,9 @@ pub struct MeasuredPeak {
     /// The smoothed force's fall from the peak to its lowest after it, as a
     /// fraction of the peak (the run buckles at [`DROP_FRACTION`] or more).
     pub drop: f64,
+    /// Run times (s) between which the smoothed force stays within two of
+    /// its standard errors of the peak: where the peak may lie.
+    pub time_interval_s: [f64; 2],
 }
 
 /// The peak of a measured force `(run time (s), force (N))` at the DAQ's
@@ -62,11 +65,37 @@ pub fn measured_peak(force: &[(f64, f64)]) -> MeasuredPeak {
     } else {
         0.0
     };
+    // The smoothed force's standard error: the raw force's scatter about
+    // it, over the window's samples.
+    let window = (2 * half + 1) as f64;
+    let scatter: Vec<f64> = smooth
+        .iter()
+        .zip(&f[half..])
+        .map(|(s, raw)| raw.1 - s.1)
+        .collect();
+    let (_, sd) = crate::stats::mean_std(&scatter);
+    let band = 2.0 * sd.unwrap_or(0.0) / window.sqrt();
+    let near = |i: &usize| smooth[*i].1 >= peak.1 - band;
+    let first = (0..=peak_i.min(smooth.len().saturating_sub(1)))
+        .rev()
+        .take_while(near)
+        .last()
+        .unwrap_or(peak_i);
+    let last = (peak_i..smooth.len())
+        .take_while(near)
+        .last()
+        .unwrap_or(peak_i);
+    let time_interval_s = if smooth.is_empty() {
+        [peak.0; 2]
+    } else {
+        [smooth[first].0, smooth[last].0]
+    };
     MeasuredPeak {
         time_s: peak.0,
         force_n: peak.1,
         buckles,
         drop,
+        time_interval_s,
     }
 }
 
