@@ -43,6 +43,8 @@ enum BenchTarget {
     Vision,
     /// The pipeline's settings against the campaign's truth.
     Pipeline,
+    /// The pipeline on random rigs, each against its truth.
+    Robustness,
     /// All of them.
     All,
 }
@@ -86,8 +88,11 @@ enum Command {
         #[arg(long, default_value_t = 1)]
         seed: u64,
         /// Rig and campaign parameters (TOML); the defaults are the paper's rig.
-        #[arg(long)]
+        #[arg(long, conflicts_with = "random_rig")]
         config: Option<PathBuf>,
+        /// A random rig drawn from the documented ranges (`synth::rig`), by the seed.
+        #[arg(long)]
+        random_rig: bool,
     },
     /// Measure speed against error and print the tables.
     Bench {
@@ -100,6 +105,9 @@ enum Command {
         /// A synthetic campaign with its truth.json (vision and pipeline).
         #[arg(long, default_value = "data-samples")]
         data: PathBuf,
+        /// Random rigs to try (robustness), seeds 1..=N.
+        #[arg(long, default_value_t = 20)]
+        campaigns: u64,
     },
     /// Simulate the lengthening elastica in dimensionless units, from t* = 1.
     Simulate {
@@ -159,8 +167,18 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             zeta_u_n_per_um,
             critical_ratio,
         ),
-        Command::Synth { out, seed, config } => synth(&out, seed, config.as_deref()),
-        Command::Bench { target, out, data } => {
+        Command::Synth {
+            out,
+            seed,
+            config,
+            random_rig,
+        } => synth(&out, seed, config.as_deref(), random_rig),
+        Command::Bench {
+            target,
+            out,
+            data,
+            campaigns,
+        } => {
             let all = matches!(target, BenchTarget::All);
             if all || matches!(target, BenchTarget::Sim) {
                 bench_sim(&out)?;
@@ -170,6 +188,9 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             }
             if all || matches!(target, BenchTarget::Pipeline) {
                 bench_pipeline(&data, &out)?;
+            }
+            if all || matches!(target, BenchTarget::Robustness) {
+                bench_robustness(campaigns, &out)?;
             }
             Ok(ExitCode::SUCCESS)
         }
@@ -303,10 +324,16 @@ fn predict(
 }
 
 /// `spaghetti synth`: a synthetic campaign with its truth.
-fn synth(out: &Path, seed: u64, config: Option<&Path>) -> anyhow::Result<ExitCode> {
+fn synth(
+    out: &Path,
+    seed: u64,
+    config: Option<&Path>,
+    random_rig: bool,
+) -> anyhow::Result<ExitCode> {
     use spaghetti::synth;
     let cfg = match config {
         Some(path) => synth::SynthConfig::load(path)?,
+        None if random_rig => synth::rig::random_rig(seed),
         None => synth::SynthConfig::default(),
     };
     let command = std::env::args().skip(1).collect::<Vec<_>>().join(" ");
@@ -573,5 +600,120 @@ fn bench_pipeline(data: &std::path::Path, out: &std::path::Path) -> anyhow::Resu
         kept.join(", ")
     );
     eprintln!("wrote {} and its plots", path.display());
+    Ok(())
+}
+
+fn bench_robustness(campaigns: u64, out: &Path) -> anyhow::Result<()> {
+    use spaghetti::bench::robustness;
+    let work = tempfile::tempdir()?;
+    println!("{}", robustness::table_header());
+    let mut rows = Vec::new();
+    for seed in 1..=campaigns {
+        match robustness::score_rig(seed, work.path()) {
+            Ok(r) => {
+                println!("{}", r.table_line());
+                rows.push(r);
+            }
+            Err(e) => println!("{seed:>5} failed: {e}"),
+        }
+        // Each rig's frames are deleted once scored (disk).
+        let _ = std::fs::remove_dir_all(work.path().join(format!("rig{seed}")));
+    }
+    let dist = |name: &str, unit: &str, v: Vec<f64>| {
+        let mut v: Vec<f64> = v.into_iter().filter(|x| x.is_finite()).collect();
+        v.sort_by(f64::total_cmp);
+        if v.is_empty() {
+            return println!("{name:>28}: none");
+        }
+        let q = |p: f64| v[((v.len() - 1) as f64 * p).round() as usize];
+        println!(
+            "{name:>28}: median {:.4}{unit}, 90 % {:.4}{unit}, max {:.4}{unit} (n = {})",
+            q(0.5),
+            q(0.9),
+            v[v.len() - 1],
+            v.len()
+        );
+    };
+    dist(
+        "|zeta error| (%)",
+        "",
+        rows.iter().map(|r| 100.0 * r.zeta_rel_err.abs()).collect(),
+    );
+    dist(
+        "zeta half-width (%)",
+        "",
+        rows.iter().map(|r| 100.0 * r.zeta_half_width).collect(),
+    );
+    dist(
+        "sync error - limit (frames)",
+        "",
+        rows.iter()
+            .map(|r| r.sync_err_frames - r.sync_limit_frames)
+            .collect(),
+    );
+    dist(
+        "critical length error (l)",
+        "",
+        rows.iter().map(|r| r.critical_err).collect(),
+    );
+    dist(
+        "energy after buckling (%)",
+        "",
+        rows.iter().map(|r| 100.0 * r.energy_after_rms).collect(),
+    );
+    dist(
+        "spurious energy (B/l)",
+        "",
+        rows.iter().map(|r| r.spurious_max_star).collect(),
+    );
+    let covered = rows.iter().filter(|r| r.zeta_covered).count();
+    let [ci, cn] = rows.iter().fold([0, 0], |a, r| {
+        [a[0] + r.critical_covered[0], a[1] + r.critical_covered[1]]
+    });
+    let lost: usize = rows.iter().map(|r| r.runs - r.runs_ok).sum();
+    let wrong: usize = rows.iter().map(|r| r.critical_wrong).sum();
+    println!(
+        "zeta's 95 % interval holds the truth on {covered} of {} rigs; critical-length intervals {ci} of {cn}; runs lost {lost}; buckling missed or invented {wrong}",
+        rows.len()
+    );
+    let path = out.join("bench_robustness.csv");
+    spaghetti::outputs::write_csv_fields(
+        &path,
+        &[
+            "seed",
+            "fps",
+            "exposure_fraction",
+            "runs",
+            "runs_ok",
+            "zeta_rel_err",
+            "zeta_covered",
+            "zeta_half_width",
+            "sync_err_frames",
+            "sync_limit_frames",
+            "critical_err_star",
+            "critical_wrong",
+            "energy_after_rel_rms",
+            "spurious_max_star",
+        ],
+        rows.iter().map(|r| {
+            vec![
+                r.seed.to_string(),
+                r.fps.to_string(),
+                r.exposure_fraction.to_string(),
+                r.runs.to_string(),
+                r.runs_ok.to_string(),
+                r.zeta_rel_err.to_string(),
+                r.zeta_covered.to_string(),
+                r.zeta_half_width.to_string(),
+                r.sync_err_frames.to_string(),
+                r.sync_limit_frames.to_string(),
+                r.critical_err.to_string(),
+                r.critical_wrong.to_string(),
+                r.energy_after_rms.to_string(),
+                r.spurious_max_star.to_string(),
+            ]
+        }),
+    )?;
+    eprintln!("wrote {}", path.display());
     Ok(())
 }

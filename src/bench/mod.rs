@@ -5,6 +5,7 @@
 
 pub mod pareto;
 pub mod pipeline;
+pub mod robustness;
 pub mod vision;
 
 use std::collections::HashMap;

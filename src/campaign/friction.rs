@@ -8,9 +8,12 @@
 //! different with every run's optics and speed; a tare error) would
 //! otherwise bias zeta by its ratio to the window's lengths, a few tenths
 //! of a per cent, as large as the noise and the same in every frame of the
-//! run. Over 30 slow-run campaigns of data-samples' rig the through-origin
-//! fit was off by -0.10 % on average (RMS 0.23 %, intervals holding the
-//! truth in 8 of 10), the within-run fit by -0.01 % (RMS 0.18 %, 27 of 30).
+//! run. Over the slow-run campaigns of data-samples' rig (`synth --seed
+//! 101..110` with one speed, 90 mm/s) the through-origin fit was off by
+//! -0.10 % on average (RMS 0.23 %, its interval holding the truth in 8 of
+//! 10); over seeds 101..130 the within-run fit is off by -0.01 % (RMS
+//! 0.16 %, at most 0.38 %), its interval (mean half-width 0.40 %) holding
+//! the truth in 27 of 30.
 //!
 //! The least-squares slope has a standard error from the residuals, but the
 //! residuals of neighbouring frames are correlated (the same wire, the same

@@ -83,6 +83,8 @@ pub struct Scaled {
     pub peak: Option<buckling::MeasuredPeak>,
     /// Why the peak and the buckling cannot be decided.
     pub undecided: Option<String>,
+    /// A warning on a decision close to its rule (a borderline buckling).
+    pub note: Option<String>,
     /// Extruded length at the peak (mm).
     pub peak_length_mm: Option<f64>,
     /// Extruded lengths (mm) at the ends of the peak's time interval.
@@ -133,6 +135,10 @@ impl Scaled {
     }
 }
 
+/// A run that falls after its peak by this fraction of the buckling rule's
+/// drop, or more, without buckling, is borderline (warned).
+const BORDERLINE: f64 = 0.25;
+
 /// A length at the force peak beyond the extrusion length by more than this
 /// fraction is implausible (a wrong scale).
 const EXTRUSION_TOLERANCE: f64 = 0.05;
@@ -176,9 +182,19 @@ pub fn peak(r: &RunResult, extrusion_length_mm: f64) -> Scaled {
         ));
         peak_length_mm = None;
     }
+    let note = peak
+        .filter(|p| !p.buckles && p.drop >= BORDERLINE * buckling::DROP_FRACTION)
+        .map(|p| {
+            format!(
+                "borderline: the force falls {:.2} % after its peak, under the {:.0} % that says it buckled",
+                100.0 * p.drop,
+                100.0 * buckling::DROP_FRACTION
+            )
+        });
     Scaled {
         speed_mm_s: speed,
         speed_source: source,
+        note,
         peak_length_mm,
         peak_length_interval_mm,
         peak,

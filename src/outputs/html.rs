@@ -83,6 +83,7 @@ pub(super) fn write_html(path: &Path, page: &Page) -> Result<(), OutputError> {
                     let s = p.scaled;
                     let mut message = r.measurement.warnings.clone();
                     message.extend(s.undecided.clone());
+                    message.extend(s.note.clone());
                     h.push_str(&format!(
                         "<tr><td>{}</td><td>ok</td><td>{:.1}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{:.4}</td><td style=\"text-align:left\">{}</td></tr>\n",
                         r.measurement.run_id,

@@ -130,6 +130,9 @@ pub(super) fn write_summary(
             if let Some(why) = s.and_then(|s| s.undecided.clone()) {
                 warnings.push(why);
             }
+            if let Some(note) = s.and_then(|s| s.note.clone()) {
+                warnings.push(note);
+            }
             if s.is_none_or(|s| s.scales.is_none()) && !campaign_note.is_empty() {
                 warnings.push(campaign_note.to_string());
             }

@@ -18,6 +18,7 @@
 pub mod daq;
 pub mod preview;
 pub mod render;
+pub mod rig;
 pub mod truth;
 pub mod wire;
 

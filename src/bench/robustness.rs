@@ -1,0 +1,207 @@
+//! The pipeline on random rigs ([`crate::synth::rig`]), each scored against
+//! its truth: zeta and its interval, the sync, the critical lengths and
+//! their intervals, the energy after buckling, spurious energy on frames
+//! before it, and runs lost. `spaghetti bench robustness --campaigns N`
+//! prints each error's distribution; `tests/robustness.rs` holds a few rigs
+//! to the targets.
+
+use std::path::Path;
+
+use crate::config::PipelineConfig;
+use crate::pipeline::{self, RunOutcome, Silent};
+use crate::synth::{self, rig};
+
+/// One random rig's errors against its truth.
+#[derive(Debug, Clone)]
+pub struct RigScore {
+    /// The rig's seed.
+    pub seed: u64,
+    /// Frames per second and exposure as a fraction of the period.
+    pub fps: f64,
+    /// Exposure over the frame period.
+    pub exposure_fraction: f64,
+    /// Runs, and runs measured.
+    pub runs: usize,
+    /// Runs the pipeline measured.
+    pub runs_ok: usize,
+    /// Campaign-level results not made.
+    pub problems: Vec<String>,
+    /// zeta's relative error; NaN when not fitted.
+    pub zeta_rel_err: f64,
+    /// Whether zeta's 95 % interval holds the truth.
+    pub zeta_covered: bool,
+    /// zeta's interval half-width, relative.
+    pub zeta_half_width: f64,
+    /// Worst sync error over the runs, in frame periods.
+    pub sync_err_frames: f64,
+    /// The sync's physical limit for this exposure (frame periods): 0.05
+    /// inside an exposure, half the dark gap in it.
+    pub sync_limit_frames: f64,
+    /// Worst critical-length error (l) over runs that buckle in truth and
+    /// were found to; NaN when none.
+    pub critical_err: f64,
+    /// Runs whose buckling was missed or invented.
+    pub critical_wrong: usize,
+    /// Of those, the runs that said so (a borderline note or an undecided peak).
+    pub critical_wrong_flagged: usize,
+    /// Critical-length intervals holding the truth, and intervals.
+    pub critical_covered: [usize; 2],
+    /// RMS relative error of the energy after the force peak at the
+    /// fastest speed (frames with a true energy above 0.5 B/l).
+    pub energy_after_rms: f64,
+    /// Worst |E - E_true| (B/l) over frames between 1 and 6 l before the peak.
+    pub spurious_max_star: f64,
+}
+
+/// Make rig `seed` in `dir`, run the pipeline on it, score it.
+pub fn score_rig(seed: u64, dir: &Path) -> Result<RigScore, String> {
+    let cfg = rig::random_rig(seed);
+    let data = dir.join(format!("rig{seed}"));
+    let truth = synth::write_campaign(&cfg, seed, "bench robustness", &data, &Silent)
+        .map_err(|e| e.to_string())?;
+    let pc = PipelineConfig {
+        data: data.clone(),
+        out: dir.join(format!("out{seed}")),
+        ..PipelineConfig::default()
+    };
+    let campaign = pipeline::run(&pc, &Silent).map_err(|e| e.to_string())?;
+    let period = 1.0 / cfg.camera.fps;
+    let exposure_fraction = cfg.camera.exposure_s * cfg.camera.fps;
+    let b = cfg.rig.bending_rigidity_n_mm2;
+    let (zeta_rel_err, zeta_covered, zeta_half_width) = match &campaign.friction {
+        Some(Ok(f)) => {
+            let [lo, hi] = f
+                .fit
+                .as_ref()
+                .map_or([f.zeta_pa_s; 2], |x| x.interval_95_pa_s);
+            (
+                f.zeta_pa_s / truth.zeta_pa_s - 1.0,
+                lo <= truth.zeta_pa_s && truth.zeta_pa_s <= hi,
+                (hi - lo) / 2.0 / f.zeta_pa_s,
+            )
+        }
+        _ => (f64::NAN, false, f64::NAN),
+    };
+    let fastest = cfg.campaign.speeds_mm_s.iter().copied().fold(0.0, f64::max);
+    let mut score = RigScore {
+        seed,
+        fps: cfg.camera.fps,
+        exposure_fraction,
+        runs: campaign.outcomes.len(),
+        runs_ok: campaign.runs_ok(),
+        problems: campaign.problems.clone(),
+        zeta_rel_err,
+        zeta_covered,
+        zeta_half_width,
+        sync_err_frames: 0.0,
+        sync_limit_frames: 0.05f64.max((1.0 - exposure_fraction) / 2.0),
+        critical_err: f64::NAN,
+        critical_wrong: 0,
+        critical_wrong_flagged: 0,
+        critical_covered: [0, 0],
+        energy_after_rms: f64::NAN,
+        spurious_max_star: 0.0,
+    };
+    let (mut esq, mut en) = (0.0, 0usize);
+    for o in &campaign.outcomes {
+        let RunOutcome::Ok {
+            run,
+            scaled: Some(s),
+        } = o
+        else {
+            continue;
+        };
+        let m = &run.measurement;
+        let t = truth
+            .runs
+            .iter()
+            .find(|t| t.run_id == m.run_id)
+            .ok_or("a run without truth")?;
+        score.sync_err_frames = score
+            .sync_err_frames
+            .max((m.sync_offset_s - t.sync_offset_s).abs() / period);
+        // Whether it buckled needs no zeta; where, in l, does.
+        if t.critical_length_star.is_some() != s.buckles() {
+            score.critical_wrong += 1;
+            score.critical_wrong_flagged +=
+                usize::from(s.note.is_some() || s.undecided.is_some() || !m.implausible.is_empty());
+        }
+        if let (Some(a), Some(x)) = (t.critical_length_star, s.critical_length_star()) {
+            let e = (a - x).abs();
+            score.critical_err = if score.critical_err.is_nan() {
+                e
+            } else {
+                score.critical_err.max(e)
+            };
+            if let Some([lo, hi]) = s.critical_length_star_interval() {
+                score.critical_covered[1] += 1;
+                score.critical_covered[0] += usize::from(lo <= a && a <= hi);
+            }
+        }
+        let l = t.bending_length_mm;
+        let peak_s = s.peak.map_or(f64::INFINITY, |p| p.time_s);
+        for f in &run.frames {
+            let (Some(e), Some(ft)) = (f.energies, t.frames.get(f.measurement.index)) else {
+                continue;
+            };
+            let scale = b / l;
+            if f.measurement.time_s < peak_s && (l..=6.0 * l).contains(&ft.length_mm) {
+                score.spurious_max_star = score
+                    .spurious_max_star
+                    .max((e.energy_n_mm - ft.energy_n_mm).abs() / scale);
+            }
+            if m.nominal_speed_mm_s == fastest
+                && f.measurement.time_s > peak_s
+                && ft.energy_n_mm > 0.5 * scale
+            {
+                esq += (e.energy_n_mm / ft.energy_n_mm - 1.0).powi(2);
+                en += 1;
+            }
+        }
+    }
+    if en > 0 {
+        score.energy_after_rms = (esq / en as f64).sqrt();
+    }
+    Ok(score)
+}
+
+/// The header of the printed table.
+pub fn table_header() -> String {
+    format!(
+        "{:>5} {:>6} {:>5} {:>5} {:>9} {:>7} {:>8} {:>8} {:>7} {:>6} {:>9} {:>9}",
+        "seed",
+        "fps",
+        "exp",
+        "runs",
+        "zeta err",
+        "covered",
+        "sync",
+        "limit",
+        "Lcr err",
+        "wrong",
+        "E after",
+        "spurious"
+    )
+}
+
+impl RigScore {
+    /// The rig as a line of the printed table.
+    pub fn table_line(&self) -> String {
+        format!(
+            "{:>5} {:>6.1} {:>5.2} {:>2}/{:<2} {:>+8.3}% {:>7} {:>8.3} {:>8.3} {:>7.3} {:>6} {:>8.1}% {:>9.4}",
+            self.seed,
+            self.fps,
+            self.exposure_fraction,
+            self.runs_ok,
+            self.runs,
+            100.0 * self.zeta_rel_err,
+            self.zeta_covered,
+            self.sync_err_frames,
+            self.sync_limit_frames,
+            self.critical_err,
+            self.critical_wrong,
+            100.0 * self.energy_after_rms,
+            self.spurious_max_star
+        )
+    }
+}
