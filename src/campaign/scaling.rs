@@ -183,7 +183,12 @@ pub fn peak(r: &RunResult, extrusion_length_mm: f64) -> Scaled {
         peak_length_mm = None;
     }
     let note = peak
-        .filter(|p| !p.buckles && p.drop >= BORDERLINE * buckling::DROP_FRACTION)
+        .filter(|p| {
+            // A fall larger than a quarter of the rule's and than the
+            // smoothed force's noise (3 standard errors of each end).
+            let noise = 3.0 * std::f64::consts::SQRT_2 * p.force_se_n / p.force_n;
+            !p.buckles && p.drop >= BORDERLINE * buckling::DROP_FRACTION && p.drop > noise
+        })
         .map(|p| {
             format!(
                 "borderline: the force falls {:.2} % after its peak, under the {:.0} % that says it buckled",

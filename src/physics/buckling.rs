@@ -31,6 +31,8 @@ pub struct MeasuredPeak {
     /// Run times (s) between which the smoothed force stays within two of
     /// its standard errors of the peak: where the peak may lie.
     pub time_interval_s: [f64; 2],
+    /// The smoothed force's standard error (N), from the raw force's scatter.
+    pub force_se_n: f64,
 }
 
 /// The peak of a measured force `(run time (s), force (N))` at the DAQ's
@@ -96,6 +98,7 @@ pub fn measured_peak(force: &[(f64, f64)]) -> MeasuredPeak {
         buckles,
         drop,
         time_interval_s,
+        force_se_n: band / 2.0,
     }
 }
 
