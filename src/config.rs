@@ -178,19 +178,135 @@ impl PipelineConfig {
             path: path.to_path_buf(),
             message,
         };
-        if !(1..=crate::physics::modes::MAX_MODES).contains(&self.modes.max_modes) {
-            return Err(bad(format!(
-                "modes.max_modes = {}: must be 1 to 10",
-                self.modes.max_modes
-            )));
-        }
-        if let Some(z) = self.friction.zeta_pa_s {
-            if !(z.is_finite() && z > 0.0) {
-                return Err(bad(format!("friction.zeta_pa_s = {z}: must be positive")));
+        // (key, value, low, high, unit): low <= value <= high, finite.
+        let m = &self.measure;
+        let t = &m.trace;
+        let f = &self.friction;
+        let sim = &self.simulation;
+        let ranges: [(&str, f64, f64, f64, &str); 15] = [
+            (
+                "modes.max_modes",
+                self.modes.max_modes as f64,
+                1.0,
+                crate::physics::modes::MAX_MODES as f64,
+                "",
+            ),
+            (
+                "measure.chunk_frames",
+                m.chunk_frames as f64,
+                1.0,
+                4096.0,
+                " frames",
+            ),
+            (
+                "measure.pairing_step_mm",
+                m.pairing_step_mm,
+                1e-3,
+                100.0,
+                " mm",
+            ),
+            (
+                "measure.speed_fit_min_fraction",
+                m.speed_fit_min_fraction,
+                0.0,
+                0.9,
+                "",
+            ),
+            ("measure.trace_every", m.trace_every as f64, 1.0, 1000.0, ""),
+            (
+                "measure.trace.smoothing_px",
+                f64::from(t.smoothing_px),
+                0.0,
+                20.0,
+                " px",
+            ),
+            (
+                "measure.trace.smoothing_across_px",
+                f64::from(t.smoothing_across_px),
+                0.0,
+                20.0,
+                " px",
+            ),
+            (
+                "measure.trace.threshold_sigma",
+                f64::from(t.threshold_sigma),
+                0.5,
+                100.0,
+                " sigmas",
+            ),
+            (
+                "measure.trace.max_run_px",
+                t.max_run_px as f64,
+                1.0,
+                10_000.0,
+                " px",
+            ),
+            ("friction.min_time_s", f.min_time_s, 0.0, 1e4, " s"),
+            (
+                "friction.max_length_l",
+                f.max_length_l,
+                0.5,
+                20.0,
+                " bending lengths",
+            ),
+            (
+                "friction.min_length_l",
+                f.min_length_l,
+                0.0,
+                f.max_length_l,
+                " bending lengths (up to max_length_l)",
+            ),
+            (
+                "friction.block_frames",
+                f.block_frames as f64,
+                1.0,
+                1e4,
+                " frames",
+            ),
+            ("simulation.dt", sim.dt, 1e-4, 1.0, " l/U"),
+            (
+                "simulation.resolution",
+                sim.resolution,
+                1.0,
+                200.0,
+                " nodes per l",
+            ),
+        ];
+        for (key, value, lo, hi, unit) in ranges {
+            if !(value.is_finite() && lo <= value && value <= hi) {
+                return Err(bad(format!("{key} = {value}: must be {lo} to {hi}{unit}")));
             }
         }
-        if !(self.simulation.kappa0.is_finite() && self.simulation.kappa0 != 0.0) {
-            return Err(bad("simulation.kappa0 must be a non-zero number".into()));
+        if self.measure.trace.fit_half_rows > 1000 {
+            return Err(bad(format!(
+                "measure.trace.fit_half_rows = {}: must be 0 to 1000 rows",
+                self.measure.trace.fit_half_rows
+            )));
+        }
+        if !(10..=100_000).contains(&f.bootstrap_samples) {
+            return Err(bad(format!(
+                "friction.bootstrap_samples = {}: must be 10 to 100000",
+                f.bootstrap_samples
+            )));
+        }
+        if let Some(z) = f.zeta_pa_s {
+            if !(z.is_finite() && z > 0.0) {
+                return Err(bad(format!(
+                    "friction.zeta_pa_s = {z}: must be positive (Pa s)"
+                )));
+            }
+        }
+        if !(sim.kappa0.is_finite() && sim.kappa0 != 0.0 && sim.kappa0.abs() <= 1.0) {
+            return Err(bad(format!(
+                "simulation.kappa0 = {}: must be non-zero, -1 to 1 (1/l)",
+                sim.kappa0
+            )));
+        }
+        if !(sim.drag_ratio.is_finite() && (0.1..=100.0).contains(&sim.drag_ratio)) {
+            return Err(bad(format!(
+                "simulation.drag_ratio = {}: must be 0.1 to 100",
+                sim.drag_ratio
+            )));
         }
         Ok(())
     }

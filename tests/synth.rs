@@ -1,5 +1,5 @@
 //! Synthetic campaigns read back through the recording format's own rules
-//! (`../shared/recording-format.md`), with a small reader written here from
+//! (`docs/recording-format.md`), with a small reader written here from
 //! the format, not from the generator's structs, and checked against the
 //! truth beside them.
 

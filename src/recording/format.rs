@@ -1,4 +1,4 @@
-//! The recording format of `../shared/recording-format.md`: the contents of
+//! The recording format of `docs/recording-format.md`: the contents of
 //! `setup.toml` and `run.toml`, and the fixed names of the dataset layout.
 //!
 //! These types are what the synthetic-campaign writer serialises and what the

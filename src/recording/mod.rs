@@ -1,4 +1,4 @@
-//! Reading a recording exactly as `../shared/recording-format.md` lays it
+//! Reading a recording exactly as `docs/recording-format.md` lays it
 //! out: `setup.toml`, and per run `run.toml`, `daq.csv` and the frames.
 //! Every error names the file and the line, key or frame; what is odd but
 //! usable becomes a warning the run carries to its summary.

@@ -1,6 +1,6 @@
 //! Synthetic lab campaigns with ground truth (`spaghetti synth`).
 //!
-//! A campaign is written exactly as `../shared/recording-format.md` lays out
+//! A campaign is written exactly as `docs/recording-format.md` lays out
 //! a real one: `setup.toml`, `runs/<id>/{run.toml,daq.csv,frames/}`, plus
 //! `truth.json` and a `preview/` folder at the dataset's root. Each run's
 //! wire moves as the simulator says ([`wire`]: the dimensionless solution for
