@@ -301,7 +301,14 @@ pub fn process_run(
     let mut warnings = dataset.setup_warnings.clone();
     warnings.append(&mut m.warnings);
     m.warnings = warnings;
-    physics::fit_run(m, &dataset.setup, &cfg.modes, &dataset.run_dir(run_id))
+    let rho_floor = physics::fit::smoothing_correlation(f64::from(cfg.measure.trace.smoothing_px));
+    physics::fit_run(
+        m,
+        &dataset.setup,
+        &cfg.modes,
+        rho_floor,
+        &dataset.run_dir(run_id),
+    )
 }
 
 /// Measure and fit every run in parallel.

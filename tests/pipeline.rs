@@ -368,3 +368,46 @@ fn a_straight_wire_has_almost_no_energy() {
     eprintln!("straight wire: {noise:e} N mm; smallest energy at a force peak {at_peak:e} N mm");
     assert!(noise < 0.01 * at_peak, "{noise} vs {at_peak}");
 }
+
+#[test]
+fn frames_before_buckling_get_no_spurious_energy() {
+    // Every frame between 1 and 6 bending lengths, against the energy the
+    // wire truly had (B/l units). Before the robust mode count (the rows'
+    // correlation from the tracer's smoothing, no one-frame jump in the
+    // mode count) 9 of these frames were off by more than 0.005 B/l, the
+    // worst by 0.049.
+    let t = truth();
+    let b = t.bending_rigidity_n_mm2;
+    let (mut n, mut over, mut worst) = (0, 0, 0.0f64);
+    for run in &t.runs {
+        let l = run.bending_length_mm;
+        let (header, rows) = csv_rows(
+            &out_dir()
+                .join("runs")
+                .join(&run.run_id)
+                .join("timeseries.csv"),
+        );
+        let col = |name: &str| header.iter().position(|h| h == name).unwrap();
+        for row in rows {
+            let Ok(e) = row[col("energy_n_mm")].parse::<f64>() else {
+                continue;
+            };
+            let k: usize = row[col("frame")].parse().unwrap();
+            let ft = &run.frames[k];
+            assert_eq!(ft.frame, k);
+            if !(l..=6.0 * l).contains(&ft.length_mm) {
+                continue;
+            }
+            let err = (e - ft.energy_n_mm).abs() / (b / l);
+            n += 1;
+            over += usize::from(err > 0.005);
+            worst = worst.max(err);
+        }
+    }
+    eprintln!("{over} of {n} frames off by more than 0.005 B/l; worst {worst:.4} B/l");
+    assert!(n > 300, "{n}");
+    assert!(
+        over <= n / 100 && worst < 0.01,
+        "{over} of {n}, worst {worst}"
+    );
+}

@@ -120,6 +120,33 @@ pub fn fit_modes(
     max_modes: usize,
     choice: ModeChoice,
 ) -> Option<ModeFit> {
+    fit_modes_correlated(points, x_tip_mm, max_modes, choice, 0.0)
+}
+
+/// The lag-one correlation of neighbouring rows' errors that a tracer
+/// smoothing across rows by a Gaussian of `sigma_px` (px) makes at least:
+/// white noise smoothed by it correlates as `exp(-k^2 / (4 sigma^2))` at
+/// lag k.
+pub fn smoothing_correlation(sigma_px: f64) -> f64 {
+    if sigma_px > 0.0 {
+        (-1.0 / (4.0 * sigma_px * sigma_px)).exp()
+    } else {
+        0.0
+    }
+}
+
+/// [`fit_modes`], with the rows' lag-one error correlation taken as at
+/// least `rho_floor` (see [`smoothing_correlation`]): the largest fit's
+/// residuals alone understate it when that fit has followed correlated
+/// noise (a few rows' sideways wander at the tip), and counting correlated
+/// rows as independent keeps modes of noise.
+pub fn fit_modes_correlated(
+    points: &[[f64; 2]],
+    x_tip_mm: f64,
+    max_modes: usize,
+    choice: ModeChoice,
+    rho_floor: f64,
+) -> Option<ModeFit> {
     let data: Vec<[f64; 2]> = points
         .iter()
         .copied()
@@ -145,7 +172,7 @@ pub fn fit_modes(
             let num: f64 = r.as_slice().windows(2).map(|p| p[0] * p[1]).sum();
             let den: f64 = r.norm_squared();
             let rho = if den > 0.0 {
-                (num / den).clamp(0.0, 0.95)
+                (num / den).clamp(rho_floor.clamp(0.0, 0.95), 0.95)
             } else {
                 0.0
             };
@@ -223,5 +250,57 @@ mod tests {
         let fit = fit_modes(&points, 14.0, 10, ModeChoice::Gcv).unwrap();
         assert!(fit.modes() <= 2);
         assert!(fit_modes(&points[..5], 3.5, 10, ModeChoice::Gcv).is_none());
+    }
+
+    #[test]
+    fn smoothed_noise_correlates_as_the_gaussian_says_and_the_floor_drops_noise_modes() {
+        // exp(-1/4) for a 1 px Gaussian, by hand.
+        assert!((smoothing_correlation(1.0) - 0.778_800_783).abs() < 1e-9);
+        assert_eq!(smoothing_correlation(0.0), 0.0);
+        // Straight wires traced with noise smoothed by that 1 px Gaussian
+        // (so correlated as the floor says), 20 draws: counted as
+        // independent rows the noise earns modes; with the floor it rarely does.
+        use rand::{Rng, SeedableRng};
+        let kernel: Vec<f64> = (-3..=3)
+            .map(|k: i32| (-f64::from(k * k) / 2.0).exp())
+            .collect();
+        let norm: f64 = kernel.iter().sum();
+        let (mut loose_extra, mut floored_extra, mut floored_one) = (0, 0, 0);
+        for seed in 0..20 {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            let white: Vec<f64> = (0..86)
+                .map(|_| 0.03 * (rng.random::<f64>() - 0.5))
+                .collect();
+            let points: Vec<[f64; 2]> = (1..=80)
+                .map(|i| {
+                    let noise: f64 =
+                        (0..7).map(|k| kernel[k] * white[i - 1 + k]).sum::<f64>() / norm;
+                    [i as f64 * 0.75, noise]
+                })
+                .collect();
+            let loose = fit_modes_correlated(&points, 60.0, 10, ModeChoice::Bic, 0.0).unwrap();
+            let floored = fit_modes_correlated(
+                &points,
+                60.0,
+                10,
+                ModeChoice::Bic,
+                smoothing_correlation(1.0),
+            )
+            .unwrap();
+            loose_extra += loose.modes() - 1;
+            floored_extra += floored.modes() - 1;
+            floored_one += usize::from(floored.modes() == 1);
+        }
+        eprintln!(
+            "noise modes over 20 wires: {loose_extra} without the floor, {floored_extra} with it"
+        );
+        assert!(
+            floored_extra < loose_extra,
+            "{floored_extra} vs {loose_extra}"
+        );
+        assert!(
+            floored_one >= 17,
+            "{floored_one} of 20 straight wires kept at one mode"
+        );
     }
 }

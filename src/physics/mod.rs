@@ -55,7 +55,27 @@ pub struct RunResult {
 }
 
 /// Fit and energy of one measured frame.
-pub fn frame_physics(f: FrameMeasurement, setup: &Setup, modes: &ModesConfig) -> FrameResult {
+///
+/// `rho_floor` is the least lag-one correlation of neighbouring rows'
+/// errors ([`fit::smoothing_correlation`] of the tracer's smoothing).
+pub fn frame_physics(
+    f: FrameMeasurement,
+    setup: &Setup,
+    modes: &ModesConfig,
+    rho_floor: f64,
+) -> FrameResult {
+    let caps = vec![modes.max_modes; f.traces.len()];
+    frame_physics_capped(f, setup, modes, rho_floor, &caps)
+}
+
+/// [`frame_physics`] with at most `caps[v]` modes in view `v`.
+fn frame_physics_capped(
+    f: FrameMeasurement,
+    setup: &Setup,
+    modes: &ModesConfig,
+    rho_floor: f64,
+    caps: &[usize],
+) -> FrameResult {
     let blocked = f.flags.iter().any(|x| x.spoils_shape());
     let fits: Vec<Option<ModeFit>> = if blocked {
         vec![None; f.centreline_mm.len()]
@@ -66,10 +86,12 @@ pub fn frame_physics(f: FrameMeasurement, setup: &Setup, modes: &ModesConfig) ->
         f.traces
             .iter()
             .zip(&setup.camera.view)
-            .map(|(t, v)| {
+            .zip(caps)
+            .map(|((t, v), &cap)| {
                 let tip_x = v.x_mm(t.tip_px?[1]);
                 let points = geometry::to_mm(v, &t.raw_points);
-                fit::fit_modes(&points, tip_x, modes.max_modes, modes.choice)
+                let most = cap.min(modes.max_modes).max(1);
+                fit::fit_modes_correlated(&points, tip_x, most, modes.choice, rho_floor)
             })
             .collect()
     };
@@ -92,19 +114,70 @@ pub fn frame_physics(f: FrameMeasurement, setup: &Setup, modes: &ModesConfig) ->
     }
 }
 
-/// Fit every frame of a measured run (in parallel). Fails when no frame
-/// holds enough rows of wire for one mode: such a run says nothing.
+/// A view's mode count may exceed the larger of its neighbouring frames'
+/// by at most this many: the shape changes little in a frame period, and a
+/// count that jumps up for one frame and back has followed noise.
+const MODE_JUMP: usize = 2;
+
+/// Refit, capped, every frame whose mode count in a view exceeds both
+/// neighbours' (the frames before and after it with a fit in that view)
+/// by more than [`MODE_JUMP`]. The caps come from the first fits, so the
+/// result does not depend on the order frames are visited in.
+fn keep_modes_consistent(
+    results: &mut [FrameResult],
+    setup: &Setup,
+    modes: &ModesConfig,
+    rho_floor: f64,
+) {
+    if modes.choice == crate::physics::fit::ModeChoice::Fixed {
+        return;
+    }
+    let views = setup.camera.view.len();
+    let first: Vec<Vec<Option<usize>>> = results.iter().map(|r| r.modes_used.clone()).collect();
+    let neighbour = |i: usize, v: usize, step: isize| -> Option<usize> {
+        let mut j = i as isize + step;
+        while j >= 0 && (j as usize) < first.len() {
+            if let Some(n) = first[j as usize].get(v).copied().flatten() {
+                return Some(n);
+            }
+            j += step;
+        }
+        None
+    };
+    for i in 0..results.len() {
+        let caps: Vec<usize> = (0..views)
+            .map(|v| match (neighbour(i, v, -1), neighbour(i, v, 1)) {
+                (Some(a), Some(b)) => a.max(b) + MODE_JUMP,
+                _ => modes.max_modes,
+            })
+            .collect();
+        let over = first[i]
+            .iter()
+            .zip(&caps)
+            .any(|(n, cap)| n.is_some_and(|n| n > *cap));
+        if over {
+            let f = results[i].measurement.clone();
+            results[i] = frame_physics_capped(f, setup, modes, rho_floor, &caps);
+        }
+    }
+}
+
+/// Fit every frame of a measured run (in parallel), its rows' errors
+/// correlated by at least `rho_floor`. Fails when no frame holds enough
+/// rows of wire for one mode: such a run says nothing.
 pub fn fit_run(
     mut m: RunMeasurement,
     setup: &Setup,
     modes: &ModesConfig,
+    rho_floor: f64,
     run_dir: &std::path::Path,
 ) -> Result<RunResult, RunError> {
     let frames: Vec<FrameMeasurement> = std::mem::take(&mut m.frames);
-    let results: Vec<FrameResult> = frames
+    let mut results: Vec<FrameResult> = frames
         .into_par_iter()
-        .map(|f| frame_physics(f, setup, modes))
+        .map(|f| frame_physics(f, setup, modes, rho_floor))
         .collect();
+    keep_modes_consistent(&mut results, setup, modes, rho_floor);
     if results.iter().all(|r| r.energies.is_none()) {
         return Err(RunError::Unusable(format!(
             "{}: no frame holds enough rows of wire for one mode ({} rows per mode)",
