@@ -6,13 +6,19 @@
 //! 2. **measure and fit**, per run in parallel: read, sync and trace
 //!    ([`crate::measure`]), fit each view's centreline on cantilever modes
 //!    and take the bending energy of the 3-D centreline ([`crate::physics`]);
-//! 3. **friction**: zeta from the slow runs ([`crate::campaign::friction`]);
-//! 4. **scaling**: per run the bending length, the force peak, the critical
-//!    length ([`crate::campaign::scaling`]);
-//! 5. **master curves** and their collapse ([`crate::campaign::master`]);
+//! 3. **peaks**: per run the force peak, whether it buckles and where
+//!    ([`crate::campaign::scaling`]; no zeta needed);
+//! 4. **friction**: zeta from the slow runs' pre-buckling frames
+//!    ([`crate::campaign::friction`]);
+//! 5. **scaling and master curves**: per run the bending length and its
+//!    interval, and the master curves with their collapse
+//!    ([`crate::campaign::master`]);
 //! 6. **model**: the simulator at the campaign's settings, kappa0 fitted to
 //!    the critical lengths ([`crate::model`]);
 //! 7. **provenance**: every input file's size and SHA-256.
+//!
+//! A stage that cannot be made (zeta, the model) is a `problem` of the
+//! campaign, and every result before it is kept.
 //!
 //! It returns a [`Campaign`], which [`crate::outputs::write`] writes. A run
 //! that fails is reported and the others go on.
