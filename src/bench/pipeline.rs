@@ -236,18 +236,19 @@ pub fn bench_setting(dataset: &Dataset, truth: &Truth, setting: &Setting) -> Res
     };
     let zeta = zeta_pa_s / crate::campaign::friction::PA_S_PER_N_S_MM2;
     let (mut ce, mut cn) = (0.0, 0usize);
-    for r in &runs {
+    for (r, peak) in runs.iter().zip(&peaks) {
         let t = truth
             .runs
             .iter()
             .find(|t| t.run_id == r.measurement.run_id)
             .expect("checked above");
-        let s = scaling::scale(
-            r,
-            zeta,
+        // The peaks found above, scaled with this zeta.
+        let mut s = peak.clone();
+        s.scales = Some(scaling::Scales::new(
             truth.bending_rigidity_n_mm2,
-            dataset.setup.wire.extrusion_length_mm,
-        );
+            zeta,
+            s.speed_mm_s,
+        ));
         match (t.critical_length_star, s.critical_length_star()) {
             (Some(a), Some(b)) => {
                 ce += (a - b).abs();

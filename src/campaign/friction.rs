@@ -61,15 +61,22 @@ pub struct FrictionFit {
 fn within_slope(groups: &[&[Point]]) -> Option<f64> {
     let (mut sxx, mut sxy) = (0.0, 0.0);
     for g in groups.iter().filter(|g| g.len() >= 2) {
-        let n = g.len() as f64;
-        let mx = g.iter().map(|p| p.u_l_mm2_s).sum::<f64>() / n;
-        let my = g.iter().map(|p| p.force_n).sum::<f64>() / n;
+        let (mx, my) = means(g);
         for p in g.iter() {
             sxx += (p.u_l_mm2_s - mx).powi(2);
             sxy += (p.u_l_mm2_s - mx) * (p.force_n - my);
         }
     }
     (sxx > 0.0).then(|| sxy / sxx)
+}
+
+/// A run's mean U L (mm^2/s) and mean force (N); zeros when empty.
+fn means(run: &[Point]) -> (f64, f64) {
+    let n = run.len().max(1) as f64;
+    (
+        run.iter().map(|p| p.u_l_mm2_s).sum::<f64>() / n,
+        run.iter().map(|p| p.force_n).sum::<f64>() / n,
+    )
 }
 
 /// Pa s per N s/mm^2.
@@ -96,11 +103,9 @@ pub fn fit(
     let mut rss = 0.0;
     let mut sxx = 0.0;
     for g in &groups {
-        let n = g.len().max(1) as f64;
-        let mx = g.iter().map(|p| p.u_l_mm2_s).sum::<f64>() / n;
-        let my = g.iter().map(|p| p.force_n).sum::<f64>() / n;
-        for p in g.iter() {
-            rss += (p.force_n - my - zeta * (p.u_l_mm2_s - mx)).powi(2);
+        let (mx, _) = means(g);
+        for (p, r) in g.iter().zip(run_residuals(g, zeta)) {
+            rss += r.powi(2);
             sxx += (p.u_l_mm2_s - mx).powi(2);
         }
     }
@@ -260,6 +265,8 @@ struct Candidates {
     speed_mm_s: f64,
     /// The speed's relative standard error.
     speed_rel_se: f64,
+    /// The window's first guess, `[0, half the critical length]` (mm).
+    first_guess_mm: [f64; 2],
     frames: Vec<(f64, f64, f64)>,
 }
 
@@ -279,105 +286,12 @@ pub fn from_slow_runs(
     cfg: &FrictionConfig,
 ) -> Result<FrictionReport, FrictionError> {
     let mut warnings = Vec::new();
-    // A run a plausibility check caught is kept out.
-    let plausible: Vec<&ScaledRun> = runs
-        .iter()
-        .filter(|r| {
-            let m = &r.run.measurement;
-            let named = cfg.runs.is_empty() || cfg.runs.contains(&m.run_id);
-            if named && !m.implausible.is_empty() {
-                warnings.push(format!(
-                    "run {}: left out of the friction fit: {}",
-                    m.run_id,
-                    m.implausible.join("; ")
-                ));
-            }
-            m.implausible.is_empty()
-        })
-        .collect();
-    let chosen: Vec<&ScaledRun> = if cfg.runs.is_empty() {
-        let slowest = plausible
-            .iter()
-            .map(|r| r.run.measurement.nominal_speed_mm_s)
-            .fold(f64::INFINITY, f64::min);
-        plausible
-            .into_iter()
-            .filter(|r| r.run.measurement.nominal_speed_mm_s <= slowest * (1.0 + 1e-9))
-            .collect()
-    } else {
-        plausible
-            .into_iter()
-            .filter(|r| cfg.runs.contains(&r.run.measurement.run_id))
-            .collect()
-    };
+    let chosen = choose_runs(runs, cfg, &mut warnings);
     if chosen.is_empty() {
         return Err(FrictionError::NoSlowRun);
     }
-    let mut candidates = Vec::new();
-    for r in &chosen {
-        let m = &r.run.measurement;
-        let Some(u) = m.measured_speed_mm_s else {
-            warnings.push(format!(
-                "run {}: no measured speed, left out of the friction fit",
-                m.run_id
-            ));
-            continue;
-        };
-        // Before the peak of a run that buckles: past it C0 = zeta U L fails.
-        let end_s = r
-            .scaled
-            .peak
-            .filter(|p| p.buckles)
-            .map_or(f64::INFINITY, |p| p.time_s);
-        let frames: Vec<(f64, f64, f64)> = r
-            .run
-            .frames
-            .iter()
-            .filter(|f| f.measurement.time_s >= cfg.min_time_s && f.measurement.time_s <= end_s)
-            .filter_map(|f| {
-                let fm = &f.measurement;
-                Some((fm.time_s, fm.length_mm?, fm.force_n?))
-            })
-            .collect();
-        candidates.push(Candidates {
-            run_id: m.run_id.clone(),
-            speed_mm_s: u,
-            speed_rel_se: m.speed_se_mm_s.map_or(0.0, |se| se / u),
-            frames,
-        });
-    }
-    // First guess: half the critical length (or of the longest frame).
-    let mut limits: Vec<[f64; 2]> = chosen
-        .iter()
-        .filter(|r| r.run.measurement.measured_speed_mm_s.is_some())
-        .zip(&candidates)
-        .map(|(r, c)| {
-            let longest = c.frames.iter().map(|f| f.1).fold(0.0, f64::max);
-            let upper = r.scaled.critical_length_mm().unwrap_or(longest);
-            [0.0, 0.5 * upper]
-        })
-        .collect();
-    let mut result = None;
-    for _ in 0..MAX_PASSES {
-        let points = window_points(&candidates, &limits);
-        let Some(zeta) = robust_slope(&points) else {
-            break;
-        };
-        let new_limits: Vec<[f64; 2]> = candidates
-            .iter()
-            .map(|c| {
-                let l = crate::campaign::master::bending_length_mm(b_n_mm2, zeta, c.speed_mm_s);
-                [cfg.min_length_l * l, cfg.max_length_l * l]
-            })
-            .collect();
-        let settled = new_limits == limits;
-        limits = new_limits;
-        result = Some(zeta);
-        if settled {
-            break;
-        }
-    }
-    result.ok_or(FrictionError::TooFewFrames)?;
+    let candidates = candidates_of(&chosen, cfg, &mut warnings);
+    let limits = settle_window(&candidates, b_n_mm2, cfg).ok_or(FrictionError::TooFewFrames)?;
     let points = window_points(&candidates, &limits);
     let kept = without_outliers(&points);
     let outliers: usize = points
@@ -405,9 +319,146 @@ pub fn from_slow_runs(
             fit.frames
         ));
     }
-    let windows_s = candidates
+    Ok(FrictionReport {
+        zeta_pa_s: fit.zeta_pa_s,
+        source: ZetaSource::Fitted,
+        doubtful: fit.frames < MIN_TRUSTED_FRAMES,
+        fit: Some(fit),
+        runs: candidates.iter().map(|c| c.run_id.clone()).collect(),
+        windows_s: window_times(&candidates, &limits),
+        windows_mm: limits,
+        min_time_s: cfg.min_time_s,
+        min_length_l: cfg.min_length_l,
+        max_length_l: cfg.max_length_l,
+        warnings,
+    })
+}
+
+/// The runs to fit zeta from: those `cfg.runs` names, or every run at the
+/// slowest nominal speed; a run a plausibility check caught is kept out
+/// (said in `warnings`).
+fn choose_runs<'a, 'r>(
+    runs: &'a [ScaledRun<'r>],
+    cfg: &FrictionConfig,
+    warnings: &mut Vec<String>,
+) -> Vec<&'a ScaledRun<'r>> {
+    let plausible: Vec<&ScaledRun> = runs
         .iter()
-        .zip(&limits)
+        .filter(|r| {
+            let m = &r.run.measurement;
+            let named = cfg.runs.is_empty() || cfg.runs.contains(&m.run_id);
+            if named && !m.implausible.is_empty() {
+                warnings.push(format!(
+                    "run {}: left out of the friction fit: {}",
+                    m.run_id,
+                    m.implausible.join("; ")
+                ));
+            }
+            m.implausible.is_empty()
+        })
+        .collect();
+    if cfg.runs.is_empty() {
+        let slowest = plausible
+            .iter()
+            .map(|r| r.run.measurement.nominal_speed_mm_s)
+            .fold(f64::INFINITY, f64::min);
+        plausible
+            .into_iter()
+            .filter(|r| r.run.measurement.nominal_speed_mm_s <= slowest * (1.0 + 1e-9))
+            .collect()
+    } else {
+        plausible
+            .into_iter()
+            .filter(|r| cfg.runs.contains(&r.run.measurement.run_id))
+            .collect()
+    }
+}
+
+/// Each chosen run's frames after `cfg.min_time_s` and before the peak of
+/// a run that buckles, with its speed and the window's first guess; a run
+/// without a measured speed is left out (said in `warnings`).
+fn candidates_of(
+    chosen: &[&ScaledRun],
+    cfg: &FrictionConfig,
+    warnings: &mut Vec<String>,
+) -> Vec<Candidates> {
+    let mut candidates = Vec::new();
+    for r in chosen {
+        let m = &r.run.measurement;
+        let Some(u) = m.measured_speed_mm_s else {
+            warnings.push(format!(
+                "run {}: no measured speed, left out of the friction fit",
+                m.run_id
+            ));
+            continue;
+        };
+        // Before the peak of a run that buckles: past it C0 = zeta U L fails.
+        let end_s = r
+            .scaled
+            .peak
+            .filter(|p| p.buckles)
+            .map_or(f64::INFINITY, |p| p.time_s);
+        let frames: Vec<(f64, f64, f64)> = r
+            .run
+            .frames
+            .iter()
+            .filter(|f| f.measurement.time_s >= cfg.min_time_s && f.measurement.time_s <= end_s)
+            .filter_map(|f| {
+                let fm = &f.measurement;
+                Some((fm.time_s, fm.length_mm?, fm.force_n?))
+            })
+            .collect();
+        // First guess: half the critical length (or of the longest frame).
+        let longest = frames.iter().map(|f| f.1).fold(0.0, f64::max);
+        let first_guess_mm = [0.0, 0.5 * r.scaled.critical_length_mm().unwrap_or(longest)];
+        candidates.push(Candidates {
+            run_id: m.run_id.clone(),
+            speed_mm_s: u,
+            speed_rel_se: m.speed_se_mm_s.map_or(0.0, |se| se / u),
+            first_guess_mm,
+            frames,
+        });
+    }
+    candidates
+}
+
+/// The length window (mm) of each run at the fixed point of: fit zeta on
+/// the window, the window from the bending length that zeta gives. `None`
+/// when a pass has fewer than 3 points.
+fn settle_window(
+    candidates: &[Candidates],
+    b_n_mm2: f64,
+    cfg: &FrictionConfig,
+) -> Option<Vec<[f64; 2]>> {
+    let mut limits: Vec<[f64; 2]> = candidates.iter().map(|c| c.first_guess_mm).collect();
+    let mut settled_once = false;
+    for _ in 0..MAX_PASSES {
+        let points = window_points(candidates, &limits);
+        let Some(zeta) = robust_slope(&points) else {
+            break;
+        };
+        let new_limits: Vec<[f64; 2]> = candidates
+            .iter()
+            .map(|c| {
+                let l = crate::campaign::master::bending_length_mm(b_n_mm2, zeta, c.speed_mm_s);
+                [cfg.min_length_l * l, cfg.max_length_l * l]
+            })
+            .collect();
+        let settled = new_limits == limits;
+        limits = new_limits;
+        settled_once = true;
+        if settled {
+            break;
+        }
+    }
+    settled_once.then_some(limits)
+}
+
+/// Per run, the times (s) of the first and last frame inside its window.
+fn window_times(candidates: &[Candidates], limits: &[[f64; 2]]) -> Vec<[f64; 2]> {
+    candidates
+        .iter()
+        .zip(limits)
         .map(|(c, lim)| {
             let inside: Vec<f64> = c
                 .frames
@@ -420,20 +471,7 @@ pub fn from_slow_runs(
                 inside.last().copied().unwrap_or(f64::NAN),
             ]
         })
-        .collect();
-    Ok(FrictionReport {
-        zeta_pa_s: fit.zeta_pa_s,
-        source: ZetaSource::Fitted,
-        doubtful: fit.frames < MIN_TRUSTED_FRAMES,
-        fit: Some(fit),
-        runs: candidates.iter().map(|c| c.run_id.clone()).collect(),
-        windows_s,
-        windows_mm: limits,
-        min_time_s: cfg.min_time_s,
-        min_length_l: cfg.min_length_l,
-        max_length_l: cfg.max_length_l,
-        warnings,
-    })
+        .collect()
 }
 
 /// The points of each run inside its length window `[lo, hi]` (mm).
@@ -456,9 +494,7 @@ fn window_points(candidates: &[Candidates], limits: &[[f64; 2]]) -> Vec<Vec<Poin
 
 /// Each run's residuals about its own line of slope `zeta` (N).
 fn run_residuals(run: &[Point], zeta: f64) -> Vec<f64> {
-    let n = run.len().max(1) as f64;
-    let mx = run.iter().map(|p| p.u_l_mm2_s).sum::<f64>() / n;
-    let my = run.iter().map(|p| p.force_n).sum::<f64>() / n;
+    let (mx, my) = means(run);
     run.iter()
         .map(|p| p.force_n - my - zeta * (p.u_l_mm2_s - mx))
         .collect()

@@ -208,14 +208,6 @@ pub fn peak(r: &RunResult, extrusion_length_mm: f64) -> Scaled {
     }
 }
 
-/// A run's speed, force peak and scales with zeta (N s/mm^2) and the
-/// wire's rigidity B (N mm^2), extruded to `extrusion_length_mm` (mm).
-pub fn scale(r: &RunResult, zeta_n_s_mm2: f64, b_n_mm2: f64, extrusion_length_mm: f64) -> Scaled {
-    let mut s = peak(r, extrusion_length_mm);
-    s.scales = Some(Scales::new(b_n_mm2, zeta_n_s_mm2, s.speed_mm_s));
-    s
-}
-
 /// A processed run with its peak and scales: what every campaign-level stage reads.
 #[derive(Debug, Clone, Copy)]
 pub struct ScaledRun<'a> {

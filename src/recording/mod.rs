@@ -554,7 +554,7 @@ pub struct Frame {
     pub width: u32,
     /// Height (px).
     pub height: u32,
-    /// Grey levels, row-major (0-255 for 8-bit frames, 0-65535 for 16-bit).
+    /// Grey levels on the 8-bit scale (0 to 255; a 16-bit frame divided by 257), row-major.
     pub pixels: Vec<f32>,
 }
 
