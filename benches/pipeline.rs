@@ -48,7 +48,7 @@ fn mode_fit(c: &mut Criterion) {
 fn centreline(c: &mut Criterion) {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("data-samples");
     let dataset = Dataset::open(&root).unwrap();
-    let run = dataset.run_dir("u360_r01");
+    let run = recording::open_run(&dataset, "u360_r01").unwrap();
     let setup = &dataset.setup;
     let specs: Vec<ViewSpec> = setup
         .camera

@@ -275,11 +275,15 @@ fn run_campaign(
     if let Some(o) = out {
         cfg.out = o;
     }
+    // The out folder is checked, then held, before any work: a second run
+    // into it is refused at once, not after its measuring.
+    spaghetti::config::check_out_folder(&cfg.data, &cfg.out)?;
+    let folder = spaghetti::outputs::OutFolder::lock(&cfg.out)?;
     let progress = Bar::new();
     let start = std::time::Instant::now();
     let campaign = spaghetti::pipeline::run(&cfg, &progress)?;
     progress.0.finish_and_clear();
-    spaghetti::outputs::write(&campaign)?;
+    spaghetti::outputs::write(&campaign, &folder)?;
     let Counts { ok, failed } = campaign.counts();
     eprintln!(
         "{ok} of {} runs processed in {:.1} s; outputs in {}",

@@ -290,7 +290,7 @@ pub fn run(cfg: &PipelineConfig, progress: &dyn Progress) -> Result<Campaign, Pi
     campaign.times.simulation_s = since(t);
 
     // 7. Provenance.
-    campaign.inputs = recording::input_files(&campaign.dataset.root)?;
+    campaign.inputs = recording::input_files(&campaign.dataset);
     Ok(campaign)
 }
 

@@ -280,6 +280,43 @@ fn daq_empty_header_only_or_wrong_header() {
 }
 
 #[test]
+fn daq_columns_are_found_by_name_and_extra_ones_warned_about() {
+    // A temperature channel first, then the columns in another order: the
+    // same numbers as the original, so the same results, with one warning.
+    let reference = run_damaged(|_| {}, &[]);
+    let o = run_damaged(
+        |d| {
+            edit(&daq(d), |t| {
+                t.lines()
+                    .enumerate()
+                    .map(|(i, line)| {
+                        let f: Vec<&str> = line.split(',').collect();
+                        let temp = if i == 0 { "temp_c" } else { "21.5" };
+                        format!("{temp},{},{},{}\n", f[2], f[0], f[1])
+                    })
+                    .collect()
+            })
+        },
+        &[],
+    );
+    assert_eq!(o.code, 0, "{}", o.stderr);
+    let (status, message) = o.row(FAST);
+    assert_eq!(status, "ok");
+    assert!(
+        message.contains("extra column(s) `temp_c` ignored"),
+        "{message}"
+    );
+    let series = |o: &Outcome| {
+        std::fs::read_to_string(o.out.join("runs").join(FAST).join("timeseries.csv")).unwrap()
+    };
+    assert_eq!(series(&o), series(&reference));
+    daq_fails(
+        |t| t.replacen("time_s,load_count,led_count", "time_s,load_count,led", 1),
+        "no `led_count` column",
+    );
+}
+
+#[test]
 fn daq_bad_numbers_name_their_line() {
     daq_fails(|t| replace_line(t, 100, "0.098000,abc,35"), "line 100");
     daq_fails(|t| replace_line(t, 200, "0.198000,NaN,35"), "line 200");
@@ -371,7 +408,7 @@ fn frames_fail(damage: impl FnOnce(&Path), needle: &str) {
 }
 
 #[test]
-fn frames_missing_resized_or_corrupt() {
+fn frames_missing_or_resized_fail_their_run() {
     frames_fail(
         |d| std::fs::remove_file(frame(d, FAST, 5)).unwrap(),
         "frame 5",
@@ -383,17 +420,73 @@ fn frames_missing_resized_or_corrupt() {
         },
         "frame 7",
     );
-    frames_fail(
+}
+
+fn truncate(p: &Path) {
+    let bytes = std::fs::read(p).unwrap();
+    std::fs::write(p, &bytes[..bytes.len() / 2]).unwrap();
+}
+
+/// The slow run's first lit frame, near which the LED's switch-on is read.
+fn slow_led_frame() -> usize {
+    let truth: synth::truth::Truth =
+        serde_json::from_str(&std::fs::read_to_string(template().join("truth.json")).unwrap())
+            .unwrap();
+    let run = truth.runs.iter().find(|r| r.run_id == SLOW).unwrap();
+    (run.led_video_time_s * SynthConfig::default().camera.fps).round() as usize
+}
+
+#[test]
+fn a_corrupt_frame_is_flagged_and_the_run_goes_on() {
+    // One truncated PNG and one that is no PNG at all, among the slow run's
+    // ~50 frames: flagged `corrupt_frame`, named in the message, the run ok.
+    let lit = slow_led_frame();
+    let (a, b) = (lit + 9, lit + 20);
+    let o = run_damaged(
         |d| {
-            let p = frame(d, FAST, 9);
-            let bytes = std::fs::read(&p).unwrap();
-            std::fs::write(&p, &bytes[..bytes.len() / 2]).unwrap();
+            truncate(&frame(d, SLOW, a));
+            std::fs::write(frame(d, SLOW, b), b"not a png").unwrap();
         },
-        "frame 9",
+        &[],
     );
-    frames_fail(
-        |d| std::fs::write(frame(d, FAST, 3), b"not a png").unwrap(),
-        "frame 3",
+    assert_eq!(o.code, 0, "{}", o.stderr);
+    let (status, message) = o.row(SLOW);
+    assert_eq!(status, "ok");
+    assert!(
+        message.contains(&format!("[{a}, {b}]")) && message.contains("corrupt_frame"),
+        "{message}"
+    );
+    let mut r =
+        csv::Reader::from_path(o.out.join("runs").join(SLOW).join("timeseries.csv")).unwrap();
+    let flagged: Vec<String> = r
+        .records()
+        .map(|x| x.unwrap())
+        .filter(|x| x[x.len() - 1].contains("corrupt_frame"))
+        .map(|x| x[0].to_string())
+        .collect();
+    assert_eq!(flagged, [a.to_string(), b.to_string()]);
+}
+
+#[test]
+fn too_many_corrupt_frames_or_one_at_the_led_fail_the_run() {
+    let lit = slow_led_frame();
+    let o = run_damaged(
+        |d| {
+            for k in 0..4 {
+                truncate(&frame(d, SLOW, lit + 5 + 3 * k));
+            }
+        },
+        &[],
+    );
+    let (status, message) = o.row(SLOW);
+    assert_eq!((o.code, status.as_str()), (2, "failed"), "{message}");
+    assert!(message.contains("more than 5 %"), "{message}");
+    let o = run_damaged(|d| truncate(&frame(d, SLOW, lit)), &[]);
+    let (status, message) = o.row(SLOW);
+    assert_eq!((o.code, status.as_str()), (2, "failed"), "{message}");
+    assert!(
+        message.contains("switch-on") && message.contains(&format!("frame {lit}")),
+        "{message}"
     );
 }
 

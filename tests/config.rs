@@ -94,7 +94,7 @@ proptest! {
                 cfg.simulation.dt = cfg.simulation.dt.max(0.02);
                 cfg.simulation.resolution = cfg.simulation.resolution.min(10.0);
                 let c = pipeline::run(&cfg, &Silent).unwrap();
-                spaghetti::outputs::write(&c).unwrap();
+                spaghetti::outputs::write(&c, &spaghetti::outputs::OutFolder::lock(&c.config.out).unwrap()).unwrap();
             }
         }
     }

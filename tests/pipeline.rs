@@ -34,7 +34,11 @@ fn outputs() -> &'static (tempfile::TempDir, Counts) {
                 .unwrap();
         cfg.out = dir.path().join("out");
         let campaign = pipeline::run(&cfg, &pipeline::Silent).unwrap();
-        spaghetti::outputs::write(&campaign).unwrap();
+        spaghetti::outputs::write(
+            &campaign,
+            &spaghetti::outputs::OutFolder::lock(&campaign.config.out).unwrap(),
+        )
+        .unwrap();
         (dir, campaign.counts())
     })
 }
@@ -221,6 +225,41 @@ fn energies_follow_the_truth_on_bent_frames() {
     );
     assert!(errors.len() > 15);
     assert!(rms < 0.05, "{rms}");
+}
+
+#[test]
+fn a_bent_frame_beyond_the_mode_basis_says_so() {
+    // Ten cantilever modes in x cannot follow a wire near the stop at the
+    // fastest speeds (slopes above 1): fitted even on its exact centreline
+    // such a frame's energy is 5-15 % high. Those frames must be flagged
+    // `basis_limited`, and the flag must stay rare (it is measured against
+    // the run's own median residual, not a fixed number of px).
+    let t = truth();
+    let (mut flagged, mut frames, mut missed) = (0, 0, Vec::new());
+    for run in &t.runs {
+        let (header, rows) = csv_rows(
+            &out_dir()
+                .join("runs")
+                .join(&run.run_id)
+                .join("timeseries.csv"),
+        );
+        let col = |name: &str| header.iter().position(|h| h == name).unwrap();
+        for row in &rows {
+            frames += 1;
+            let limited = row[col("flag")].contains("basis_limited");
+            flagged += usize::from(limited);
+            let Ok(e) = row[col("energy_n_mm")].parse::<f64>() else {
+                continue;
+            };
+            let truth = run.frames[row[col("frame")].parse::<usize>().unwrap()].energy_n_mm;
+            if truth > 0.05 && (e / truth - 1.0).abs() > 0.05 && !limited {
+                missed.push((run.run_id.clone(), row[col("frame")].clone()));
+            }
+        }
+    }
+    eprintln!("{flagged} of {frames} frames basis_limited");
+    assert!(missed.is_empty(), "off by over 5 % unflagged: {missed:?}");
+    assert!(flagged * 50 < frames, "{flagged} of {frames}");
 }
 
 /// A view of the sample rig, with its look fixed.

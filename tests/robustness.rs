@@ -14,6 +14,59 @@
 //! Spurious energy before buckling is printed, not held to its target.
 
 use spaghetti::bench::robustness::{score_rig, table_header};
+use spaghetti::config::PipelineConfig;
+use spaghetti::pipeline::{self, RunOutcome, Silent};
+use spaghetti::synth::{self, SynthConfig};
+
+#[test]
+fn a_tilted_nozzle_is_measured_and_undone_before_the_fit() {
+    // The wire leaves the nozzle 3 degrees toward the front view's +col and
+    // 2 away from the mirror's: untreated, every straight frame of such a
+    // campaign got 0.01-0.11 B/l of energy at the clamp (data-samples' rig,
+    // all 326 frames between 1 and 6 l over 0.005 B/l).
+    let mut cfg = SynthConfig::default();
+    cfg.campaign.speeds_mm_s = vec![90.0, 360.0];
+    cfg.campaign.repeats = 1;
+    cfg.rig.nozzle_tilt_deg = [3.0, -2.0];
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("tilted");
+    let truth = synth::write_campaign(&cfg, 4, "test", &data, &Silent).unwrap();
+    let pc = PipelineConfig {
+        data,
+        out: dir.path().join("out"),
+        ..PipelineConfig::default()
+    };
+    let campaign = pipeline::run(&pc, &Silent).unwrap();
+    let b = cfg.rig.bending_rigidity_n_mm2;
+    for o in &campaign.outcomes {
+        let RunOutcome::Ok { run, .. } = o else {
+            panic!("a run failed: {o:?}");
+        };
+        // The mirror view is mirrored: its columns run against z.
+        let measured: Vec<f64> = run.nozzle_tilt_rad.iter().map(|a| a.to_degrees()).collect();
+        assert!((measured[0] - 3.0).abs() < 0.15, "{measured:?}");
+        assert!((measured[1] + 2.0).abs() < 0.15, "{measured:?}");
+        let m = &run.measurement;
+        assert!(m.warnings.iter().any(|w| w.contains("leaves the nozzle at")));
+        let t = truth.runs.iter().find(|t| t.run_id == m.run_id).unwrap();
+        let l = t.bending_length_mm;
+        let (mut worst, mut n) = (0.0f64, 0);
+        for f in &run.frames {
+            let (Some(e), ft) = (f.energies, &t.frames[f.measurement.index]) else {
+                continue;
+            };
+            if (l..=6.0 * l).contains(&ft.length_mm) && ft.energy_n_mm < 0.05 * b / l {
+                worst = worst.max((e.energy_n_mm - ft.energy_n_mm).abs() / (b / l));
+                n += 1;
+            }
+        }
+        eprintln!(
+            "{}: tilt {measured:?} deg, worst energy over {n} straight frames {worst:.4} B/l",
+            m.run_id
+        );
+        assert!(n >= 5 && worst < 0.02, "{}: {worst} B/l over {n}", m.run_id);
+    }
+}
 
 #[test]
 fn random_rigs_meet_the_targets_or_say_why_not() {

@@ -47,8 +47,12 @@ pub struct RigScore {
     /// Critical-length intervals holding the truth, and intervals.
     pub critical_covered: [usize; 2],
     /// RMS relative error of the energy after the force peak at the
-    /// fastest speed (frames with a true energy above 0.5 B/l).
+    /// fastest speed (frames with a true energy above 0.5 B/l), over the
+    /// frames not flagged `basis_limited` (those say their energy may be off).
     pub energy_after_rms: f64,
+    /// Of those frames after the peak, how many were flagged
+    /// `basis_limited`, and how many there were.
+    pub energy_after_limited: [usize; 2],
     /// Worst |E - E_true| (B/l) over frames between 1 and 6 l before the peak.
     pub spurious_max_star: f64,
 }
@@ -100,6 +104,7 @@ pub fn score_rig(seed: u64, dir: &Path) -> Result<RigScore, String> {
         critical_wrong_flagged: 0,
         critical_covered: [0, 0],
         energy_after_rms: f64::NAN,
+        energy_after_limited: [0, 0],
         spurious_max_star: 0.0,
     };
     let (mut esq, mut en) = (0.0, 0usize);
@@ -154,8 +159,13 @@ pub fn score_rig(seed: u64, dir: &Path) -> Result<RigScore, String> {
                 && f.measurement.time_s > peak_s
                 && ft.energy_n_mm > 0.5 * scale
             {
-                esq += (e.energy_n_mm / ft.energy_n_mm - 1.0).powi(2);
-                en += 1;
+                score.energy_after_limited[1] += 1;
+                if f.basis_limited {
+                    score.energy_after_limited[0] += 1;
+                } else {
+                    esq += (e.energy_n_mm / ft.energy_n_mm - 1.0).powi(2);
+                    en += 1;
+                }
             }
         }
     }
@@ -168,7 +178,7 @@ pub fn score_rig(seed: u64, dir: &Path) -> Result<RigScore, String> {
 /// The header of the printed table.
 pub fn table_header() -> String {
     format!(
-        "{:>5} {:>6} {:>5} {:>5} {:>9} {:>7} {:>8} {:>8} {:>7} {:>6} {:>9} {:>9}",
+        "{:>5} {:>6} {:>5} {:>5} {:>9} {:>7} {:>8} {:>8} {:>7} {:>6} {:>9} {:>7} {:>9}",
         "seed",
         "fps",
         "exp",
@@ -180,6 +190,7 @@ pub fn table_header() -> String {
         "Lcr err",
         "wrong",
         "E after",
+        "limited",
         "spurious"
     )
 }
@@ -188,7 +199,7 @@ impl RigScore {
     /// The rig as a line of the printed table.
     pub fn table_line(&self) -> String {
         format!(
-            "{:>5} {:>6.1} {:>5.2} {:>2}/{:<2} {:>+8.3}% {:>7} {:>8.3} {:>8.3} {:>7.3} {:>6} {:>8.1}% {:>9.4}",
+            "{:>5} {:>6.1} {:>5.2} {:>2}/{:<2} {:>+8.3}% {:>7} {:>8.3} {:>8.3} {:>7.3} {:>6} {:>8.1}% {:>3}/{:<3} {:>9.4}",
             self.seed,
             self.fps,
             self.exposure_fraction,
@@ -201,6 +212,8 @@ impl RigScore {
             self.critical_err,
             self.critical_wrong,
             100.0 * self.energy_after_rms,
+            self.energy_after_limited[0],
+            self.energy_after_limited[1],
             self.spurious_max_star
         )
     }

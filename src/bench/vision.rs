@@ -62,7 +62,7 @@ pub fn bench_vision(
             runs.par_iter().try_for_each(|r| {
                 (0..r.frame_count)
                     .into_par_iter()
-                    .try_for_each(|k| recording::read_frame(&r.dir, k).map(|_| ()))
+                    .try_for_each(|k| recording::read_frame(r, k).map(|_| ()))
             })
         })
         .map_err(|e| e.to_string())?;

@@ -82,10 +82,16 @@ pub enum Flag {
     NoWire,
     /// An all-white or all-black view.
     Unusable,
+    /// The frame's file cannot be read or decoded (a truncated PNG, a FIFO).
+    Corrupt,
     /// No DAQ sample near the frame's time.
     NoForce,
     /// A view was measured but has too few rows for one mode (set by the fit).
     TooShort,
+    /// A view's fit at the most modes allowed leaves residuals well above
+    /// the run's typical ones: the shape is beyond the mode basis, and its
+    /// energy may be off (set by the fit; the energy is kept).
+    BasisLimited,
 }
 
 impl Flag {
@@ -99,6 +105,8 @@ impl Flag {
             Flag::Unusable => "unusable_frame",
             Flag::NoForce => "no_force",
             Flag::TooShort => "too_short",
+            Flag::BasisLimited => "basis_limited",
+            Flag::Corrupt => "corrupt_frame",
         }
     }
 
@@ -107,7 +115,12 @@ impl Flag {
     pub fn spoils_shape(self) -> bool {
         matches!(
             self,
-            Flag::Overhang | Flag::Flat | Flag::LeavesRoi | Flag::Unusable | Flag::NoWire
+            Flag::Overhang
+                | Flag::Flat
+                | Flag::LeavesRoi
+                | Flag::Unusable
+                | Flag::NoWire
+                | Flag::Corrupt
         )
     }
 }
@@ -275,8 +288,25 @@ pub fn measure_run(
                 source,
             }
         })?;
+    let corrupt = judge_corrupt(&streamed.corrupt, files.frame_count, &video_edge, &files)?;
+    if !corrupt.is_empty() {
+        warnings.push(format!(
+            "{} frame(s) cannot be decoded, flagged corrupt_frame: {:?}; frame {}: {}",
+            corrupt.len(),
+            &corrupt[..corrupt.len().min(10)],
+            streamed.corrupt[0].0,
+            streamed.corrupt[0].1
+        ));
+    }
     let sync_offset_s = daq.edge.time_s - video_edge.time_s;
-    let all = frames_from_zero(streamed.traces, &daq, &video_edge, setup, settings);
+    let mut all = frames_from_zero(streamed.traces, &daq, &video_edge, setup, settings);
+    for f in all
+        .iter_mut()
+        .filter(|f| corrupt.binary_search(&f.index).is_ok())
+    {
+        f.flags.push(Flag::Corrupt);
+        f.flags.sort();
+    }
     let (stop_time_s, stop_source) = find_stop(&daq, &all, &files, setup, &mut warnings);
     let frames: Vec<FrameMeasurement> = all
         .into_iter()
@@ -373,6 +403,8 @@ struct Streamed {
     led_means: Vec<f64>,
     /// Per frame, its traces (`None`: before the LED, or not traced).
     traces: Vec<Option<Vec<ViewTrace>>>,
+    /// Frames that could not be read or decoded, with why.
+    corrupt: Vec<(usize, String)>,
 }
 
 /// The streaming's state between chunks.
@@ -390,6 +422,8 @@ struct Stream<'a> {
     size: Option<(u32, u32)>,
     colour_warned: bool,
     flat_frames: Vec<usize>,
+    /// Frames whose file could not be read or decoded, with why.
+    corrupt: Vec<(usize, String)>,
 }
 
 /// Decode every frame once, in chunks of `settings.chunk_frames`: the
@@ -420,6 +454,7 @@ fn stream_frames(
         size: None,
         colour_warned: false,
         flat_frames: Vec::new(),
+        corrupt: Vec::new(),
     };
     let chunk = settings.chunk_frames.max(1);
     for start in (0..files.frame_count).step_by(chunk) {
@@ -439,6 +474,7 @@ fn stream_frames(
     Ok(Streamed {
         led_means: st.led_means,
         traces: st.traces,
+        corrupt: st.corrupt,
     })
 }
 
@@ -454,7 +490,7 @@ fn decode_chunk(
     frames
         .into_par_iter()
         .map(|k| {
-            let (frame, note) = recording::read_frame(&files.dir, k)?;
+            let (frame, note) = recording::read_frame(files, k)?;
             let flat = is_flat(&frame.pixels);
             let led = if flat {
                 f64::NAN
@@ -506,13 +542,22 @@ impl Stream<'_> {
     ) -> Result<Vec<(usize, Frame)>, RunError> {
         let mut frames = Vec::with_capacity(decoded.len());
         for (k, result) in (start..).zip(decoded) {
+            // A frame that cannot be read or decoded says nothing either;
+            // whether the run survives it is decided once the LED is placed.
             let Decoded {
                 frame,
                 note,
                 flat,
                 led,
                 traced,
-            } = result?;
+            } = match result {
+                Ok(d) => d,
+                Err(e) => {
+                    self.led_means.push(f64::NAN);
+                    self.corrupt.push((k, e.to_string()));
+                    continue;
+                }
+            };
             self.check_size(dataset, files, k, &frame)?;
             if note == FrameNote::Colour && !self.colour_warned {
                 warnings.push(format!(
@@ -567,7 +612,7 @@ impl Stream<'_> {
             }
             Some((w, h)) if (w, h) != (frame.width, frame.height) => {
                 return Err(RecordingError::Frame {
-                    path: layout::frame(&files.dir, k),
+                    path: files.frame_path(k),
                     frame: k,
                     message: format!(
                         "{}x{} px, but frame 0 is {w}x{h}",
@@ -640,6 +685,51 @@ fn fill_flat_led_means(mut means: Vec<f64>) -> Vec<f64> {
         means[..first].iter_mut().for_each(|m| *m = v);
     }
     means
+}
+
+/// Corrupt frames beyond this fraction of a run's frames fail the run.
+pub const MAX_CORRUPT_FRACTION: f64 = 0.05;
+
+/// The corrupt frames' numbers, sorted, when the run can live with them:
+/// no more than [`MAX_CORRUPT_FRACTION`] of its frames, and none of the
+/// frames that place the LED's switch-on (the first lit frame and the one
+/// on either side of it, whose brightness the edge is read from).
+fn judge_corrupt(
+    corrupt: &[(usize, String)],
+    frame_count: usize,
+    edge: &VideoEdge,
+    files: &recording::RunFiles,
+) -> Result<Vec<usize>, RunError> {
+    let mut frames: Vec<usize> = corrupt.iter().map(|c| c.0).collect();
+    frames.sort_unstable();
+    let Some((first, why)) = corrupt.iter().min_by_key(|c| c.0) else {
+        return Ok(frames);
+    };
+    let fail = |message: String| {
+        Err(RecordingError::Frame {
+            path: files.frame_path(*first),
+            frame: *first,
+            message,
+        }
+        .into())
+    };
+    if frames.len() as f64 > MAX_CORRUPT_FRACTION * frame_count as f64 {
+        return fail(format!(
+            "{} of {frame_count} frames cannot be decoded (more than {:.0} %), the first: {why}; frames {:?}",
+            frames.len(),
+            100.0 * MAX_CORRUPT_FRACTION,
+            &frames[..frames.len().min(10)]
+        ));
+    }
+    let lit = edge.first_lit_frame;
+    if let Some(k) = frames.iter().find(|&&k| k + 1 >= lit && k <= lit + 1) {
+        return fail(format!(
+            "frame {k} cannot be decoded, and it is one of the frames that place the LED's switch-on (frames {} to {}): {why}",
+            lit.saturating_sub(1),
+            lit + 1
+        ));
+    }
+    Ok(frames)
 }
 
 /// Every frame from time zero on, with its force averaged over its

@@ -59,7 +59,7 @@ pub fn model(kappa0: f64, t_end: f64, settings: &ModelSettings) -> Result<Model,
     let mut curvature = Vec::new();
     let mut step = 0usize;
     let records = simulate::simulate(&params, |_, state| {
-        if step % every == 0 {
+        if step.is_multiple_of(every) {
             // Nodes, and Hermite-Simpson's midpoints between them (twice
             // the samples of a coarse mesh), from the nozzle out.
             let mut profile: Vec<(f64, f64)> = Vec::with_capacity(2 * state.s.len());

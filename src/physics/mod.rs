@@ -30,13 +30,25 @@ pub struct FrameResult {
     pub energies: Option<Energies>,
     /// A view was measurable but had too few rows for one mode (`too_short`).
     pub too_short: bool,
+    /// RMS residual (mm) of each view's fit (setup order); `None` where the
+    /// view was not fitted.
+    pub fit_rms_mm: Vec<Option<f64>>,
+    /// Some view's fit used every mode allowed and still left residuals
+    /// beyond [`BASIS_LIMIT`] times the run's typical one (`basis_limited`).
+    pub basis_limited: bool,
 }
 
 impl FrameResult {
     /// The frame's flags, the measurement's and then `too_short`.
     pub fn flags(&self) -> impl Iterator<Item = Flag> + '_ {
-        let extra = self.too_short.then_some(Flag::TooShort);
-        self.measurement.flags.iter().copied().chain(extra)
+        let short = self.too_short.then_some(Flag::TooShort);
+        let limited = self.basis_limited.then_some(Flag::BasisLimited);
+        self.measurement
+            .flags
+            .iter()
+            .copied()
+            .chain(short)
+            .chain(limited)
     }
 
     /// The `flag` column of `timeseries.csv`.
@@ -52,20 +64,100 @@ pub struct RunResult {
     pub measurement: RunMeasurement,
     /// Every frame from time zero to the motor's stop.
     pub frames: Vec<FrameResult>,
+    /// The angle (rad) at which the wire leaves the nozzle in each view
+    /// ([`nozzle_tilt`]), undone before the mode fit.
+    pub nozzle_tilt_rad: Vec<f64>,
 }
 
 /// Fit and energy of one measured frame.
 ///
 /// `rho_floor` is the least lag-one correlation of neighbouring rows'
 /// errors ([`fit::smoothing_correlation`] of the tracer's smoothing).
+///
+/// `tilt_rad[v]` is the angle (rad) at which the wire leaves the nozzle in
+/// view `v`, measured by [`nozzle_tilt`]: the view's points are turned by
+/// it onto the clamped modes' axis before the fit.
 pub fn frame_physics(
     f: FrameMeasurement,
     setup: &Setup,
     modes: &ModesConfig,
     rho_floor: f64,
+    tilt_rad: &[f64],
 ) -> FrameResult {
     let caps = vec![modes.max_modes; f.traces.len()];
-    frame_physics_capped(f, setup, modes, rho_floor, &caps)
+    frame_physics_capped(f, setup, modes, rho_floor, &caps, tilt_rad)
+}
+
+/// Points `[x, y]` (mm from the nozzle) turned by `-angle` (rad): a wire
+/// leaving the nozzle at `angle` to x comes to leave it along x.
+fn untilt(points: &mut [[f64; 2]], angle: f64) {
+    if angle == 0.0 {
+        return;
+    }
+    let (s, c) = angle.sin_cos();
+    for p in points {
+        *p = [p[0] * c + p[1] * s, -p[0] * s + p[1] * c];
+    }
+}
+
+/// A nozzle tilt beyond this (degrees) is named in the run's message.
+pub const TILT_WARN_DEG: f64 = 1.0;
+
+/// The fewest rows of wire a frame needs to take part in [`nozzle_tilt`].
+const TILT_MIN_ROWS: usize = 24;
+/// How many of a run's shortest measurable frames [`nozzle_tilt`] uses.
+const TILT_FRAMES: usize = 15;
+
+/// The angle (rad) at which the wire leaves the nozzle in each view: the
+/// median, over the run's shortest measurable frames (at least
+/// [`TILT_MIN_ROWS`] rows, up to [`TILT_FRAMES`] of them), of the slope at
+/// the nozzle of `y = a x + b x^2` fitted through it. Short frames are the
+/// wire before any drag has bent it, its natural curvature taken up by `b`;
+/// a nozzle (or camera) tilted against the view's columns otherwise reads as
+/// curvature at the clamp. Zero where no frame qualifies.
+pub fn nozzle_tilt(frames: &[FrameMeasurement], setup: &Setup) -> Vec<f64> {
+    let views = &setup.camera.view;
+    (0..views.len())
+        .map(|v| {
+            let mut usable: Vec<(f64, Vec<[f64; 2]>)> = frames
+                .iter()
+                .filter(|f| !f.flags.iter().any(|x| x.spoils_shape()))
+                .filter_map(|f| {
+                    let t = f.traces.get(v)?;
+                    t.tip_px?;
+                    let length = f.length_mm?;
+                    (t.raw_points.len() >= TILT_MIN_ROWS)
+                        .then(|| (length, geometry::to_mm(&views[v], &t.raw_points)))
+                })
+                .collect();
+            usable.sort_by(|a, b| a.0.total_cmp(&b.0));
+            let slopes: Vec<f64> = usable
+                .iter()
+                .take(TILT_FRAMES)
+                .filter_map(|(_, pts)| slope_at_nozzle(pts))
+                .collect();
+            let median = crate::stats::median(&slopes);
+            if median.is_finite() {
+                median.atan()
+            } else {
+                0.0
+            }
+        })
+        .collect()
+}
+
+/// `a` of the least-squares `y = a x + b x^2` through the origin.
+fn slope_at_nozzle(pts: &[[f64; 2]]) -> Option<f64> {
+    let (mut s2, mut s3, mut s4, mut sy1, mut sy2) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for &[x, y] in pts {
+        s2 += x * x;
+        s3 += x * x * x;
+        s4 += x * x * x * x;
+        sy1 += x * y;
+        sy2 += x * x * y;
+    }
+    let det = s2 * s4 - s3 * s3;
+    (det > 1e-12 * s2 * s4).then(|| (sy1 * s4 - sy2 * s3) / det)
 }
 
 /// [`frame_physics`] with at most `caps[v]` modes in view `v`.
@@ -75,6 +167,7 @@ fn frame_physics_capped(
     modes: &ModesConfig,
     rho_floor: f64,
     caps: &[usize],
+    tilt_rad: &[f64],
 ) -> FrameResult {
     let blocked = f.flags.iter().any(|x| x.spoils_shape());
     let fits: Vec<Option<ModeFit>> = if blocked {
@@ -87,9 +180,14 @@ fn frame_physics_capped(
             .iter()
             .zip(&setup.camera.view)
             .zip(caps)
-            .map(|((t, v), &cap)| {
-                let tip_x = v.x_mm(t.tip_px?[1]);
-                let points = geometry::to_mm(v, &t.raw_points);
+            .zip(tilt_rad.iter().chain(std::iter::repeat(&0.0)))
+            .map(|(((t, v), &cap), &tilt)| {
+                let [col, row] = t.tip_px?;
+                let mut tip = [[v.x_mm(row), v.lateral_mm(col)]];
+                untilt(&mut tip, tilt);
+                let tip_x = tip[0][0];
+                let mut points = geometry::to_mm(v, &t.raw_points);
+                untilt(&mut points, tilt);
                 let most = cap.min(modes.max_modes).max(1);
                 fit::fit_modes_correlated(&points, tip_x, most, modes.choice, rho_floor)
             })
@@ -108,9 +206,11 @@ fn frame_physics_capped(
             .iter()
             .map(|x| x.as_ref().map(ModeFit::modes))
             .collect(),
+        fit_rms_mm: fits.iter().map(|x| x.as_ref().map(|x| x.rms_mm)).collect(),
         measurement: f,
         energies,
         too_short,
+        basis_limited: false,
     }
 }
 
@@ -128,6 +228,7 @@ fn keep_modes_consistent(
     setup: &Setup,
     modes: &ModesConfig,
     rho_floor: f64,
+    tilt_rad: &[f64],
 ) {
     if modes.choice == crate::physics::fit::ModeChoice::Fixed {
         return;
@@ -157,7 +258,43 @@ fn keep_modes_consistent(
             .any(|(n, cap)| n.is_some_and(|n| n > *cap));
         if over {
             let f = results[i].measurement.clone();
-            results[i] = frame_physics_capped(f, setup, modes, rho_floor, &caps);
+            results[i] = frame_physics_capped(f, setup, modes, rho_floor, &caps, tilt_rad);
+        }
+    }
+}
+
+/// A fit at the most modes allowed whose RMS residual exceeds this many
+/// times the run's median residual in that view has not followed the shape:
+/// most of a run's frames are fitted down to the tracing noise, so the
+/// median is that noise, measured on the run itself.
+pub const BASIS_LIMIT: f64 = 3.0;
+
+/// Mark the frames whose shape the mode basis could not follow
+/// ([`BASIS_LIMIT`]); their energies are kept, flagged.
+fn mark_basis_limited(results: &mut [FrameResult], max_modes: usize) {
+    let views = results
+        .iter()
+        .map(|r| r.fit_rms_mm.len())
+        .max()
+        .unwrap_or(0);
+    let rms_of = |r: &FrameResult, v: usize| r.fit_rms_mm.get(v).copied().flatten();
+    for v in 0..views {
+        let rms: Vec<f64> = results.iter().filter_map(|r| rms_of(r, v)).collect();
+        let typical = crate::stats::median(&rms);
+        if !typical.is_finite() {
+            continue;
+        }
+        for r in results.iter_mut() {
+            let cap = max_modes.min(modes::MAX_MODES);
+            let at_cap = r
+                .modes_used
+                .get(v)
+                .copied()
+                .flatten()
+                .is_some_and(|n| n >= cap);
+            if at_cap && rms_of(r, v).is_some_and(|x| x > BASIS_LIMIT * typical) {
+                r.basis_limited = true;
+            }
         }
     }
 }
@@ -173,11 +310,22 @@ pub fn fit_run(
     run_dir: &std::path::Path,
 ) -> Result<RunResult, RunError> {
     let frames: Vec<FrameMeasurement> = std::mem::take(&mut m.frames);
+    let tilt_rad = nozzle_tilt(&frames, setup);
+    for (v, t) in setup.camera.view.iter().zip(&tilt_rad) {
+        if t.abs().to_degrees() > TILT_WARN_DEG {
+            m.warnings.push(format!(
+                "the wire leaves the nozzle at {:.2} degrees to the columns of view `{}`: turned back before the mode fit (check the camera's alignment)",
+                t.to_degrees(),
+                v.name
+            ));
+        }
+    }
     let mut results: Vec<FrameResult> = frames
         .into_par_iter()
-        .map(|f| frame_physics(f, setup, modes, rho_floor))
+        .map(|f| frame_physics(f, setup, modes, rho_floor, &tilt_rad))
         .collect();
-    keep_modes_consistent(&mut results, setup, modes, rho_floor);
+    keep_modes_consistent(&mut results, setup, modes, rho_floor, &tilt_rad);
+    mark_basis_limited(&mut results, modes.max_modes);
     if results.iter().all(|r| r.energies.is_none()) {
         return Err(RunError::Unusable(format!(
             "{}: no frame holds enough rows of wire for one mode ({} rows per mode)",
@@ -188,5 +336,6 @@ pub fn fit_run(
     Ok(RunResult {
         measurement: m,
         frames: results,
+        nozzle_tilt_rad: tilt_rad,
     })
 }

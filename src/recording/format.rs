@@ -249,6 +249,17 @@ pub mod layout {
     pub fn frame_name(index: usize) -> String {
         format!("frame_{index:06}.png")
     }
+    /// The extensions a frame file may have: PNG or TIFF.
+    pub const FRAME_EXTENSIONS: [&str; 3] = ["png", "tif", "tiff"];
+    /// The frame number and extension of a file named `frame_NNNNNN.<ext>`
+    /// with `ext` one of [`FRAME_EXTENSIONS`]; `None` for any other name.
+    pub fn parse_frame_name(name: &str) -> Option<(usize, &str)> {
+        let (stem, ext) = name.strip_prefix("frame_")?.split_once('.')?;
+        if stem.len() != 6 || !FRAME_EXTENSIONS.contains(&ext) {
+            return None;
+        }
+        Some((stem.parse().ok()?, ext))
+    }
     /// Whether `id` is a valid run id: `[A-Za-z0-9_-]+`.
     pub fn is_run_id(id: &str) -> bool {
         !id.is_empty()

@@ -11,6 +11,8 @@ use std::path::{Path, PathBuf};
 
 use serde::de::DeserializeOwned;
 
+use rayon::prelude::*;
+
 use crate::recording::format::{layout, RunSettings, Setup, DAQ_HEADER};
 
 /// Why a recording cannot be read.
@@ -209,7 +211,8 @@ pub struct Dataset {
     pub setup: Setup,
     /// Warnings about setup.toml, for every run's summary.
     pub setup_warnings: Vec<String>,
-    /// Run ids, sorted.
+    /// The folders under `runs/`, sorted: run ids, and names that cannot
+    /// be one (their runs fail in [`open_run`], saying why).
     pub run_ids: Vec<String>,
 }
 
@@ -223,17 +226,17 @@ impl Dataset {
         let mut run_ids = Vec::new();
         for entry in std::fs::read_dir(&runs).map_err(io(&runs))? {
             let entry = entry.map_err(io(&runs))?;
-            if !entry.file_type().map_err(io(&runs))?.is_dir() {
-                continue;
-            }
-            let name = entry.file_name().to_string_lossy().into_owned();
-            if layout::is_run_id(&name) {
-                run_ids.push(name);
+            // Symlinks followed; one that leads nowhere is listed, so that
+            // its run fails saying so. Plain files in runs/ are not runs.
+            let followed = std::fs::metadata(entry.path());
+            let is_link = entry.file_type().is_ok_and(|t| t.is_symlink());
+            if followed.as_ref().is_ok_and(|m| m.is_dir()) || (is_link && followed.is_err()) {
+                run_ids.push(entry.file_name().to_string_lossy().into_owned());
             }
         }
         run_ids.sort();
         if run_ids.is_empty() {
-            return Err(invalid(&runs, "no run folders (names of [A-Za-z0-9_-]+)"));
+            return Err(invalid(&runs, "no run folders"));
         }
         Ok(Self {
             root: root.to_path_buf(),
@@ -265,7 +268,7 @@ pub fn check_rois_on_first_frame(dataset: &Dataset) -> Result<(), RecordingError
     if let Some((frame, _)) = dataset
         .run_ids
         .iter()
-        .find_map(|id| read_frame(&dataset.run_dir(id), 0).ok())
+        .find_map(|id| read_frame(&open_run(dataset, id).ok()?, 0).ok())
     {
         check_rois(
             &layout::setup(&dataset.root),
@@ -284,39 +287,60 @@ pub struct InputFile {
     pub path: String,
     /// Size (bytes).
     pub bytes: u64,
-    /// SHA-256, hex.
+    /// SHA-256, hex; empty when the file could not be read (see `note`).
     pub sha256: String,
+    /// Why the file has no hash (not a regular file, unreadable).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub note: Option<String>,
 }
 
-/// Every file of the dataset, sorted, with its size and SHA-256.
-pub fn input_files(root: &Path) -> Result<Vec<InputFile>, RecordingError> {
-    use sha2::{Digest, Sha256};
-    fn walk(dir: &Path, out: &mut Vec<PathBuf>) -> std::io::Result<()> {
-        for e in std::fs::read_dir(dir)? {
-            let p = e?.path();
-            if p.is_dir() {
-                walk(&p, out)?;
-            } else {
-                out.push(p);
-            }
+/// The files the pipeline reads, sorted, with their sizes and SHA-256:
+/// setup.toml, and per run its run.toml, daq.csv and frames. Nothing else
+/// in the dataset is opened (an unrelated 4 GB file costs nothing, a FIFO
+/// cannot hang the run); a file that cannot be hashed keeps its entry with
+/// a note.
+pub fn input_files(dataset: &Dataset) -> Vec<InputFile> {
+    let root = &dataset.root;
+    let mut paths = vec![layout::setup(root)];
+    for id in &dataset.run_ids {
+        let dir = dataset.run_dir(id);
+        paths.push(layout::run_settings(&dir));
+        paths.push(layout::daq(&dir));
+        if let Ok(files) = open_run(dataset, id) {
+            paths.extend((0..files.frame_count).map(|k| files.frame_path(k)));
         }
-        Ok(())
     }
-    let mut files = Vec::new();
-    walk(root, &mut files).map_err(io(root))?;
-    files.sort();
-    files
-        .iter()
+    paths.sort();
+    paths
+        .par_iter()
+        .filter(|p| p.symlink_metadata().is_ok())
         .map(|p| {
-            let bytes = std::fs::read(p).map_err(io(p))?;
-            let hash = Sha256::digest(&bytes);
-            Ok(InputFile {
+            let (bytes, sha256, note) = match hash_file(p) {
+                Ok((bytes, hash)) => (bytes, hash, None),
+                Err(note) => (0, String::new(), Some(note)),
+            };
+            InputFile {
                 path: p.strip_prefix(root).unwrap_or(p).display().to_string(),
-                bytes: bytes.len() as u64,
-                sha256: hash.iter().map(|b| format!("{b:02x}")).collect(),
-            })
+                bytes,
+                sha256,
+                note,
+            }
         })
         .collect()
+}
+
+/// Size and SHA-256 (hex) of a regular file, streamed.
+fn hash_file(path: &Path) -> Result<(u64, String), String> {
+    use sha2::{Digest, Sha256};
+    let meta = std::fs::metadata(path).map_err(|e| e.to_string())?;
+    if !meta.is_file() {
+        return Err("not a regular file: not read".into());
+    }
+    let mut file = std::fs::File::open(path).map_err(|e| e.to_string())?;
+    let mut hasher = Sha256::new();
+    let bytes = std::io::copy(&mut file, &mut hasher).map_err(|e| e.to_string())?;
+    let hash = hasher.finalize();
+    Ok((bytes, hash.iter().map(|b| format!("{b:02x}")).collect()))
 }
 
 /// A run's settings and files.
@@ -330,6 +354,8 @@ pub struct RunFiles {
     pub settings: RunSettings,
     /// Number of frames, numbered 0..count without gaps.
     pub frame_count: usize,
+    /// The frames' extension (`png`, `tif` or `tiff`), one per run.
+    pub frame_ext: String,
     /// What is odd but usable in run.toml.
     pub warnings: Vec<String>,
 }
@@ -337,6 +363,17 @@ pub struct RunFiles {
 /// Read `run.toml` and check the frames' numbering.
 pub fn open_run(dataset: &Dataset, id: &str) -> Result<RunFiles, RecordingError> {
     let dir = dataset.run_dir(id);
+    if !layout::is_run_id(id) {
+        return Err(invalid(
+            &dir,
+            format!(
+                "`{id}` is not a run id (letters, digits, `_` and `-` only): rename the folder"
+            ),
+        ));
+    }
+    if !dir.is_dir() {
+        return Err(invalid(&dir, "a symlink to nothing: not a run folder"));
+    }
     let path = layout::run_settings(&dir);
     let (settings, warnings): (RunSettings, _) = read_toml(&path)?;
     if !(settings.nominal_speed_mm_s.is_finite() && settings.nominal_speed_mm_s > 0.0) {
@@ -350,25 +387,39 @@ pub fn open_run(dataset: &Dataset, id: &str) -> Result<RunFiles, RecordingError>
     }
     let frames = layout::frames(&dir);
     let mut indices = Vec::new();
+    let mut extensions: Vec<String> = Vec::new();
     for entry in std::fs::read_dir(&frames).map_err(io(&frames))? {
         let name = entry
             .map_err(io(&frames))?
             .file_name()
             .to_string_lossy()
             .into_owned();
-        if let Some(k) = name
-            .strip_prefix("frame_")
-            .and_then(|s| s.strip_suffix(".png"))
-            .filter(|s| s.len() == 6)
-            .and_then(|s| s.parse::<usize>().ok())
-        {
+        if let Some((k, ext)) = layout::parse_frame_name(&name) {
             indices.push(k);
+            if !extensions.iter().any(|e| e == ext) {
+                extensions.push(ext.to_string());
+            }
         }
     }
     indices.sort_unstable();
     if indices.is_empty() {
-        return Err(invalid(&frames, "no frames (frame_000000.png, ...)"));
+        return Err(invalid(
+            &frames,
+            "no frames (frame_000000.png, or .tif / .tiff, ...)",
+        ));
     }
+    if extensions.len() > 1 {
+        extensions.sort();
+        return Err(invalid(
+            &frames,
+            format!(
+                "frames of several kinds ({}): one run's frames must share one extension",
+                extensions.join(", ")
+            ),
+        ));
+    }
+    let frame_ext = extensions.remove(0);
+    let path_of = |k: usize| frames.join(format!("frame_{k:06}.{frame_ext}"));
     if let Some(missing) = indices
         .iter()
         .enumerate()
@@ -376,7 +427,7 @@ pub fn open_run(dataset: &Dataset, id: &str) -> Result<RunFiles, RecordingError>
         .map(|(i, _)| i)
     {
         return Err(RecordingError::Frame {
-            path: layout::frame(&dir, missing),
+            path: path_of(missing),
             frame: missing,
             message: format!(
                 "missing: frames must be numbered from 000000 without gaps ({} found, last {})",
@@ -390,6 +441,7 @@ pub fn open_run(dataset: &Dataset, id: &str) -> Result<RunFiles, RecordingError>
         dir,
         settings,
         frame_count: indices.len(),
+        frame_ext,
         warnings,
     })
 }
@@ -447,21 +499,37 @@ pub fn parse_daq(
             "empty file: expected the header `time_s,load_count,led_count`",
         ));
     }
+    // Columns by name: DAQ software adds channels (a temperature, a
+    // second load cell) and orders them as it likes.
     let names: Vec<&str> = header.iter().map(str::trim).collect();
-    if names != DAQ_HEADER {
-        return Err(RecordingError::Line {
-            path: path.to_path_buf(),
-            line: 1,
-            message: format!(
-                "header is `{}`, expected `{}`",
-                names.join(","),
-                DAQ_HEADER.join(",")
-            ),
-        });
+    let mut columns = [0usize; 3];
+    for (slot, wanted) in columns.iter_mut().zip(DAQ_HEADER) {
+        *slot = names.iter().position(|n| *n == wanted).ok_or_else(|| {
+            RecordingError::Line {
+                path: path.to_path_buf(),
+                line: 1,
+                message: format!(
+                    "no `{wanted}` column in the header `{}` (expected `{}`, in any order, other columns allowed)",
+                    names.join(","),
+                    DAQ_HEADER.join(",")
+                ),
+            }
+        })?;
+    }
+    let extra: Vec<&str> = names
+        .iter()
+        .copied()
+        .filter(|n| !DAQ_HEADER.contains(n))
+        .collect();
+    let mut warnings = Vec::new();
+    if !extra.is_empty() {
+        warnings.push(format!(
+            "daq.csv: extra column(s) `{}` ignored",
+            extra.join("`, `")
+        ));
     }
     let max = f64::from(((1u64 << bits) - 1) as u32);
     let mut log = DaqLog::default();
-    let mut warnings = Vec::new();
     let mut records = reader.records().peekable();
     let line_err = |line: u64, message: String| RecordingError::Line {
         path: path.to_path_buf(),
@@ -473,7 +541,7 @@ pub fn parse_daq(
         let last = records.peek().is_none();
         let record = record.map_err(|e| invalid(path, e.to_string()))?;
         let line = record.position().map_or(0, |p| p.line());
-        let values = match parse_daq_fields(&record) {
+        let values = match parse_daq_fields(&record, names.len(), columns) {
             Ok(values) => values,
             Err(_) if last => {
                 warnings.push(format!("daq.csv: truncated last line {line} dropped"));
@@ -529,19 +597,28 @@ pub fn parse_daq(
     Ok((log, warnings))
 }
 
-/// The three numbers of a DAQ line, or what is wrong with it.
-fn parse_daq_fields(record: &csv::StringRecord) -> Result<[f64; 3], String> {
-    if record.len() != 3 {
-        return Err(format!("expected 3 fields, found {}", record.len()));
+/// The three numbers of a DAQ line (its `columns`, of `width` fields), or
+/// what is wrong with it.
+fn parse_daq_fields(
+    record: &csv::StringRecord,
+    width: usize,
+    columns: [usize; 3],
+) -> Result<[f64; 3], String> {
+    if record.len() != width {
+        return Err(format!(
+            "expected {width} fields, as in the header, found {}",
+            record.len()
+        ));
     }
     let mut values = [0.0; 3];
-    for (i, field) in record.iter().enumerate() {
-        values[i] = field
+    for ((value, column), name) in values.iter_mut().zip(columns).zip(DAQ_HEADER) {
+        let field = &record[column];
+        *value = field
             .trim()
             .parse::<f64>()
             .ok()
             .filter(|v| v.is_finite())
-            .ok_or_else(|| format!("`{}` is `{field}`, not a number", DAQ_HEADER[i]))?;
+            .ok_or_else(|| format!("`{name}` is `{field}`, not a number"))?;
     }
     Ok(values)
 }
@@ -567,26 +644,46 @@ pub enum FrameNote {
     Colour,
 }
 
-/// Read and decode frame `index` of a run.
-pub fn read_frame(run_dir: &Path, index: usize) -> Result<(Frame, FrameNote), RecordingError> {
-    let path = layout::frame(run_dir, index);
+impl RunFiles {
+    /// `<run>/frames/frame_NNNNNN.<ext>` of frame `index`.
+    pub fn frame_path(&self, index: usize) -> PathBuf {
+        layout::frames(&self.dir).join(format!("frame_{index:06}.{}", self.frame_ext))
+    }
+}
+
+/// Read and decode frame `index` of a run. A path that is not a regular
+/// file (a FIFO, a folder) is refused before it is opened: reading a FIFO
+/// would wait forever.
+pub fn read_frame(files: &RunFiles, index: usize) -> Result<(Frame, FrameNote), RecordingError> {
+    let path = files.frame_path(index);
+    let meta = std::fs::metadata(&path).map_err(io(&path))?;
+    if !meta.is_file() {
+        return Err(RecordingError::Frame {
+            path,
+            frame: index,
+            message: "not a regular file".into(),
+        });
+    }
     let bytes = std::fs::read(&path).map_err(io(&path))?;
     decode_frame(&bytes, &path, index)
 }
 
-/// Decode a PNG's bytes.
+/// Decode a PNG's or TIFF's bytes (the format by the path's extension).
 pub fn decode_frame(
     bytes: &[u8],
     path: &Path,
     index: usize,
 ) -> Result<(Frame, FrameNote), RecordingError> {
-    let img = image::load_from_memory_with_format(bytes, image::ImageFormat::Png).map_err(|e| {
-        RecordingError::Frame {
+    let (format, name) = match path.extension().and_then(|e| e.to_str()) {
+        Some("tif" | "tiff") => (image::ImageFormat::Tiff, "TIFF"),
+        _ => (image::ImageFormat::Png, "PNG"),
+    };
+    let img =
+        image::load_from_memory_with_format(bytes, format).map_err(|e| RecordingError::Frame {
             path: path.to_path_buf(),
             frame: index,
-            message: format!("cannot decode the PNG: {e}"),
-        }
-    })?;
+            message: format!("cannot decode the {name}: {e}"),
+        })?;
     let (width, height) = (img.width(), img.height());
     let (pixels, note) = match img {
         image::DynamicImage::ImageLuma8(g) => (

@@ -134,6 +134,10 @@ pub struct RigConfig {
     pub viscosity_pa_s: f64,
     /// Written to setup.toml (kg/m^3).
     pub density_kg_m3: f64,
+    /// The nozzle's tilt from the vertical (degrees): toward the front
+    /// view's +col (y), and toward the mirror view's (z). The wire leaves
+    /// along the tilted axis; setup.toml does not know it.
+    pub nozzle_tilt_deg: [f64; 2],
 }
 
 impl Default for RigConfig {
@@ -146,6 +150,7 @@ impl Default for RigConfig {
             extrusion_length_mm: 225.0,
             viscosity_pa_s: 4.5,
             density_kg_m3: 1380.0,
+            nozzle_tilt_deg: [0.0, 0.0],
         }
     }
 }
@@ -257,6 +262,9 @@ pub struct RenderConfig {
     pub nozzle_diameter_mm: f64,
     /// Grey levels the lit LED adds at its centre.
     pub led_peak: f64,
+    /// Bits per pixel of the frames written: 8, or 16 (the same light on
+    /// the 8-bit scale times 257, rounded to 16 bits).
+    pub bit_depth: u32,
 }
 
 impl Default for RenderConfig {
@@ -271,6 +279,7 @@ impl Default for RenderConfig {
             dust_near_wire: 5,
             nozzle_diameter_mm: 1.6,
             led_peak: 180.0,
+            bit_depth: 8,
         }
     }
 }
@@ -377,6 +386,23 @@ impl SynthConfig {
             if !(value.is_finite() && value > 0.0) {
                 return Err(fail(format!("{name} = {value}: must be a positive number")));
             }
+        }
+        if !self
+            .rig
+            .nozzle_tilt_deg
+            .iter()
+            .all(|a| a.is_finite() && a.abs() <= 10.0)
+        {
+            return Err(fail(format!(
+                "rig.nozzle_tilt_deg = {:?}: each must be within +/-10 degrees",
+                self.rig.nozzle_tilt_deg
+            )));
+        }
+        if ![8, 16].contains(&self.render.bit_depth) {
+            return Err(fail(format!(
+                "render.bit_depth = {}: must be 8 or 16",
+                self.render.bit_depth
+            )));
         }
         let ranges = [
             ("campaign.kappa0_range", self.campaign.kappa0_range),
@@ -739,7 +765,7 @@ fn frame(
     scene: &Scene,
     seed: u64,
     k: usize,
-) -> (Vec<u8>, FrameTruth) {
+) -> (Pixels, FrameTruth) {
     let mut rng = stream(seed, plan.index, FRAME + k as u64);
     let t = k as f64 / cfg.camera.fps - plan.led_video_time_s;
     let exposure = cfg.camera.exposure_s;
@@ -747,8 +773,8 @@ fn frame(
     let ds = sample_spacing_mm(cfg);
     // Enough sub-exposure shapes that nothing moves more than 0.3 px between two.
     let (a, b) = (
-        motion.centreline(t_open, ds),
-        motion.centreline(t_close, ds),
+        tilted(motion.centreline(t_open, ds), cfg.rig.nozzle_tilt_deg),
+        tilted(motion.centreline(t_close, ds), cfg.rig.nozzle_tilt_deg),
     );
     let lateral = a
         .iter()
@@ -763,16 +789,20 @@ fn frame(
         Vec::new()
     } else {
         (0..n_sub)
-            .map(|j| motion.centreline(t_open + (j as f64 + 0.5) * exposure / n_sub as f64, ds))
+            .map(|j| {
+                let tj = t_open + (j as f64 + 0.5) * exposure / n_sub as f64;
+                tilted(motion.centreline(tj, ds), cfg.rig.nozzle_tilt_deg)
+            })
             .filter(|s| !s.is_empty())
             .collect()
     };
     let led_fraction = ((t_close.max(0.0) - t_open.max(0.0)) / exposure).clamp(0.0, 1.0);
     let gain =
         1.0 + cfg.render.flicker * Normal::new(0.0, 1.0).expect("unit normal").sample(&mut rng);
-    let pixels = scene.render(&shapes, led_fraction, gain, &mut rng);
+    let light = scene.render_light(&shapes, led_fraction, gain, &mut rng);
+    let pixels = Pixels::quantise(&light, cfg.render.bit_depth);
 
-    let centre = motion.centreline(t, ds);
+    let centre = tilted(motion.centreline(t, ds), cfg.rig.nozzle_tilt_deg);
     let views = cfg
         .camera
         .view
@@ -807,6 +837,24 @@ fn frame(
         views,
     };
     (pixels, truth)
+}
+
+/// A centreline (mm, nozzle at the origin, x down) leaving a nozzle tilted
+/// by `[toward y, toward z]` degrees: rotated in the x-y plane, then x-z.
+/// A rigid rotation: lengths and curvatures, hence the energy, unchanged.
+fn tilted(mut pts: Vec<[f64; 3]>, tilt_deg: [f64; 2]) -> Vec<[f64; 3]> {
+    if tilt_deg == [0.0, 0.0] {
+        return pts;
+    }
+    let (sy, cy) = tilt_deg[0].to_radians().sin_cos();
+    let (sz, cz) = tilt_deg[1].to_radians().sin_cos();
+    for p in &mut pts {
+        let [x, y, z] = *p;
+        let (x, y) = (x * cy - y * sy, x * sy + y * cy);
+        let (x, z) = (x * cz - z * sz, x * sz + z * cz);
+        *p = [x, y, z];
+    }
+    pts
 }
 
 fn round_to(x: f64, step: f64) -> f64 {
@@ -945,7 +993,7 @@ fn write_run(
         .map(|k| {
             let (pixels, truth) = frame(cfg, plan, motion, &scene, seed, k);
             let path = layout::frame(&dir, k);
-            write_png(&path, &pixels, cfg.camera.width, cfg.camera.height)?;
+            pixels.write_png(&path, cfg.camera.width, cfg.camera.height)?;
             progress.advance(1);
             Ok(truth)
         })
@@ -973,13 +1021,58 @@ fn write_run(
     })
 }
 
+/// A frame's pixels at the bit depth it is written with.
+enum Pixels {
+    Eight(Vec<u8>),
+    Sixteen(Vec<u16>),
+}
+
+impl Pixels {
+    /// Light on the 8-bit scale (grey levels, noise included) rounded to
+    /// `bits` bits: 8, or 16 with the scale times 257 (so that the
+    /// pipeline's division by 257 gives the same light, less rounded).
+    fn quantise(light: &[f64], bits: u32) -> Self {
+        if bits == 16 {
+            Pixels::Sixteen(
+                light
+                    .iter()
+                    .map(|&l| (l * 257.0).round().clamp(0.0, 65535.0) as u16)
+                    .collect(),
+            )
+        } else {
+            Pixels::Eight(render::quantise_8bit(light))
+        }
+    }
+
+    fn write_png(&self, path: &Path, width: u32, height: u32) -> Result<(), SynthError> {
+        match self {
+            Pixels::Eight(p) => write_png(path, p, width, height),
+            Pixels::Sixteen(p) => {
+                let bytes: Vec<u8> = p.iter().flat_map(|v| v.to_ne_bytes()).collect();
+                encode_png(path, &bytes, width, height, image::ExtendedColorType::L16)
+            }
+        }
+    }
+}
+
 /// Write an 8-bit greyscale PNG.
 pub fn write_png(path: &Path, pixels: &[u8], width: u32, height: u32) -> Result<(), SynthError> {
+    encode_png(path, pixels, width, height, image::ExtendedColorType::L8)
+}
+
+/// Encode `pixels` (native-endian samples of `colour`) as a PNG at `path`.
+fn encode_png(
+    path: &Path,
+    pixels: &[u8],
+    width: u32,
+    height: u32,
+    colour: image::ExtendedColorType,
+) -> Result<(), SynthError> {
     use image::codecs::png::{CompressionType, FilterType, PngEncoder};
     use image::ImageEncoder;
     let mut bytes = Vec::with_capacity(pixels.len() / 2);
     PngEncoder::new_with_quality(&mut bytes, CompressionType::Best, FilterType::Adaptive)
-        .write_image(pixels, width, height, image::ExtendedColorType::L8)
+        .write_image(pixels, width, height, colour)
         .map_err(|source| SynthError::Image {
             path: path.to_path_buf(),
             source,

@@ -16,12 +16,20 @@
 //!
 //! Static parts (nozzle, tank edge, dust) are blurred with the same optics
 //! and multiply the background; the LED adds light; sensor noise is
-//! Gaussian; the result is rounded to 8 bits.
+//! Gaussian; the result is rounded to 8 bits, or to 16 (times 257).
 
 use rand::Rng;
 use rand_distr::{Distribution, Normal};
 
 use crate::recording::format::View;
+
+/// Light on the 8-bit scale (grey levels) rounded to 8 bits.
+pub fn quantise_8bit(light: &[f64]) -> Vec<u8> {
+    light
+        .iter()
+        .map(|&l| l.round().clamp(0.0, 255.0) as u8)
+        .collect()
+}
 
 /// The standard normal cumulative distribution function.
 pub fn phi(x: f64) -> f64 {
@@ -200,6 +208,18 @@ impl Scene {
         gain: f64,
         rng: &mut impl Rng,
     ) -> Vec<u8> {
+        quantise_8bit(&self.render_light(shapes, led_fraction, gain, rng))
+    }
+
+    /// [`Scene::render`] before rounding: the light each pixel records,
+    /// noise included, on the 8-bit scale (grey levels, not clamped).
+    pub fn render_light(
+        &self,
+        shapes: &[Vec<[f64; 3]>],
+        led_fraction: f64,
+        gain: f64,
+        rng: &mut impl Rng,
+    ) -> Vec<f64> {
         let w = self.width as usize;
         let mut light: Vec<f64> = self.base.iter().map(|&b| gain * b as f64).collect();
         for look in &self.views {
@@ -217,10 +237,7 @@ impl Scene {
             }
         }
         let noise = Normal::new(0.0, self.noise_sigma).expect("noise sigma is finite and positive");
-        light
-            .iter()
-            .map(|&l| (l + noise.sample(rng)).round().clamp(0.0, 255.0) as u8)
-            .collect()
+        light.iter().map(|&l| l + noise.sample(rng)).collect()
     }
 
     /// Fraction of light the wire stops in each pixel of a view's ROI

@@ -6,14 +6,15 @@
 //! mirror view 0-8 % coarser), an exposure of 0.2-1.0 of the frame period,
 //! a DAQ of 500-10 000 Hz and 10-16 bits, kappa0 within 1e-4 to 0.5 /l,
 //! 1-3 repeats, the LED anywhere beside the wire's path, noise 1-4 grey
-//! levels, illumination slopes and blur. Derived so that the campaign can
+//! levels, illumination slopes and blur, 8- or 16-bit frames. Derived so that the campaign can
 //! be measured and is small enough to test: the views are 250-400 px tall
 //! and the extrusion fills them; the slowest run extrudes about 6 of its
 //! bending lengths (so its friction window, 1 to 5, has room), the fastest
 //! about 9.5 (so it buckles before the stop, whatever kappa0); the speeds
 //! are U, 2 U and 4 U with U 20-150 mm/s, which sets zeta; the frame rate
 //! (25-500 fps) gives the slowest run 80-150 frames.
-//! Not drawn yet: 16-bit frames and a tilted nozzle.
+//! Frames are 8- or 16-bit, one rig in two; the nozzle is tilted by up to
+//! 3 degrees toward each view.
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -128,6 +129,9 @@ pub fn random_rig(seed: u64) -> SynthConfig {
     cfg.daq.tare_count_range = [0.1 * full, 0.2 * full];
     cfg.daq.load_noise_counts = uniform(&mut rng, 0.5, 2.0) * (full / 1024.0).sqrt();
     cfg.daq.led_counts = [0.03 * full, 0.86 * full];
+    // Drawn last, so that the draws above stay those of earlier rigs.
+    cfg.render.bit_depth = if rng.random::<bool>() { 16 } else { 8 };
+    cfg.rig.nozzle_tilt_deg = [uniform(&mut rng, -3.0, 3.0), uniform(&mut rng, -3.0, 3.0)];
     cfg
 }
 
@@ -137,6 +141,13 @@ mod tests {
 
     #[test]
     fn random_rigs_are_valid_and_within_their_ranges() {
+        let sixteen = (0..200)
+            .filter(|&s| random_rig(s).render.bit_depth == 16)
+            .count();
+        assert!(
+            (70..=130).contains(&sixteen),
+            "{sixteen} of 200 rigs 16-bit"
+        );
         for seed in 0..200 {
             let c = random_rig(seed);
             c.validate("random").unwrap();
@@ -148,6 +159,7 @@ mod tests {
             assert!((0.2..=1.0).contains(&e));
             assert!((500.0..=10_000.0).contains(&c.daq.rate_hz));
             assert!((10..=16).contains(&c.daq.bits));
+            assert!(c.rig.nozzle_tilt_deg.iter().all(|a| a.abs() <= 3.0));
             assert!(c.campaign.kappa0_range[0] >= 1e-4 && c.campaign.kappa0_range[1] <= 0.5);
             // The fastest run extrudes ~9.5 of its bending lengths.
             let u = c.campaign.speeds_mm_s[2];

@@ -1,0 +1,325 @@
+//! Faults of the run as a whole: odd run folders, odd files in the
+//! dataset, two runs into one out folder, a killed run, stale outputs of
+//! an earlier campaign, and the outputs' permissions. Each case runs the
+//! `spaghetti` binary on a copy of a small synthetic campaign.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::sync::OnceLock;
+use std::time::{Duration, Instant};
+
+use spaghetti::synth::{self, SynthConfig};
+
+/// A two-run campaign (90 and 360 mm/s, 120 mm), made once.
+fn template() -> &'static Path {
+    static T: OnceLock<(tempfile::TempDir, PathBuf)> = OnceLock::new();
+    &T.get_or_init(|| {
+        let mut cfg = SynthConfig::default();
+        cfg.campaign.speeds_mm_s = vec![90.0, 360.0];
+        cfg.campaign.repeats = 1;
+        cfg.rig.extrusion_length_mm = 120.0;
+        let dir = tempfile::tempdir().unwrap();
+        let root = dir.path().join("campaign");
+        synth::write_campaign(&cfg, 9, "test", &root, &spaghetti::pipeline::Silent).unwrap();
+        (dir, root)
+    })
+    .1
+}
+
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        let target = to.join(e.file_name());
+        if e.file_type().unwrap().is_dir() {
+            copy_dir(&e.path(), &target);
+        } else {
+            std::fs::copy(e.path(), target).unwrap();
+        }
+    }
+}
+
+/// A fresh copy of the campaign in a temporary folder: (folder, data).
+fn copy() -> (tempfile::TempDir, PathBuf) {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    copy_dir(template(), &data);
+    (dir, data)
+}
+
+fn command(data: &Path, out: &Path) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_spaghetti"));
+    // An empty pipeline.toml: the defaults, whatever the working folder holds.
+    let config = out.with_extension("toml");
+    std::fs::write(&config, "").unwrap();
+    c.arg("run")
+        .arg("--config")
+        .arg(config)
+        .arg("--data")
+        .arg(data)
+        .arg("--out")
+        .arg(out);
+    c
+}
+
+fn run(data: &Path, out: &Path) -> Output {
+    command(data, out).output().unwrap()
+}
+
+/// `(status, message)` of every row of summary.csv.
+fn rows(out: &Path) -> Vec<(String, String, String)> {
+    let mut r = csv::Reader::from_path(out.join("summary.csv")).unwrap();
+    r.records()
+        .map(|x| x.unwrap())
+        .map(|x| (x[0].to_string(), x[1].to_string(), x[2].to_string()))
+        .collect()
+}
+
+fn files_under(dir: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(dir).unwrap() {
+        let p = e.unwrap().path();
+        if p.is_dir() {
+            out.extend(files_under(&p));
+        } else {
+            out.push(p);
+        }
+    }
+    out
+}
+
+/// The child's exit code; killed (and the test failed) after 120 s.
+fn wait_bounded(mut child: std::process::Child) -> Option<i32> {
+    let t = Instant::now();
+    loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            return s.code();
+        }
+        if t.elapsed() > Duration::from_secs(120) {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("a run did not end within 120 s");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+#[test]
+fn odd_run_folders_are_followed_or_fail_saying_why() {
+    let (dir, data) = copy();
+    let runs = data.join("runs");
+    // A run folder kept elsewhere and linked in, one with a space in its
+    // name, one without run.toml, and a plain file (not a run).
+    let elsewhere = dir.path().join("kept-elsewhere");
+    std::fs::rename(runs.join("u090_r01"), &elsewhere).unwrap();
+    std::os::unix::fs::symlink(&elsewhere, runs.join("u090_r01")).unwrap();
+    copy_dir(&runs.join("u360_r01"), &runs.join("u360 r02"));
+    copy_dir(&runs.join("u360_r01"), &runs.join("u360_r03"));
+    std::fs::remove_file(runs.join("u360_r03").join("run.toml")).unwrap();
+    std::fs::write(runs.join("README.txt"), "notes").unwrap();
+    let out = dir.path().join("out");
+    let o = run(&data, &out);
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let rows = rows(&out);
+    let row = |id: &str| {
+        rows.iter()
+            .find(|r| r.0 == id)
+            .unwrap_or_else(|| panic!("no row for {id}: {rows:?}"))
+    };
+    assert_eq!(row("u090_r01").1, "ok", "the symlinked run is processed");
+    assert_eq!(row("u360_r01").1, "ok");
+    assert_eq!(row("u360 r02").1, "failed");
+    assert!(
+        row("u360 r02").2.contains("not a run id"),
+        "{:?}",
+        row("u360 r02")
+    );
+    assert_eq!(row("u360_r03").1, "failed");
+    assert!(
+        row("u360_r03").2.contains("run.toml"),
+        "{:?}",
+        row("u360_r03")
+    );
+    assert_eq!(rows.len(), 4, "{rows:?}");
+    // Provenance hashes the linked run's files, and no file of a run that
+    // could not be opened beyond what was read.
+    let prov = std::fs::read_to_string(out.join("provenance.json")).unwrap();
+    assert!(prov.contains("runs/u090_r01/frames/frame_000000.png"));
+    assert!(!prov.contains("README.txt"));
+}
+
+#[test]
+fn provenance_hashes_what_is_read_and_special_files_cost_nothing() {
+    let (dir, data) = copy();
+    // A FIFO in a frames folder, another in place of a frame, a dangling
+    // symlink, a 4 GB (sparse) unrelated file: none is read, so none can
+    // hang or slow the run (the FIFO frame is a corrupt frame).
+    let frames = data.join("runs").join("u090_r01").join("frames");
+    let fifo_frame = frames.join("frame_000030.png");
+    std::fs::remove_file(&fifo_frame).unwrap();
+    for fifo in [frames.join("pipe"), fifo_frame] {
+        assert!(Command::new("mkfifo").arg(fifo).status().unwrap().success());
+    }
+    std::os::unix::fs::symlink(dir.path().join("nowhere"), data.join("dangling")).unwrap();
+    let big = std::fs::File::create(data.join("big.bin")).unwrap();
+    big.set_len(4 << 30).unwrap();
+    let out = dir.path().join("out");
+    let t = Instant::now();
+    let code = wait_bounded(command(&data, &out).spawn().unwrap());
+    assert_eq!(code, Some(0));
+    eprintln!("with the odd files: {:.2} s", t.elapsed().as_secs_f64());
+    let slow = rows(&out).into_iter().find(|r| r.0 == "u090_r01").unwrap();
+    assert!(slow.2.contains("corrupt_frame: [30]"), "{slow:?}");
+    let prov: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("provenance.json")).unwrap())
+            .unwrap();
+    let paths: Vec<&str> = prov["inputs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| f["path"].as_str().unwrap())
+        .collect();
+    // Exactly the files read: setup.toml, and per run run.toml, daq.csv and
+    // every frame.
+    let mut expected: Vec<String> = files_under(template())
+        .iter()
+        .map(|p| p.strip_prefix(template()).unwrap().display().to_string())
+        .filter(|p| p == "setup.toml" || p.starts_with("runs/"))
+        .collect();
+    expected.sort();
+    assert_eq!(paths, expected);
+    let fifo = prov["inputs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|f| f["path"] == "runs/u090_r01/frames/frame_000030.png")
+        .unwrap();
+    assert!(fifo["note"]
+        .as_str()
+        .unwrap()
+        .contains("not a regular file"));
+    let first = &prov["inputs"][0];
+    assert_eq!(first["path"], "runs/u090_r01/daq.csv");
+    let bytes = std::fs::read(data.join("runs/u090_r01/daq.csv")).unwrap();
+    assert_eq!(first["bytes"], bytes.len() as u64);
+    use sha2::Digest;
+    let hash: String = sha2::Sha256::digest(&bytes)
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect();
+    assert_eq!(first["sha256"], hash);
+}
+
+#[test]
+fn a_second_run_into_a_folder_in_use_is_refused() {
+    let (dir, data) = copy();
+    let out = dir.path().join("out");
+    // This process holds the folder, as a running `spaghetti run` would.
+    let held = spaghetti::outputs::OutFolder::lock(&out).unwrap();
+    let t = Instant::now();
+    let o = run(&data, &out);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("in use by another `spaghetti run`"),
+        "{stderr}"
+    );
+    assert!(
+        t.elapsed() < Duration::from_secs(20),
+        "refused before any work"
+    );
+    assert!(!out.join("summary.csv").exists());
+    drop(held);
+    assert_eq!(run(&data, &out).status.code(), Some(0));
+}
+
+#[test]
+fn two_runs_at_once_never_mix_their_outputs() {
+    // Two campaigns (the second without the fast run, so its outputs
+    // differ) started together into one folder: one is refused, or the
+    // second runs after the first; either way friction.json, summary.csv
+    // and master_curves.csv are those of the campaign provenance.json names.
+    let (dir, a) = copy();
+    let b = dir.path().join("b");
+    copy_dir(&a, &b);
+    std::fs::remove_dir_all(b.join("runs").join("u360_r01")).unwrap();
+    let out = dir.path().join("out");
+    let quiet = |data: &Path| {
+        command(data, &out)
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap()
+    };
+    let first = quiet(&a);
+    let second = quiet(&b);
+    let codes = [wait_bounded(first), wait_bounded(second)];
+    assert!(codes.contains(&Some(0)), "{codes:?}");
+    let prov: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("provenance.json")).unwrap())
+            .unwrap();
+    let data = Path::new(prov["config"]["data"].as_str().unwrap());
+    let expected = run(data, &dir.path().join("again"));
+    assert_eq!(expected.status.code(), Some(0));
+    for f in ["friction.json", "summary.csv", "master_curves.csv"] {
+        assert_eq!(
+            std::fs::read(out.join(f)).unwrap(),
+            std::fs::read(dir.path().join("again").join(f)).unwrap(),
+            "{f} is not that of the campaign provenance.json names"
+        );
+    }
+}
+
+#[test]
+fn a_rerun_removes_its_own_stale_files_and_nothing_else() {
+    let (dir, data) = copy();
+    let out = dir.path().join("out");
+    assert_eq!(run(&data, &out).status.code(), Some(0));
+    // The lab's own notes in the out folder, a killed run's temporary file.
+    std::fs::write(out.join("notes.txt"), "mine").unwrap();
+    std::fs::write(out.join("runs").join(".spaghetti-killed.tmp"), "half").unwrap();
+    // Another campaign: the fast run renamed.
+    let runs = data.join("runs");
+    std::fs::rename(runs.join("u360_r01"), runs.join("u360_r07")).unwrap();
+    assert_eq!(run(&data, &out).status.code(), Some(0));
+    assert!(
+        !out.join("runs").join("u360_r01").exists(),
+        "the first campaign's run folder stays"
+    );
+    assert!(out
+        .join("runs")
+        .join("u360_r07")
+        .join("timeseries.csv")
+        .is_file());
+    assert_eq!(
+        std::fs::read_to_string(out.join("notes.txt")).unwrap(),
+        "mine"
+    );
+    let leftovers: Vec<PathBuf> = files_under(&out)
+        .into_iter()
+        .filter(|p| p.to_string_lossy().ends_with(".tmp"))
+        .collect();
+    assert!(leftovers.is_empty(), "{leftovers:?}");
+}
+
+#[test]
+fn outputs_are_created_with_the_umask() {
+    let (dir, data) = copy();
+    let out = dir.path().join("out");
+    let mut c = Command::new("sh");
+    let inner = command(&data, &out);
+    c.arg("-c")
+        .arg("umask 022; exec \"$0\" \"$@\"")
+        .arg(inner.get_program())
+        .args(inner.get_args());
+    assert_eq!(c.output().unwrap().status.code(), Some(0));
+    use std::os::unix::fs::PermissionsExt;
+    for f in files_under(&out) {
+        let mode = std::fs::metadata(&f).unwrap().permissions().mode() & 0o777;
+        assert_eq!(mode, 0o644, "{}: {mode:o}", f.display());
+    }
+}
