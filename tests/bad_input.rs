@@ -181,6 +181,18 @@ fn bad_rig_constants_are_refused() {
             "nozzle_px",
         ),
         ("roi = [0, 0, 96, 322]", "roi = [0, 0, 96, 400]", "roi"),
+        ("roi = [0, 0, 96, 322]", "roi = [0, 0, 96, 0]", "is empty"),
+        ("bits = 10", "bits = 40", "daq.bits"),
+        (
+            "density_kg_m3 = 1380.0",
+            "density_kg_m3 = -5.0",
+            "fluid.density_kg_m3",
+        ),
+        (
+            "diameter_mm = 0.22",
+            "diameter_mm = 50.0",
+            "wire.diameter_mm",
+        ),
     ] {
         let o = run_damaged(
             |d| edit(&d.join("setup.toml"), |t| t.replace(from, to)),

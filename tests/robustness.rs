@@ -47,7 +47,10 @@ fn a_tilted_nozzle_is_measured_and_undone_before_the_fit() {
         assert!((measured[0] - 3.0).abs() < 0.15, "{measured:?}");
         assert!((measured[1] + 2.0).abs() < 0.15, "{measured:?}");
         let m = &run.measurement;
-        assert!(m.warnings.iter().any(|w| w.contains("leaves the nozzle at")));
+        assert!(m
+            .warnings
+            .iter()
+            .any(|w| w.contains("leaves the nozzle at")));
         let t = truth.runs.iter().find(|t| t.run_id == m.run_id).unwrap();
         let l = t.bending_length_mm;
         let (mut worst, mut n) = (0.0f64, 0);

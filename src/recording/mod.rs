@@ -118,12 +118,39 @@ fn validate_setup(
         ("camera.exposure_s", s.camera.exposure()),
         ("daq.rate_hz", s.daq.rate_hz),
         ("daq.load_n_per_count", s.daq.load_n_per_count),
+        ("fluid.viscosity_pa_s", s.fluid.viscosity_pa_s),
+        ("fluid.density_kg_m3", s.fluid.density_kg_m3),
     ];
     for (key, value) in positive {
         if !(value.is_finite() && value > 0.0) {
             return Err(invalid(
                 path,
                 format!("`{key}` = {value}: must be a positive number"),
+            ));
+        }
+    }
+    // A wire as thick as a tenth of what is extruded is no slender beam.
+    if s.wire.diameter_mm > 0.1 * s.wire.extrusion_length_mm {
+        return Err(invalid(
+            path,
+            format!(
+                "`wire.diameter_mm` = {}: must be below a tenth of `wire.extrusion_length_mm` = {} (a slender wire)",
+                s.wire.diameter_mm, s.wire.extrusion_length_mm
+            ),
+        ));
+    }
+    let rois = s
+        .camera
+        .view
+        .iter()
+        .map(|v| (format!("view `{}` roi", v.name), v.roi))
+        .chain([("camera.led roi".to_string(), s.camera.led.roi)]);
+    for (key, roi) in rois {
+        let [_, _, w, h]: [u32; 4] = roi.into();
+        if w == 0 || h == 0 {
+            return Err(invalid(
+                path,
+                format!("{key} {roi} is empty: its width and height must be at least 1 px"),
             ));
         }
     }
