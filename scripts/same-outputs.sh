@@ -2,8 +2,8 @@
 # Proof that a change moved code without changing what it computes:
 # `spaghetti run` on data-samples with the default pipeline.toml, once with
 # the binary BASE and once with the binary NEW, every output compared byte
-# for byte. provenance.json is compared without what must differ between two
-# runs (the stage timings and the out folder's path).
+# for byte. provenance.json and report.html are compared without what must
+# differ between two runs (the stage timings, the date, the out folder's path).
 #
 #   scripts/same-outputs.sh BASE_BINARY [NEW_BINARY]
 #
@@ -32,6 +32,11 @@ files=$( (cd "$work/base" && find . -type f; cd "$work/new" && find . -type f) |
 for f in $files; do
     if [[ $f == ./provenance.json ]]; then
         if ! diff <(strip "$work/base/$f") <(strip "$work/new/$f") >/dev/null; then
+            echo "differs: $f"; status=1
+        fi
+    elif [[ $f == ./report.html ]]; then
+        # The stamp line (date, out folder) aside.
+        if ! diff <(grep -v 'class="stamp"' "$work/base/$f") <(grep -v 'class="stamp"' "$work/new/$f") >/dev/null; then
             echo "differs: $f"; status=1
         fi
     elif ! cmp -s "$work/base/$f" "$work/new/$f"; then

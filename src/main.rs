@@ -228,33 +228,63 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     }
 }
 
-/// A terminal progress bar for the library's [`Progress`].
-struct Bar(indicatif::ProgressBar);
+/// The library's [`Progress`] on stderr: a bar per stage (indicatif) on a
+/// terminal, one plain line per stage when stderr is a file or a pipe.
+enum Bar {
+    Tty(indicatif::ProgressBar),
+    Plain,
+}
 
 impl Bar {
     fn new() -> Self {
-        Self(
-            indicatif::ProgressBar::new(0).with_style(
-                indicatif::ProgressStyle::with_template(
-                    "{msg:>10} [{bar:40}] {pos}/{len} frames, {eta} left",
-                )
-                .expect("valid template"),
-            ),
-        )
+        use std::io::IsTerminal;
+        if std::io::stderr().is_terminal() {
+            Bar::Tty(indicatif::ProgressBar::new(0))
+        } else {
+            Bar::Plain
+        }
+    }
+
+    /// The last stage is over.
+    fn finish(&self) {
+        if let Bar::Tty(bar) = self {
+            bar.finish_and_clear();
+        }
     }
 }
 
 impl Progress for Bar {
     fn start(&self, stage: &str, total: u64) {
-        self.0.set_length(total);
-        self.0.set_position(0);
-        self.0.set_message(stage.to_string());
+        match self {
+            Bar::Tty(bar) => {
+                let template = if total > 0 {
+                    "{msg:>16} [{bar:40}] {pos}/{len} frames, {eta} left"
+                } else {
+                    "{msg:>16} {spinner} {elapsed}"
+                };
+                bar.set_style(
+                    indicatif::ProgressStyle::with_template(template).expect("valid template"),
+                );
+                bar.set_length(total);
+                bar.set_position(0);
+                bar.set_message(stage.to_string());
+                if total == 0 {
+                    bar.enable_steady_tick(std::time::Duration::from_millis(120));
+                }
+            }
+            Bar::Plain if total > 0 => eprintln!("{stage}: {total} frames"),
+            Bar::Plain => eprintln!("{stage}"),
+        }
     }
     fn advance(&self, n: u64) {
-        self.0.inc(n);
+        if let Bar::Tty(bar) = self {
+            bar.inc(n);
+        }
     }
     fn message(&self, message: &str) {
-        self.0.set_message(message.to_string());
+        if let Bar::Tty(bar) = self {
+            bar.set_message(message.to_string());
+        }
     }
 }
 
@@ -282,17 +312,14 @@ fn run_campaign(
     let progress = Bar::new();
     let start = std::time::Instant::now();
     let campaign = spaghetti::pipeline::run(&cfg, &progress)?;
-    progress.0.finish_and_clear();
+    progress.start("writing outputs", 0);
     spaghetti::outputs::write(&campaign, &folder)?;
+    progress.finish();
     let Counts { ok, failed } = campaign.counts();
-    eprintln!(
-        "{ok} of {} runs processed in {:.1} s; outputs in {}",
-        ok + failed,
-        start.elapsed().as_secs_f64(),
-        cfg.out.display()
-    );
-    for p in &campaign.problems {
-        eprintln!("not made: {p}");
+    for line in
+        spaghetti::outputs::terminal::summary_lines(&campaign, start.elapsed().as_secs_f64())
+    {
+        eprintln!("{line}");
     }
     // 0: everything made; 2: some run failed or a campaign-level result
     // could not be made; 1: nothing (a wrong configuration is an error above).
@@ -344,7 +371,7 @@ fn synth(
     let progress = Bar::new();
     let start = std::time::Instant::now();
     let truth = synth::write_campaign(&cfg, seed, &format!("spaghetti {command}"), out, &progress)?;
-    progress.0.finish_and_clear();
+    progress.finish();
     let frames: usize = truth.runs.iter().map(|r| r.frames.len()).sum();
     eprintln!(
         "wrote {} runs ({frames} frames) to {} in {:.1} s",

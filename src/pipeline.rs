@@ -226,6 +226,7 @@ pub fn run(cfg: &PipelineConfig, progress: &dyn Progress) -> Result<Campaign, Pi
     }
 
     // 4. Friction.
+    progress.start("friction fit", 0);
     let t = Instant::now();
     let friction = match cfg.friction.zeta_pa_s {
         Some(z) => Ok(FrictionReport::given(z, &cfg.friction)),
@@ -253,6 +254,7 @@ pub fn run(cfg: &PipelineConfig, progress: &dyn Progress) -> Result<Campaign, Pi
     campaign.friction = Some(friction);
 
     // 5. Scaling, master curves.
+    progress.start("master curves", 0);
     let t = Instant::now();
     if let (Some(zeta), Some(Ok(f))) = (zeta, &campaign.friction) {
         let interval = f.fit.as_ref().map_or([zeta; 2], |x| {
@@ -276,6 +278,7 @@ pub fn run(cfg: &PipelineConfig, progress: &dyn Progress) -> Result<Campaign, Pi
     campaign.times.scaling_s = since(t);
 
     // 6. Model, on dimensionless axes.
+    progress.start("model", 0);
     let t = Instant::now();
     if zeta.is_some() {
         let model = model::compare(&campaign.scaled_runs(), &curves, &cfg.simulation);
@@ -290,6 +293,7 @@ pub fn run(cfg: &PipelineConfig, progress: &dyn Progress) -> Result<Campaign, Pi
     campaign.times.simulation_s = since(t);
 
     // 7. Provenance.
+    progress.start("hashing inputs", 0);
     campaign.inputs = recording::input_files(&campaign.dataset);
     Ok(campaign)
 }

@@ -859,6 +859,18 @@ fn same_output_on_one_and_two_threads() {
             };
             (x, y) = (strip(&x), strip(&y));
         }
+        if fa.ends_with("report.html") {
+            // The stamp line (date, out folder) aside.
+            let strip = |bytes: &[u8]| -> Vec<u8> {
+                String::from_utf8_lossy(bytes)
+                    .lines()
+                    .filter(|l| !l.contains("class=\"stamp\""))
+                    .collect::<Vec<_>>()
+                    .join("\n")
+                    .into_bytes()
+            };
+            (x, y) = (strip(&x), strip(&y));
+        }
         assert!(x == y, "{} differs between 1 and 2 threads", fa.display());
     }
 }

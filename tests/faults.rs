@@ -323,3 +323,97 @@ fn outputs_are_created_with_the_umask() {
         assert_eq!(mode, 0o644, "{}: {mode:o}", f.display());
     }
 }
+
+#[test]
+fn the_terminal_ends_with_the_results_and_names_what_failed() {
+    let (dir, data) = copy();
+    std::fs::write(data.join("runs").join("u360_r01").join("daq.csv"), "").unwrap();
+    let out = dir.path().join("out");
+    let o = run(&data, &out);
+    assert_eq!(o.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    let lines: Vec<&str> = stderr.lines().collect();
+    // Not a terminal: one plain line per stage, no bar.
+    for stage in [
+        "measuring: ",
+        "friction fit",
+        "master curves",
+        "writing outputs",
+    ] {
+        assert!(
+            lines.iter().any(|l| l.starts_with(stage)),
+            "{stage}: {stderr}"
+        );
+    }
+    let tail = &lines[lines.len() - 6..];
+    assert!(tail[0].starts_with("1 of 2 runs processed"), "{tail:?}");
+    assert!(
+        tail[1].starts_with("zeta = ") && tail[1].contains("95 % interval"),
+        "{tail:?}"
+    );
+    assert!(
+        tail[2].starts_with("buckled: 0 of 1 measured runs"),
+        "{tail:?}"
+    );
+    assert!(tail[3].starts_with("collapse "), "{tail:?}");
+    assert!(
+        tail[4].starts_with("FAILED u360_r01: ") && tail[4].contains("daq.csv"),
+        "{tail:?}"
+    );
+    let report = std::path::absolute(out.join("report.html")).unwrap();
+    assert_eq!(tail[5], format!("report: {}", report.display()));
+    // The zeta printed is friction.json's.
+    let f: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("friction.json")).unwrap()).unwrap();
+    let zeta = f["zeta_pa_s"].as_f64().unwrap();
+    assert!(
+        tail[1].starts_with(&format!("zeta = {zeta:.4} Pa s")),
+        "{tail:?}"
+    );
+}
+
+#[test]
+fn sixteen_bit_tiff_frames_give_the_png_results() {
+    // Every frame converted to a 16-bit TIFF with its grey levels times 257
+    // (as a scientific camera's export of the same light would hold them):
+    // the pipeline reads v / 257, the same pixels, so the same results.
+    let (dir, data) = copy();
+    let reference = dir.path().join("png");
+    assert_eq!(run(&data, &reference).status.code(), Some(0));
+    for run_dir in std::fs::read_dir(data.join("runs")).unwrap() {
+        let frames = run_dir.unwrap().path().join("frames");
+        for f in std::fs::read_dir(&frames).unwrap() {
+            let p = f.unwrap().path();
+            let grey = image::open(&p).unwrap().into_luma8();
+            let wide = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_fn(
+                grey.width(),
+                grey.height(),
+                |x, y| image::Luma([u16::from(grey.get_pixel(x, y)[0]) * 257]),
+            );
+            wide.save(p.with_extension("tif")).unwrap();
+            std::fs::remove_file(&p).unwrap();
+        }
+    }
+    let out = dir.path().join("tiff");
+    let o = run(&data, &out);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let zeta = |out: &Path| {
+        let f: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("friction.json")).unwrap())
+                .unwrap();
+        f["zeta_pa_s"].as_f64().unwrap()
+    };
+    let (a, b) = (zeta(&reference), zeta(&out));
+    assert!((b / a - 1.0).abs() < 1e-3, "PNG {a} Pa s, TIFF {b} Pa s");
+    // The same pixels: every time series the same, byte for byte.
+    for id in ["u090_r01", "u360_r01"] {
+        let series =
+            |o: &Path| std::fs::read(o.join("runs").join(id).join("timeseries.csv")).unwrap();
+        assert_eq!(series(&reference), series(&out), "{id}");
+    }
+}

@@ -6,7 +6,7 @@ use std::path::Path;
 
 use plotters::style::RGBColor;
 
-use super::plot::{self, Figure, Panel, Panels, Series};
+use super::plot::{self, Figure, Marker, Panel, Panels, Series, Style};
 use super::OutputError;
 use crate::campaign::master::{self, Curve, Master};
 use crate::campaign::scaling::ScaledRun;
@@ -30,16 +30,61 @@ fn series(label: Option<String>, colour: RGBColor, width: u32, points: Curve) ->
         colour,
         width,
         points,
+        style: Style::Line,
     }
 }
 
-/// `runs/<id>/force_energy` and `runs/<id>/shapes`.
-pub(super) fn run_figures(dir: &Path, p: &ScaledRun, setup: &Setup) -> Result<(), OutputError> {
-    let blue = RGBColor(31, 119, 180);
+const BLUE: RGBColor = RGBColor(31, 119, 180);
+const GREY: RGBColor = RGBColor(170, 170, 170);
+const RED: RGBColor = RGBColor(214, 39, 40);
+const GREEN: RGBColor = RGBColor(44, 160, 44);
+const BLACK: RGBColor = RGBColor(0, 0, 0);
+
+/// A run's markers on its time axis (s): its force peak, the motor's stop
+/// and the ends of its friction window, when it has them.
+fn run_markers(p: &ScaledRun, window_s: Option<[f64; 2]>) -> Vec<Marker> {
+    let mut m = Vec::new();
+    if let Some([a, b]) = window_s {
+        for (x, label) in [(a, "friction window"), (b, "")] {
+            m.push(Marker {
+                x,
+                label: label.into(),
+                colour: GREEN,
+            });
+        }
+    }
+    if let Some(peak) = p.scaled.peak {
+        m.push(Marker {
+            x: peak.time_s,
+            label: if peak.buckles {
+                "peak (buckles)"
+            } else {
+                "peak"
+            }
+            .into(),
+            colour: RED,
+        });
+    }
+    m.push(Marker {
+        x: p.run.measurement.stop_time_s,
+        label: "stop".into(),
+        colour: BLACK,
+    });
+    m
+}
+
+/// `runs/<id>/force_energy` and `runs/<id>/shapes`; `window_s` is the
+/// run's friction window (s), if zeta was fitted on it.
+pub(super) fn run_figures(
+    dir: &Path,
+    p: &ScaledRun,
+    setup: &Setup,
+    window_s: Option<[f64; 2]>,
+) -> Result<(), OutputError> {
     let id = &p.run.measurement.run_id;
     save(
         &Panels {
-            size: (1100, 420),
+            size: (1200, 460),
             panels: vec![
                 Panel {
                     title: format!("{id}: extrusion force"),
@@ -47,19 +92,28 @@ pub(super) fn run_figures(dir: &Path, p: &ScaledRun, setup: &Setup) -> Result<()
                     y_label: "force (N)".into(),
                     series: vec![
                         series(
-                            None,
-                            RGBColor(180, 180, 180),
+                            Some("load cell, every sample".into()),
+                            GREY,
                             1,
                             p.run.measurement.force_series.clone(),
                         ),
-                        series(None, blue, 2, p.force()),
+                        series(
+                            Some("mean over each frame's exposure".into()),
+                            BLUE,
+                            2,
+                            p.force(),
+                        ),
                     ],
+                    markers: run_markers(p, window_s),
+                    ..Default::default()
                 },
                 Panel {
                     title: format!("{id}: bending energy"),
                     x_label: "time (s)".into(),
                     y_label: "energy (N mm)".into(),
-                    series: vec![series(None, blue, 2, p.energy())],
+                    series: vec![series(None, BLUE, 2, p.energy())],
+                    markers: run_markers(p, window_s),
+                    ..Default::default()
                 },
             ],
         },
@@ -87,7 +141,8 @@ pub(super) fn run_figures(dir: &Path, p: &ScaledRun, setup: &Setup) -> Result<()
             } else {
                 "z (mm)".into()
             },
-            y_label: "-x (mm)".into(),
+            y_label: "-x (mm), same scale as across".into(),
+            equal_aspect: true,
             series: picked
                 .iter()
                 .enumerate()
@@ -104,11 +159,12 @@ pub(super) fn run_figures(dir: &Path, p: &ScaledRun, setup: &Setup) -> Result<()
                     )
                 })
                 .collect(),
+            ..Default::default()
         })
         .collect();
     save(
         &Panels {
-            size: (900, 700),
+            size: (1000, 760),
             panels,
         },
         &dir.join("shapes"),
@@ -199,12 +255,14 @@ pub(super) fn master_figures(
                     x_label: "time (s)".into(),
                     y_label: "force (N)".into(),
                     series: f_dim,
+                    ..Default::default()
                 },
                 Panel {
                     title: "bending energy".into(),
                     x_label: "time (s)".into(),
                     y_label: "energy (N mm)".into(),
                     series: e_dim,
+                    ..Default::default()
                 },
             ],
         },
@@ -219,12 +277,14 @@ pub(super) fn master_figures(
                     x_label: "t U / l".into(),
                     y_label: "C0 l^2 / B".into(),
                     series: f_star,
+                    ..Default::default()
                 },
                 Panel {
                     title: "dimensionless energy".into(),
                     x_label: "t U / l".into(),
                     y_label: "K l / B".into(),
                     series: e_star,
+                    ..Default::default()
                 },
             ],
         },
@@ -254,9 +314,45 @@ impl Figure for SimulationFigure<'_> {
             .iter()
             .flat_map(|s| s.1.iter().map(|p| p.1.abs()))
             .fold(1e-12, f64::max);
-        let mut chart = ChartBuilder::on(&areas[0])
+        let (w0, _) = areas[0].dim_in_pixel();
+        let (map_area, bar_area) = areas[0].split_horizontally(w0.saturating_sub(90));
+        let colour_of = |v: f64| {
+            let v = v.clamp(-1.0, 1.0);
+            if v >= 0.0 {
+                RGBColor(255, (255.0 * (1.0 - v)) as u8, (255.0 * (1.0 - v)) as u8)
+            } else {
+                RGBColor((255.0 * (1.0 + v)) as u8, (255.0 * (1.0 + v)) as u8, 255)
+            }
+        };
+        // The colour bar: curvature kappa l from -k_max to +k_max.
+        let mut bar = ChartBuilder::on(&bar_area)
+            .margin_top(42)
+            .margin_bottom(52)
+            .margin_right(8)
+            .y_label_area_size(50)
+            .build_cartesian_2d(0.0..1.0, -k_max..k_max)
+            .map_err(|e| e.to_string())?;
+        bar.configure_mesh()
+            .disable_x_mesh()
+            .disable_x_axis()
+            .y_desc("kappa l")
+            .y_labels(5)
+            .label_style(("sans-serif", 12))
+            .draw()
+            .map_err(|e| e.to_string())?;
+        let steps = 100;
+        bar.draw_series((0..steps).map(|i| {
+            let a = -k_max + 2.0 * k_max * i as f64 / steps as f64;
+            let b = a + 2.0 * k_max / steps as f64;
+            Rectangle::new(
+                [(0.0, a), (1.0, b)],
+                colour_of(0.5 * (a + b) / k_max).filled(),
+            )
+        }))
+        .map_err(|e| e.to_string())?;
+        let mut chart = ChartBuilder::on(&map_area)
             .caption(
-                "model curvature kappa l (red +, blue -)",
+                "model curvature kappa l over the wire and time",
                 ("sans-serif", 18),
             )
             .margin(12)
@@ -275,13 +371,10 @@ impl Figure for SimulationFigure<'_> {
             let (t0, t1) = (w[0].0, w[1].0);
             let pts = &w[1].1;
             let cells = pts.windows(2).map(|q| {
-                let v = (q[0].1 / k_max).clamp(-1.0, 1.0);
-                let c = if v >= 0.0 {
-                    RGBColor(255, (255.0 * (1.0 - v)) as u8, (255.0 * (1.0 - v)) as u8)
-                } else {
-                    RGBColor((255.0 * (1.0 + v)) as u8, (255.0 * (1.0 + v)) as u8, 255)
-                };
-                Rectangle::new([(t0, q[0].0), (t1, q[1].0)], c.filled())
+                Rectangle::new(
+                    [(t0, q[0].0), (t1, q[1].0)],
+                    colour_of(q[0].1 / k_max).filled(),
+                )
             });
             chart.draw_series(cells).map_err(|e| e.to_string())?;
         }
@@ -299,7 +392,9 @@ impl Figure for SimulationFigure<'_> {
                     .iter()
                     .map(|r| (r.time, r.base_curvature))
                     .collect(),
+                style: Style::Line,
             }],
+            ..Default::default()
         };
         plot::draw_panel(&areas[1], &base)
     }
@@ -308,4 +403,156 @@ impl Figure for SimulationFigure<'_> {
 /// `figures/simulation`.
 pub(super) fn simulation_figure(stem: &Path, model: &Model) -> Result<(), OutputError> {
     save(&SimulationFigure { model }, stem)
+}
+
+/// `figures/friction_fit`: the force against U L over each fitted run's
+/// window, each run less its own offset (the fit's), the line zeta U L with
+/// the lines of its 95 % interval, and the residuals.
+pub(super) fn friction_figure(
+    stem: &Path,
+    runs: &[ScaledRun],
+    f: &crate::campaign::friction::FrictionReport,
+) -> Result<(), OutputError> {
+    let zeta = f.zeta_n_s_mm2();
+    let mut fit_points = Vec::new();
+    let mut residuals = Vec::new();
+    let n = f.runs.len();
+    for (i, id) in f.runs.iter().enumerate() {
+        let (Some(r), Some(&[t0, t1])) = (runs.iter().find(|r| r.id() == id), f.windows_s.get(i))
+        else {
+            continue;
+        };
+        let Some(u) = r.run.measurement.measured_speed_mm_s else {
+            continue;
+        };
+        let pts: Vec<(f64, f64)> = r
+            .run
+            .frames
+            .iter()
+            .filter(|x| (t0..=t1).contains(&x.measurement.time_s))
+            .filter_map(|x| Some((u * x.measurement.length_mm?, x.measurement.force_n?)))
+            .collect();
+        if pts.is_empty() {
+            continue;
+        }
+        let offset = pts.iter().map(|p| p.1 - zeta * p.0).sum::<f64>() / pts.len() as f64;
+        let colour = plot::ramp_colour(i, n.max(2));
+        fit_points.push(Series {
+            label: Some(format!("{id} (offset {offset:+.4} N)")),
+            colour,
+            width: 3,
+            points: pts.iter().map(|p| (p.0, p.1 - offset)).collect(),
+            style: Style::Dots,
+        });
+        residuals.push(Series {
+            label: None,
+            colour,
+            width: 3,
+            points: pts
+                .iter()
+                .map(|p| (p.0, p.1 - offset - zeta * p.0))
+                .collect(),
+            style: Style::Dots,
+        });
+    }
+    let x_max = fit_points
+        .iter()
+        .flat_map(|s| s.points.iter().map(|p| p.0))
+        .fold(0.0, f64::max);
+    let line = |z_pa_s: f64| vec![(0.0, 0.0), (x_max, z_pa_s * 1e-6 * x_max)];
+    fit_points.push(series(
+        Some(format!("zeta U L, zeta = {:.4} Pa s", f.zeta_pa_s)),
+        BLACK,
+        2,
+        line(f.zeta_pa_s),
+    ));
+    if let Some(fit) = &f.fit {
+        let [lo, hi] = fit.interval_95_pa_s;
+        fit_points.push(series(
+            Some(format!("95 % interval {lo:.4} to {hi:.4} Pa s")),
+            GREY,
+            1,
+            line(lo),
+        ));
+        fit_points.push(series(None, GREY, 1, line(hi)));
+    }
+    residuals.push(series(None, BLACK, 1, vec![(0.0, 0.0), (x_max, 0.0)]));
+    save(
+        &Panels {
+            size: (1200, 460),
+            panels: vec![
+                Panel {
+                    title: "friction: C0 = zeta U L before buckling".into(),
+                    x_label: "U L (mm^2/s)".into(),
+                    y_label: "force less the run's offset (N)".into(),
+                    series: fit_points,
+                    ..Default::default()
+                },
+                Panel {
+                    title: "residuals".into(),
+                    x_label: "U L (mm^2/s)".into(),
+                    y_label: "force - offset - zeta U L (N)".into(),
+                    series: residuals,
+                    ..Default::default()
+                },
+            ],
+        },
+        stem,
+    )
+}
+
+/// `figures/critical_length`: each buckling run's critical length in
+/// bending lengths against its nominal speed, with its 95 % interval, and
+/// the model's.
+pub(super) fn critical_length_figure(
+    stem: &Path,
+    runs: &[ScaledRun],
+    model_star: Option<f64>,
+) -> Result<(), OutputError> {
+    let (mut points, mut bars) = (Vec::new(), Vec::new());
+    for r in runs {
+        let Some(x) = r.scaled.critical_length_star() else {
+            continue;
+        };
+        points.push((r.run.measurement.nominal_speed_mm_s, x));
+        bars.push(
+            r.scaled
+                .critical_length_star_interval()
+                .map_or((x, x), |[a, b]| (a, b)),
+        );
+    }
+    let speeds: Vec<f64> = points.iter().map(|p| p.0).collect();
+    let (u0, u1) = (
+        speeds.iter().copied().fold(f64::INFINITY, f64::min),
+        speeds.iter().copied().fold(0.0, f64::max),
+    );
+    let pad = 0.08 * (u1 - u0).max(10.0);
+    let mut series_list = vec![Series {
+        label: Some("measured, 95 % interval".into()),
+        colour: BLUE,
+        width: 4,
+        points,
+        style: Style::ErrorBars(bars),
+    }];
+    if let Some(m) = model_star {
+        series_list.push(series(
+            Some(format!("model: {m:.2} l")),
+            RED,
+            2,
+            vec![(u0 - pad, m), (u1 + pad, m)],
+        ));
+    }
+    save(
+        &Panels {
+            size: (800, 460),
+            panels: vec![Panel {
+                title: "critical length".into(),
+                x_label: "nominal speed (mm/s)".into(),
+                y_label: "L_cr / l".into(),
+                series: series_list,
+                ..Default::default()
+            }],
+        },
+        stem,
+    )
 }

@@ -8,8 +8,10 @@
 
 mod figures;
 mod html;
+mod overlay;
 pub mod plot;
 pub mod tables;
+pub mod terminal;
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -291,6 +293,17 @@ pub fn opt(x: Option<f64>) -> String {
     x.map_or_else(String::new, num)
 }
 
+/// A figure's error as an output error.
+fn plot_error(path: &Path, e: plot::PlotError) -> OutputError {
+    match e {
+        plot::PlotError::Output(o) => o,
+        other => OutputError::Io {
+            path: path.to_path_buf(),
+            source: std::io::Error::other(other.to_string()),
+        },
+    }
+}
+
 /// Write every output of `campaign` into its out folder, which `folder`
 /// holds: as much as it holds (only `summary.csv` when no run was
 /// measured), then remove the previous run's stale files (its manifest)
@@ -336,10 +349,19 @@ fn write_files(campaign: &Campaign) -> Result<f64, OutputError> {
         )?,
     }
     let note = campaign.problems.join("; ");
+    let window_of = |id: &str| {
+        let f = friction.as_ref().ok()?;
+        let i = f.runs.iter().position(|r| r == id)?;
+        f.windows_s.get(i).copied()
+    };
+    let mut overlays = Vec::new();
     for p in &runs {
         let dir = out.join("runs").join(p.id());
         tables::timeseries(&dir.join("timeseries.csv"), p)?;
-        figures::run_figures(&dir, p, setup)?;
+        figures::run_figures(&dir, p, setup, window_of(p.id()))?;
+        let shown = overlay::write_overlay(&dir.join("frame_overlay.png"), &campaign.dataset, p)
+            .map_err(|e| plot_error(&dir, e))?;
+        overlays.push(shown);
     }
     tables::write_summary(&summary, &campaign.outcomes, &note)?;
     tables::write_master_csv(&out.join("master_curves.csv"), curves)?;
@@ -352,11 +374,22 @@ fn write_files(campaign: &Campaign) -> Result<f64, OutputError> {
         model.and_then(|m| m.model.as_ref()),
         model.and_then(|m| m.fitted.as_ref()),
     )?;
+    if let Ok(f) = &friction {
+        if f.fit.is_some() {
+            figures::friction_figure(&figures_dir.join("friction_fit"), &runs, f)?;
+        }
+    }
+    figures::critical_length_figure(
+        &figures_dir.join("critical_length"),
+        &runs,
+        model.and_then(|m| m.comparison.model_critical_length_star),
+    )?;
     let simulation = model.and_then(|m| m.model.as_ref());
     if let Some(m) = simulation {
         figures::simulation_figure(&figures_dir.join("simulation"), m)?;
     }
     let outputs_s = since(t);
+    let friction_figure = friction.as_ref().is_ok_and(|f| f.fit.is_some());
     html::write_html(
         &out.join("report.html"),
         &html::Page {
@@ -367,6 +400,10 @@ fn write_files(campaign: &Campaign) -> Result<f64, OutputError> {
             comparison: model.map(|m| &m.comparison),
             problems: &campaign.problems,
             simulation_figure: simulation.is_some(),
+            friction_figure,
+            overlays: &overlays,
+            setup,
+            config: &campaign.config,
         },
     )?;
     let mut stage_times_s = campaign.times.clone();

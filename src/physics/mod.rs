@@ -33,6 +33,9 @@ pub struct FrameResult {
     /// RMS residual (mm) of each view's fit (setup order); `None` where the
     /// view was not fitted.
     pub fit_rms_mm: Vec<Option<f64>>,
+    /// Each view's mode fit (setup order), on the nozzle's axis (the view's
+    /// points turned by its tilt); `None` where the view was not fitted.
+    pub fits: Vec<Option<ModeFit>>,
     /// Some view's fit used every mode allowed and still left residuals
     /// beyond [`BASIS_LIMIT`] times the run's typical one (`basis_limited`).
     pub basis_limited: bool,
@@ -90,7 +93,8 @@ pub fn frame_physics(
 
 /// Points `[x, y]` (mm from the nozzle) turned by `-angle` (rad): a wire
 /// leaving the nozzle at `angle` to x comes to leave it along x.
-fn untilt(points: &mut [[f64; 2]], angle: f64) {
+/// [`tilt`] undoes it.
+pub fn untilt(points: &mut [[f64; 2]], angle: f64) {
     if angle == 0.0 {
         return;
     }
@@ -98,6 +102,12 @@ fn untilt(points: &mut [[f64; 2]], angle: f64) {
     for p in points {
         *p = [p[0] * c + p[1] * s, -p[0] * s + p[1] * c];
     }
+}
+
+/// Points on the nozzle's axis turned back into the view's (mm): the
+/// inverse of [`untilt`].
+pub fn tilt(points: &mut [[f64; 2]], angle: f64) {
+    untilt(points, -angle);
 }
 
 /// A nozzle tilt beyond this (degrees) is named in the run's message.
@@ -207,6 +217,7 @@ fn frame_physics_capped(
             .map(|x| x.as_ref().map(ModeFit::modes))
             .collect(),
         fit_rms_mm: fits.iter().map(|x| x.as_ref().map(|x| x.rms_mm)).collect(),
+        fits,
         measurement: f,
         energies,
         too_short,

@@ -39,12 +39,14 @@ pub fn truth_curves(truth: &Truth, path: &Path) -> Result<(), PlotError> {
             colour,
             width: 2,
             points: frames.iter().map(|f| (f.time_s, f.force_n)).collect(),
+            ..Default::default()
         });
         energy.push(Series {
             label,
             colour,
             width: 2,
             points: frames.iter().map(|f| (f.time_s, f.energy_n_mm)).collect(),
+            ..Default::default()
         });
     }
     panels(
@@ -56,12 +58,14 @@ pub fn truth_curves(truth: &Truth, path: &Path) -> Result<(), PlotError> {
                 x_label: "time (s)".into(),
                 y_label: "force (N)".into(),
                 series: force,
+                ..Default::default()
             },
             Panel {
                 title: "true bending energy".into(),
                 x_label: "time (s)".into(),
                 y_label: "energy (N mm)".into(),
                 series: energy,
+                ..Default::default()
             },
         ],
     )

@@ -39,19 +39,46 @@ fn register_font() {
     });
 }
 
+/// How a series is drawn.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub enum Style {
+    /// A line through the points.
+    #[default]
+    Line,
+    /// A dot (circle of `width` px) at each point.
+    Dots,
+    /// A dot at each point with a vertical bar from `lo` to `hi` (the
+    /// axes' units, one pair per point).
+    ErrorBars(Vec<(f64, f64)>),
+}
+
 /// One curve of a panel.
+#[derive(Default)]
 pub struct Series {
     /// Legend entry; `None`: not in the legend.
     pub label: Option<String>,
     /// Line colour.
     pub colour: RGBColor,
-    /// Line width (px).
+    /// Line width or dot radius (px).
     pub width: u32,
     /// `(x, y)` in the axes' units.
     pub points: Vec<(f64, f64)>,
+    /// Line, dots or dots with error bars.
+    pub style: Style,
+}
+
+/// A vertical line across a panel at `x` (the x-axis' units), labelled.
+pub struct Marker {
+    /// Where (x-axis units).
+    pub x: f64,
+    /// Label written beside the line's top.
+    pub label: String,
+    /// Colour.
+    pub colour: RGBColor,
 }
 
 /// One panel: axes and curves.
+#[derive(Default)]
 pub struct Panel {
     /// Caption.
     pub title: String,
@@ -61,6 +88,11 @@ pub struct Panel {
     pub y_label: String,
     /// The curves.
     pub series: Vec<Series>,
+    /// Vertical markers (a peak, a stop, a window's ends).
+    pub markers: Vec<Marker>,
+    /// The axes at one scale (a mm across is a mm down): shapes at their
+    /// true aspect, the shorter axis widened about its data's centre.
+    pub equal_aspect: bool,
 }
 
 /// Colour `i` of `n`, from dark blue to yellow (viridis-like).
@@ -112,11 +144,21 @@ fn range_of(series: &[Series]) -> (f64, f64, f64, f64) {
         f64::INFINITY,
         f64::NEG_INFINITY,
     );
-    for &(x, y) in series
+    let bars = series.iter().flat_map(|s| match &s.style {
+        Style::ErrorBars(b) => s
+            .points
+            .iter()
+            .zip(b)
+            .flat_map(|(p, b)| [(p.0, b.0), (p.0, b.1)])
+            .collect::<Vec<_>>(),
+        _ => Vec::new(),
+    });
+    let all: Vec<(f64, f64)> = series
         .iter()
-        .flat_map(|s| s.points.iter())
-        .filter(|p| p.0.is_finite() && p.1.is_finite())
-    {
+        .flat_map(|s| s.points.iter().copied())
+        .chain(bars)
+        .collect();
+    for &(x, y) in all.iter().filter(|p| p.0.is_finite() && p.1.is_finite()) {
         x0 = x0.min(x);
         x1 = x1.max(x);
         y0 = y0.min(y);
@@ -142,13 +184,57 @@ fn range_of(series: &[Series]) -> (f64, f64, f64, f64) {
     (x0, x1, y0 - pad, y1 + pad)
 }
 
-/// Draw one line panel on `area`.
+/// The ranges of `panel` widened so one unit has the same length in px
+/// on both axes, for a plotting area of `w` x `h` px.
+fn equal_ranges(r: (f64, f64, f64, f64), w: f64, h: f64) -> (f64, f64, f64, f64) {
+    let (x0, x1, y0, y1) = r;
+    let per_px = ((x1 - x0) / w).max((y1 - y0) / h);
+    let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
+    (
+        cx - per_px * w / 2.0,
+        cx + per_px * w / 2.0,
+        cy - per_px * h / 2.0,
+        cy + per_px * h / 2.0,
+    )
+}
+
+/// The legend's corner: the one whose quarter of the axes holds the fewest
+/// data points, so the legend covers as little data as it can.
+fn emptiest_corner(series: &[Series], r: (f64, f64, f64, f64)) -> SeriesLabelPosition {
+    let (x0, x1, y0, y1) = r;
+    let (xm, ym) = (x0 + 0.45 * (x1 - x0), y0 + 0.45 * (y1 - y0));
+    let (xn, yn) = (x0 + 0.55 * (x1 - x0), y0 + 0.55 * (y1 - y0));
+    let mut counts = [0usize; 4];
+    for &(x, y) in series.iter().flat_map(|s| s.points.iter()) {
+        counts[0] += usize::from(x <= xm && y >= yn);
+        counts[1] += usize::from(x >= xn && y >= yn);
+        counts[2] += usize::from(x >= xn && y <= ym);
+        counts[3] += usize::from(x <= xm && y <= ym);
+    }
+    let best = (0..4).min_by_key(|&i| counts[i]).unwrap_or(0);
+    [
+        SeriesLabelPosition::UpperLeft,
+        SeriesLabelPosition::UpperRight,
+        SeriesLabelPosition::LowerRight,
+        SeriesLabelPosition::LowerLeft,
+    ][best]
+        .clone()
+}
+
+/// Draw one panel on `area`.
 pub fn draw_panel<DB: DrawingBackend>(
     area: &DrawingArea<DB, plotters::coord::Shift>,
     panel: &Panel,
 ) -> Result<(), String> {
     let e = |e: &dyn std::fmt::Display| e.to_string();
-    let (x0, x1, y0, y1) = range_of(&panel.series);
+    let mut range = range_of(&panel.series);
+    if panel.equal_aspect {
+        // The plotting area: the panel less its margins, caption and labels.
+        let (w, h) = area.dim_in_pixel();
+        let (pw, ph) = (w as f64 - 24.0 - 64.0, h as f64 - 24.0 - 40.0 - 30.0);
+        range = equal_ranges(range, pw.max(10.0), ph.max(10.0));
+    }
+    let (x0, x1, y0, y1) = range;
     let mut chart = ChartBuilder::on(area)
         .caption(&panel.title, ("sans-serif", 20))
         .margin(12)
@@ -163,20 +249,79 @@ pub fn draw_panel<DB: DrawingBackend>(
         .label_style(("sans-serif", 14))
         .draw()
         .map_err(|x| e(&x))?;
+    // Labels one below the other, so that close markers stay readable;
+    // written left of their line in the axes' right third.
+    let mut row = 0;
+    for m in &panel.markers {
+        let c = m.colour;
+        chart
+            .draw_series(LineSeries::new([(m.x, y0), (m.x, y1)], c.stroke_width(1)))
+            .map_err(|x| e(&x))?;
+        if m.label.is_empty() {
+            continue;
+        }
+        use plotters::style::text_anchor::{HPos, Pos, VPos};
+        let anchor = if m.x > x0 + 0.66 * (x1 - x0) {
+            Pos::new(HPos::Right, VPos::Top)
+        } else {
+            Pos::new(HPos::Left, VPos::Top)
+        };
+        let y = y1 - (0.02 + 0.06 * row as f64) * (y1 - y0);
+        row += 1;
+        chart
+            .draw_series([Text::new(
+                format!(" {} ", m.label),
+                (m.x, y),
+                ("sans-serif", 13).into_font().color(&c).pos(anchor),
+            )])
+            .map_err(|x| e(&x))?;
+    }
     let mut labelled = false;
     for s in &panel.series {
         let colour = s.colour;
-        let drawn = chart
-            .draw_series(LineSeries::new(
-                s.points.iter().copied(),
-                colour.stroke_width(s.width.max(1)),
-            ))
-            .map_err(|x| e(&x))?;
+        let width = s.width.max(1);
+        let drawn = match &s.style {
+            Style::Line => chart
+                .draw_series(LineSeries::new(
+                    s.points.iter().copied(),
+                    colour.stroke_width(width),
+                ))
+                .map_err(|x| e(&x))?,
+            Style::Dots => chart
+                .draw_series(
+                    s.points
+                        .iter()
+                        .map(|&p| Circle::new(p, width, colour.filled())),
+                )
+                .map_err(|x| e(&x))?,
+            Style::ErrorBars(bars) => {
+                chart
+                    .draw_series(s.points.iter().zip(bars).map(|(&(x, _), &(lo, hi))| {
+                        PathElement::new(vec![(x, lo), (x, hi)], colour.stroke_width(2))
+                    }))
+                    .map_err(|x| e(&x))?;
+                chart
+                    .draw_series(
+                        s.points
+                            .iter()
+                            .map(|&p| Circle::new(p, width, colour.filled())),
+                    )
+                    .map_err(|x| e(&x))?
+            }
+        };
         if let Some(label) = &s.label {
             labelled = true;
-            drawn.label(label.as_str()).legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(3))
-            });
+            let dots = s.style != Style::Line;
+            drawn.label(label.as_str()).legend(
+                move |(x, y)| -> DynElement<'static, DB, (i32, i32)> {
+                    if dots {
+                        Circle::new((x + 9, y), 4, colour.filled()).into_dyn()
+                    } else {
+                        PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(3))
+                            .into_dyn()
+                    }
+                },
+            );
         }
     }
     if labelled {
@@ -185,7 +330,7 @@ pub fn draw_panel<DB: DrawingBackend>(
             .background_style(WHITE.mix(0.85))
             .border_style(BLACK)
             .label_font(("sans-serif", 13))
-            .position(SeriesLabelPosition::UpperLeft)
+            .position(emptiest_corner(&panel.series, range))
             .draw()
             .map_err(|x| e(&x))?;
     }

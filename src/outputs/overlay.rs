@@ -1,0 +1,106 @@
+//! `runs/<id>/frame_overlay.png`: one raw frame of a run near its force
+//! peak (or its last measured frame), both views side by side at twice
+//! their size, with the traced centreline (red dots, one per row) and the
+//! mode fit (green line) drawn on the pixels: what the numbers rest on.
+
+use std::path::Path;
+
+use image::{Rgb, RgbImage};
+
+use super::plot::{self, PlotError};
+use crate::campaign::scaling::ScaledRun;
+use crate::physics::FrameResult;
+use crate::recording::{self, Dataset};
+
+/// Upscaling of the frame's pixels.
+const SCALE: u32 = 2;
+/// Pixels between the two views.
+const GAP: u32 = 8;
+
+/// The frame shown: the measured frame nearest the force peak, else the
+/// last measured frame before the stop.
+fn chosen_frame<'a>(p: &'a ScaledRun) -> Option<&'a FrameResult> {
+    let mut measured = p.run.frames.iter().filter(|f| f.energies.is_some());
+    match p.scaled.peak {
+        Some(peak) => measured.min_by(|a, b| {
+            let da = (a.measurement.time_s - peak.time_s).abs();
+            let db = (b.measurement.time_s - peak.time_s).abs();
+            da.total_cmp(&db)
+        }),
+        None => measured.next_back(),
+    }
+}
+
+/// Write the overlay of run `p` into `path`; returns the frame's number and
+/// time (s), or `None` (nothing written) when the run has no fitted frame
+/// or its frame cannot be read again.
+pub(super) fn write_overlay(
+    path: &Path,
+    dataset: &Dataset,
+    p: &ScaledRun,
+) -> Result<Option<(usize, f64)>, PlotError> {
+    let Some(f) = chosen_frame(p) else {
+        return Ok(None);
+    };
+    let k = f.measurement.index;
+    let Ok(files) = recording::open_run(dataset, p.id()) else {
+        return Ok(None);
+    };
+    let Ok((frame, _)) = recording::read_frame(&files, k) else {
+        return Ok(None);
+    };
+    let views = &dataset.setup.camera.view;
+    let width: u32 = views.iter().map(|v| v.roi.width * SCALE + GAP).sum::<u32>() - GAP;
+    let height = views
+        .iter()
+        .map(|v| v.roi.height * SCALE)
+        .max()
+        .unwrap_or(1);
+    let mut img = RgbImage::from_pixel(width, height, Rgb([255, 255, 255]));
+    let mut left = 0u32;
+    for (v, view) in views.iter().enumerate() {
+        let roi = view.roi;
+        for r in 0..roi.height * SCALE {
+            for c in 0..roi.width * SCALE {
+                let (fc, fr) = (roi.col + c / SCALE, roi.row + r / SCALE);
+                let g = frame.pixels[(fr * frame.width + fc) as usize].clamp(0.0, 255.0) as u8;
+                img.put_pixel(left + c, r, Rgb([g, g, g]));
+            }
+        }
+        // Frame px to overlay px: the pixel (c, r) covers [c, c+1) x [r, r+1).
+        let to_img = |col: f64, row: f64| {
+            (
+                left as f32 + ((col - roi.col as f64) * SCALE as f64) as f32,
+                ((row - roi.row as f64) * SCALE as f64) as f32,
+            )
+        };
+        if let Some(Some(fit)) = f.fits.get(v) {
+            let tilt_rad = p.run.nozzle_tilt_rad.get(v).copied().unwrap_or(0.0);
+            let n = 200;
+            let mut pts: Vec<[f64; 2]> = (0..=n)
+                .map(|i| {
+                    let x = fit.x_tip_mm * i as f64 / n as f64;
+                    [x, fit.eval(x)[0]]
+                })
+                .collect();
+            crate::physics::tilt(&mut pts, tilt_rad);
+            for w in pts.windows(2) {
+                let a = to_img(view.col(w[0][1]), view.row(w[0][0]));
+                let b = to_img(view.col(w[1][1]), view.row(w[1][0]));
+                imageproc::drawing::draw_line_segment_mut(&mut img, a, b, Rgb([0, 170, 0]));
+            }
+        }
+        if let Some(trace) = f.measurement.traces.get(v) {
+            for &[col, row] in &trace.raw_points {
+                let (x, y) = to_img(col, row);
+                let (x, y) = (x.round() as i32, y.round() as i32);
+                if x >= 0 && y >= 0 && (x as u32) < width && (y as u32) < height {
+                    img.put_pixel(x as u32, y as u32, Rgb([220, 0, 0]));
+                }
+            }
+        }
+        left += roi.width * SCALE + GAP;
+    }
+    plot::write_png_image(path, &image::DynamicImage::ImageRgb8(img))?;
+    Ok(Some((k, f.measurement.time_s)))
+}
