@@ -59,8 +59,9 @@ fn utc_now() -> String {
     )
 }
 
-/// `value` (a serialisable struct) as rows `section.key | value`, in order.
-fn key_rows(value: &impl serde::Serialize) -> String {
+/// `value` (a serialisable struct) as rows `section.key | value`, in order,
+/// less the top-level keys in `skip`.
+fn key_rows(value: &impl serde::Serialize, skip: &[&str]) -> String {
     fn walk(prefix: &str, v: &toml::Value, out: &mut String) {
         match v {
             toml::Value::Table(t) => {
@@ -82,8 +83,9 @@ fn key_rows(value: &impl serde::Serialize) -> String {
         }
     }
     let mut out = String::new();
-    if let Ok(v) = toml::Value::try_from(value) {
-        walk("", &v, &mut out);
+    if let Ok(toml::Value::Table(mut t)) = toml::Value::try_from(value) {
+        t.retain(|k, _| !skip.contains(&k));
+        walk("", &toml::Value::Table(t), &mut out);
     }
     out
 }
@@ -248,9 +250,10 @@ pub(super) fn write_html(path: &Path, page: &Page) -> Result<(), OutputError> {
         ));
     }
     h.push_str("<h2>Rig and settings</h2>\n<table><tr><th>setup.toml</th><th>value</th></tr>\n");
-    h.push_str(&key_rows(page.setup));
+    h.push_str(&key_rows(page.setup, &[]));
     h.push_str("</table>\n<table><tr><th>pipeline settings</th><th>value</th></tr>\n");
-    h.push_str(&key_rows(page.config));
+    // The paths are on the stamp line.
+    h.push_str(&key_rows(page.config, &["data", "out"]));
     h.push_str("</table>\n<h2>Per run</h2>\n<p>Force: grey, every load-cell sample; blue, the mean over each frame's exposure. Markers: the friction window (green), the force peak (red), the motor's stop (black). Shapes: the traced centreline every few frames, at true aspect (a mm across is a mm down). Frame: the raw frame nearest the peak at twice its size, the traced centreline in red, the mode fit in green.</p>\n");
     for (p, shown) in page.runs.iter().zip(page.overlays) {
         let id = &p.run.measurement.run_id;

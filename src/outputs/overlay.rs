@@ -67,11 +67,12 @@ pub(super) fn write_overlay(
                 img.put_pixel(left + c, r, Rgb([g, g, g]));
             }
         }
-        // Frame px to overlay px: the pixel (c, r) covers [c, c+1) x [r, r+1).
+        // Frame px to overlay px: pixel coordinates name pixel centres
+        // (pixel c covers c - 0.5 .. c + 0.5), the overlay's pixel k covers k .. k + 1.
         let to_img = |col: f64, row: f64| {
             (
-                left as f32 + ((col - roi.col as f64) * SCALE as f64) as f32,
-                ((row - roi.row as f64) * SCALE as f64) as f32,
+                left as f32 + ((col + 0.5 - roi.col as f64) * SCALE as f64) as f32,
+                ((row + 0.5 - roi.row as f64) * SCALE as f64) as f32,
             )
         };
         if let Some(Some(fit)) = f.fits.get(v) {
