@@ -45,6 +45,8 @@ enum BenchTarget {
     Pipeline,
     /// The pipeline on random rigs, each against its truth.
     Robustness,
+    /// The whole `run` against decoding its frames alone, 1 and 2 threads.
+    Run,
     /// All of them.
     All,
 }
@@ -188,6 +190,9 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             }
             if all || matches!(target, BenchTarget::Pipeline) {
                 bench_pipeline(&data, &out)?;
+            }
+            if all || matches!(target, BenchTarget::Run) {
+                bench_run(&data, &out)?;
             }
             if all || matches!(target, BenchTarget::Robustness) {
                 bench_robustness(campaigns, &out)?;
@@ -497,6 +502,55 @@ fn bench_sim(out: &std::path::Path) -> anyhow::Result<()> {
         },
     )?;
     eprintln!("wrote {} and bench_sim.png/svg", path.display());
+    Ok(())
+}
+
+fn bench_run(data: &std::path::Path, out: &std::path::Path) -> anyhow::Result<()> {
+    use spaghetti::bench::run;
+    let scratch = tempfile::tempdir()?;
+    println!(
+        "{:>7} {:>7} {:>9} {:>9} {:>7}   {}",
+        "threads",
+        "frames",
+        "decode s",
+        "run s",
+        "ratio",
+        "stages (s): measure+fit, friction, scaling, model, outputs"
+    );
+    let mut rows = Vec::new();
+    for threads in [1, 2] {
+        let r = run::bench_run(data, scratch.path(), threads, 5).map_err(anyhow::Error::msg)?;
+        let s = &r.stages;
+        println!(
+            "{:>7} {:>7} {:>9.3} {:>9.3} {:>7.3}   {:.3}, {:.3}, {:.3}, {:.3}, {:.3}",
+            r.threads,
+            r.frames,
+            r.decode_s,
+            r.run_s,
+            r.ratio,
+            s.measure_and_fit_s,
+            s.friction_s,
+            s.scaling_s,
+            s.simulation_s,
+            s.outputs_s
+        );
+        rows.push(r);
+    }
+    let path = out.join("bench_run.csv");
+    spaghetti::outputs::write_csv_fields(
+        &path,
+        &["threads", "frames", "decode_s", "run_s", "ratio"],
+        rows.iter().map(|r| {
+            vec![
+                r.threads.to_string(),
+                r.frames.to_string(),
+                format!("{:.4}", r.decode_s),
+                format!("{:.4}", r.run_s),
+                format!("{:.4}", r.ratio),
+            ]
+        }),
+    )?;
+    eprintln!("wrote {}", path.display());
     Ok(())
 }
 

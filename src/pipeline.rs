@@ -277,11 +277,19 @@ pub fn run(cfg: &PipelineConfig, progress: &dyn Progress) -> Result<Campaign, Pi
     let curves = master::curves(&campaign.scaled_runs());
     campaign.times.scaling_s = since(t);
 
-    // 6. Model, on dimensionless axes.
+    // 6. Model, on dimensionless axes, and 7. provenance (the inputs'
+    // hashes) beside it: the kappa0 fit is one sequence of simulations,
+    // so a core is free for the hashing.
     progress.start("model", 0);
     let t = Instant::now();
-    if zeta.is_some() {
-        let model = model::compare(&campaign.scaled_runs(), &curves, &cfg.simulation);
+    let (model, inputs) = rayon::join(
+        || {
+            zeta.is_some()
+                .then(|| model::compare(&campaign.scaled_runs(), &curves, &cfg.simulation))
+        },
+        || recording::input_files(&campaign.dataset),
+    );
+    if let Some(model) = model {
         if model.model.is_none() {
             campaign
                 .problems
@@ -290,11 +298,8 @@ pub fn run(cfg: &PipelineConfig, progress: &dyn Progress) -> Result<Campaign, Pi
         campaign.model = Some(model);
     }
     campaign.curves = Some(curves);
+    campaign.inputs = inputs;
     campaign.times.simulation_s = since(t);
-
-    // 7. Provenance.
-    progress.start("hashing inputs", 0);
-    campaign.inputs = recording::input_files(&campaign.dataset);
     Ok(campaign)
 }
 

@@ -6,6 +6,7 @@
 pub mod pareto;
 pub mod pipeline;
 pub mod robustness;
+pub mod run;
 pub mod vision;
 
 use std::collections::HashMap;

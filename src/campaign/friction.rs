@@ -110,7 +110,9 @@ pub fn fit(
         }
     }
     let n = all.len();
-    let se = (rss / (n - 1) as f64 / sxx).sqrt();
+    // One slope and one offset per run are fitted: that many fewer degrees of freedom.
+    let fitted = 1 + groups.iter().filter(|g| !g.is_empty()).count();
+    let se = (rss / n.saturating_sub(fitted).max(1) as f64 / sxx).sqrt();
 
     let block = block_frames.max(1);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -571,5 +573,45 @@ mod tests {
             "{f:?}"
         );
         assert_eq!(f.frames, 130);
+    }
+
+    #[test]
+    fn the_standard_error_is_the_spread_of_zeta_over_repeated_campaigns() {
+        // Four runs of 8 frames with white force noise: 5 parameters (one
+        // slope, four offsets), 27 degrees of freedom. Over 4000 campaigns
+        // the mean squared standard error must match the variance of the
+        // fitted zeta (n - 1 degrees of freedom would make it 13 % low).
+        let zeta = 6.12e-6;
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let (mut estimates, mut se2) = (Vec::new(), 0.0);
+        let trials = 4000;
+        for _ in 0..trials {
+            let runs: Vec<Vec<Point>> = (0..4)
+                .map(|r| {
+                    let offset = 0.01 * r as f64;
+                    (0..8)
+                        .map(|k| {
+                            let ul = 90.0 * (30.0 + 20.0 * k as f64);
+                            let noise: f64 = rng.sample(rand_distr::StandardNormal);
+                            Point {
+                                u_l_mm2_s: ul,
+                                force_n: zeta * ul + offset + 0.002 * noise,
+                            }
+                        })
+                        .collect()
+                })
+                .collect();
+            let f = fit(&runs, &[], 1, 1, 1).unwrap();
+            estimates.push(f.zeta_pa_s);
+            se2 += f.standard_error_pa_s.powi(2) / trials as f64;
+        }
+        let (mean, sd) = crate::stats::mean_std(&estimates);
+        let var = sd.unwrap().powi(2);
+        assert!((mean.unwrap() / 6.12 - 1.0).abs() < 0.01);
+        assert!(
+            (se2 / var - 1.0).abs() < 0.07,
+            "mean SE^2 / variance = {}",
+            se2 / var
+        );
     }
 }

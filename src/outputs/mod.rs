@@ -14,6 +14,8 @@ pub mod tables;
 pub mod terminal;
 
 use std::io::Write;
+
+use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -354,40 +356,60 @@ fn write_files(campaign: &Campaign) -> Result<f64, OutputError> {
         let i = f.runs.iter().position(|r| r == id)?;
         f.windows_s.get(i).copied()
     };
-    let mut overlays = Vec::new();
-    for p in &runs {
-        let dir = out.join("runs").join(p.id());
-        tables::timeseries(&dir.join("timeseries.csv"), p)?;
-        figures::run_figures(&dir, p, setup, window_of(p.id()))?;
-        let shown = overlay::write_overlay(&dir.join("frame_overlay.png"), &campaign.dataset, p)
-            .map_err(|e| plot_error(&dir, e))?;
-        overlays.push(shown);
-    }
-    tables::write_summary(&summary, &campaign.outcomes, &note)?;
-    tables::write_master_csv(&out.join("master_curves.csv"), curves)?;
+    // Each run's files, and the campaign's figures, drawn in parallel: the
+    // figures are the outputs' cost. Every file is its own, so the bytes
+    // do not depend on the order.
     let figures_dir = out.join("figures");
     let model = campaign.model.as_ref();
-    figures::master_figures(
-        &figures_dir,
-        &runs,
-        &curves.all,
-        model.and_then(|m| m.model.as_ref()),
-        model.and_then(|m| m.fitted.as_ref()),
-    )?;
-    if let Ok(f) = &friction {
-        if f.fit.is_some() {
-            figures::friction_figure(&figures_dir.join("friction_fit"), &runs, f)?;
-        }
-    }
-    figures::critical_length_figure(
-        &figures_dir.join("critical_length"),
-        &runs,
-        model.and_then(|m| m.comparison.model_critical_length_star),
-    )?;
     let simulation = model.and_then(|m| m.model.as_ref());
-    if let Some(m) = simulation {
-        figures::simulation_figure(&figures_dir.join("simulation"), m)?;
-    }
+    let (overlays, campaign_figures) = rayon::join(
+        || {
+            runs.par_iter()
+                .map(|p| {
+                    let dir = out.join("runs").join(p.id());
+                    tables::timeseries(&dir.join("timeseries.csv"), p)?;
+                    figures::run_figures(&dir, p, setup, window_of(p.id()))?;
+                    overlay::write_overlay(&dir.join("frame_overlay.png"), &campaign.dataset, p)
+                        .map_err(|e| plot_error(&dir, e))
+                })
+                .collect::<Result<Vec<_>, OutputError>>()
+        },
+        || -> Result<(), OutputError> {
+            let jobs: Vec<Box<dyn Fn() -> Result<(), OutputError> + Sync + '_>> = vec![
+                Box::new(|| {
+                    figures::master_figures(
+                        &figures_dir,
+                        &runs,
+                        &curves.all,
+                        model.and_then(|m| m.model.as_ref()),
+                        model.and_then(|m| m.fitted.as_ref()),
+                    )
+                }),
+                Box::new(|| match &friction {
+                    Ok(f) if f.fit.is_some() => {
+                        figures::friction_figure(&figures_dir.join("friction_fit"), &runs, f)
+                    }
+                    _ => Ok(()),
+                }),
+                Box::new(|| {
+                    figures::critical_length_figure(
+                        &figures_dir.join("critical_length"),
+                        &runs,
+                        model.and_then(|m| m.comparison.model_critical_length_star),
+                    )
+                }),
+                Box::new(|| match simulation {
+                    Some(m) => figures::simulation_figure(&figures_dir.join("simulation"), m),
+                    None => Ok(()),
+                }),
+            ];
+            jobs.par_iter().try_for_each(|job| job())
+        },
+    );
+    let overlays = overlays?;
+    campaign_figures?;
+    tables::write_summary(&summary, &campaign.outcomes, &note)?;
+    tables::write_master_csv(&out.join("master_curves.csv"), curves)?;
     let outputs_s = since(t);
     let friction_figure = friction.as_ref().is_ok_and(|f| f.fit.is_some());
     html::write_html(

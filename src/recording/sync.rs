@@ -140,9 +140,24 @@ pub struct VideoEdge {
     pub levels: (f64, f64),
 }
 
-/// Lit fraction below which a frame counts as dark: four times the noise of
-/// a 100-pixel mean at 3 grey levels, over a 50-level switch.
-const DARK_FRACTION: f64 = 0.02;
+/// A frame counts as dark (or fully lit) when its lit fraction is within
+/// this many noise sigmas of 0 (or 1): the noise is measured on the frames
+/// clear of the switch, so a large, steady LED ROI resolves a switch-on a
+/// fraction of a percent into an exposure, a small noisy one less.
+const DARK_SIGMAS: f64 = 4.0;
+/// Bounds of that threshold (lit fraction): never below what rounding the
+/// ROI's mean can resolve, never so wide that a quarter-lit frame is dark.
+const DARK_FRACTION_RANGE: [f64; 2] = [0.002, 0.25];
+
+/// Robust standard deviation (1.4826 MAD) of `v`; 0 when empty.
+fn robust_sigma(v: &[f64]) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    let m = crate::stats::median(v);
+    let dev: Vec<f64> = v.iter().map(|x| (x - m).abs()).collect();
+    1.4826 * crate::stats::median(&dev)
+}
 
 /// Find the switch-on from the LED ROI's mean brightness per frame, frame
 /// k's exposure being centred on k / fps and lasting `exposure_s`.
@@ -179,6 +194,18 @@ pub fn video_edge(means: &[f64], fps: f64, exposure_s: f64) -> Result<VideoEdge,
         hi
     };
     let fraction = |m: f64| ((m - dark) / (lit - dark)).clamp(0.0, 1.0);
+    let dark_sigma = if k >= 2 {
+        robust_sigma(&means[..k - 1])
+    } else {
+        0.0
+    };
+    let lit_sigma = if k + 1 < means.len() {
+        robust_sigma(&means[k + 1..])
+    } else {
+        0.0
+    };
+    let dark_fraction = (DARK_SIGMAS * dark_sigma.max(lit_sigma) / (lit - dark))
+        .clamp(DARK_FRACTION_RANGE[0], DARK_FRACTION_RANGE[1]);
     let half = 0.5 * exposure_s;
     let period = 1.0 / fps;
     let centre = |j: usize| j as f64 * period;
@@ -186,11 +213,11 @@ pub fn video_edge(means: &[f64], fps: f64, exposure_s: f64) -> Result<VideoEdge,
     // in its last part; otherwise the first frame past half way does, or
     // the switch fell in the gap before it.
     let before = fraction(means[k - 1]);
-    let (frame, f, in_gap) = if before > DARK_FRACTION {
+    let (frame, f, in_gap) = if before > dark_fraction {
         (k - 1, before, false)
     } else {
         let f = fraction(means[k]);
-        (k, f, f > 1.0 - DARK_FRACTION && exposure_s < period)
+        (k, f, f > 1.0 - dark_fraction && exposure_s < period)
     };
     let time_s = if in_gap {
         0.5 * ((centre(frame) - half) + (centre(frame - 1) + half))
@@ -243,6 +270,42 @@ mod tests {
         assert!(e.in_gap);
         assert_eq!(e.first_lit_frame, 10);
         assert!((e.time_s - 0.5 * (0.31 + 10.0 / 30.0 - 0.01)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_switch_just_inside_an_exposure_is_resolved_by_a_quiet_led() {
+        // 1.3 % into frame 10's exposure (72 % of the period at 30 fps):
+        // with the LED ROI's mean steady to 0.1 grey level over a 60-level
+        // switch, that frame is measurably less than fully lit, so the
+        // switch is placed inside it (it was put in the gap before it, 0.11
+        // frame off, when a fixed 2 % said "fully lit"). The noise is a
+        // fixed pattern of +/-0.1, 0.
+        let (fps, exposure) = (30.0, 0.024);
+        let open = 10.0 / fps - exposure / 2.0;
+        let on = open + 0.013 * exposure;
+        let noise = [0.1, -0.1, 0.0, 0.05, -0.05];
+        let means: Vec<f64> = ideal(on, fps, exposure, 40)
+            .iter()
+            .enumerate()
+            .map(|(i, m)| m + noise[i % noise.len()])
+            .collect();
+        let e = video_edge(&means, fps, exposure).unwrap();
+        assert!(!e.in_gap, "{e:?}");
+        assert!(
+            (e.time_s - on).abs() * fps < 0.05,
+            "{:.4} frame off",
+            (e.time_s - on) * fps
+        );
+        // A noisy LED (+/-2 grey levels) cannot tell 98.7 % from 100 %: the
+        // switch goes to the gap's middle, within half the gap.
+        let noisy: Vec<f64> = ideal(on, fps, exposure, 40)
+            .iter()
+            .enumerate()
+            .map(|(i, m)| m + 20.0 * noise[i % noise.len()])
+            .collect();
+        let e = video_edge(&noisy, fps, exposure).unwrap();
+        let half_gap = 0.5 * (1.0 - exposure * fps);
+        assert!((e.time_s - on).abs() * fps <= half_gap + 0.02, "{e:?}");
     }
 
     #[test]

@@ -398,13 +398,21 @@ pub fn panels(path: &Path, size: (u32, u32), panels: Vec<Panel>) -> Result<(), P
 }
 
 /// Write any image as PNG, atomically.
+///
+/// Fast deflate: a figure is mostly flat colour, which any level packs
+/// well, and the default level cost a third of the outputs' time.
 pub fn write_png_image(path: &Path, img: &image::DynamicImage) -> Result<(), PlotError> {
-    let mut bytes = std::io::Cursor::new(Vec::new());
-    img.write_to(&mut bytes, image::ImageFormat::Png)
-        .map_err(|e| PlotError::Draw {
-            path: path.display().to_string(),
-            message: e.to_string(),
-        })?;
-    crate::outputs::write_atomic(path, |w| w.write_all(bytes.get_ref()))?;
+    use image::codecs::png::{CompressionType, FilterType, PngEncoder};
+    let mut bytes = Vec::new();
+    img.write_with_encoder(PngEncoder::new_with_quality(
+        &mut bytes,
+        CompressionType::Fast,
+        FilterType::Adaptive,
+    ))
+    .map_err(|e| PlotError::Draw {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    })?;
+    crate::outputs::write_atomic(path, |w| w.write_all(&bytes))?;
     Ok(())
 }
