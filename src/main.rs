@@ -509,13 +509,8 @@ fn bench_run(data: &std::path::Path, out: &std::path::Path) -> anyhow::Result<()
     use spaghetti::bench::run;
     let scratch = tempfile::tempdir()?;
     println!(
-        "{:>7} {:>7} {:>9} {:>9} {:>7}   {}",
-        "threads",
-        "frames",
-        "decode s",
-        "run s",
-        "ratio",
-        "stages (s): measure+fit, friction, scaling, model, outputs"
+        "{:>7} {:>7} {:>9} {:>9} {:>7}   stages (s): measure+fit, friction, scaling, model, outputs",
+        "threads", "frames", "decode s", "run s", "ratio"
     );
     let mut rows = Vec::new();
     for threads in [1, 2] {
