@@ -202,8 +202,11 @@ pub struct RunMeasurement {
     pub frames: Vec<FrameMeasurement>,
     /// Frames decoded.
     pub frames_decoded: usize,
-    /// The load-cell force at the DAQ's rate: `(run time (s), force (N))`
-    /// from time zero to the stop.
+    /// The load-cell force `(run time (s), force (N))` from time zero to
+    /// the stop: every sample, or for a log of more than
+    /// [`FORCE_SERIES_POINTS`] samples the means of consecutive bins of
+    /// equal count (so a 10-million-sample log keeps a few thousand points,
+    /// finer than the buckling rule's smoothing over 1 % of the run).
     pub force_series: Vec<(f64, f64)>,
     /// Run time of the DAQ log's last sample (s): a log that ends before
     /// the stop cannot say whether the run buckled.
@@ -328,14 +331,14 @@ pub fn measure_run(
     }
     warnings.extend(implausible.iter().cloned());
     let n_per_count = setup.daq.load_n_per_count;
-    let force_series = daq
-        .log
-        .time_s
-        .iter()
-        .zip(&daq.log.load_count)
-        .map(|(t, c)| (t - daq.edge.time_s, (c - daq.tare) * n_per_count))
-        .filter(|(t, _)| (0.0..=stop_time_s).contains(t))
-        .collect();
+    let force_series = binned_force(
+        daq.log
+            .time_s
+            .iter()
+            .zip(&daq.log.load_count)
+            .map(|(t, c)| (t - daq.edge.time_s, (c - daq.tare) * n_per_count))
+            .filter(|(t, _)| (0.0..=stop_time_s).contains(t)),
+    );
     Ok(RunMeasurement {
         run_id: run_id.to_string(),
         nominal_speed_mm_s: files.settings.nominal_speed_mm_s,
@@ -764,6 +767,36 @@ fn frames_from_zero(
         ));
     }
     all
+}
+
+/// A run's force series keeps at most about this many points.
+pub const FORCE_SERIES_POINTS: usize = 4000;
+
+/// `samples` (time s, force N) as they are when there are at most
+/// [`FORCE_SERIES_POINTS`], else the means of bins of `n / 4000` samples
+/// (time and force alike): the buckling rule's moving mean over 1 % of the
+/// run and its standard error come out the same from the bins.
+fn binned_force(samples: impl Iterator<Item = (f64, f64)> + Clone) -> Vec<(f64, f64)> {
+    let n = samples.clone().count();
+    let per_bin = (n / FORCE_SERIES_POINTS).max(1);
+    if per_bin == 1 {
+        return samples.collect();
+    }
+    let mut out = Vec::with_capacity(n / per_bin + 1);
+    let (mut st, mut sf, mut k) = (0.0, 0.0, 0usize);
+    for (t, f) in samples {
+        st += t;
+        sf += f;
+        k += 1;
+        if k == per_bin {
+            out.push((st / k as f64, sf / k as f64));
+            (st, sf, k) = (0.0, 0.0, 0);
+        }
+    }
+    if k > 0 {
+        out.push((st / k as f64, sf / k as f64));
+    }
+    out
 }
 
 /// The smallest fall of the tared force (load-cell counts) that can be the

@@ -42,6 +42,9 @@ pub struct MeasuredPeak {
 pub fn measured_peak(force: &[(f64, f64)]) -> MeasuredPeak {
     let f = force;
     let half = ((f.len() as f64 / 200.0).round() as usize).max(5);
+    // A direct sum per window: the series holds a few thousand points at
+    // most (long logs are binned when measured), and a running sum's
+    // round-off would move the argmax along a flat peak.
     let smooth: Vec<(f64, f64)> = (half..f.len().saturating_sub(half))
         .map(|i| {
             (

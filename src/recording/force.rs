@@ -55,22 +55,28 @@ pub fn stop_from_force(
     min_drop_n: f64,
 ) -> Option<f64> {
     let t = &log.time_s;
-    let force: Vec<f64> = log
-        .load_count
-        .iter()
-        .map(|c| (c - tare) * n_per_count)
-        .collect();
+    let force = |i: usize| (log.load_count[i] - tare) * n_per_count;
     let start = t.partition_point(|&x| x < switch_on_s);
     // Drops over 10 ms windows: the load cell and motor stop within that.
     let rate = (t.len() - 1) as f64 / (t[t.len() - 1] - t[0]);
     let w = ((0.010 * rate).round() as usize).max(2);
-    if force.len() < start + 3 * w {
+    if t.len() < start + 3 * w {
         return None;
     }
-    let mean = |a: usize, b: usize| force[a..b].iter().sum::<f64>() / (b - a) as f64;
+    let mean = |a: usize, b: usize| (a..b).map(force).sum::<f64>() / (b - a) as f64;
+    // The two windows' sums slide one sample per step: linear in the log's
+    // length, with no copy of it (a 10-million-sample log stays one log).
     let (mut best, mut best_drop) = (None, min_drop_n);
-    for i in (start + w)..(force.len() - 2 * w) {
-        let drop = mean(i - w / 2, i + w / 2) - mean(i + w, i + 2 * w);
+    let (half, far) = (w / 2, w);
+    let first = start + w;
+    let mut near_sum: f64 = (first - half..first + half).map(force).sum();
+    let mut far_sum: f64 = (first + far..first + 2 * far).map(force).sum();
+    for i in first..(t.len() - 2 * w) {
+        if i > first {
+            near_sum += force(i + half - 1) - force(i - half - 1);
+            far_sum += force(i + 2 * far - 1) - force(i + far - 1);
+        }
+        let drop = near_sum / (2 * half) as f64 - far_sum / far as f64;
         if drop > best_drop {
             best_drop = drop;
             best = Some(i);
@@ -82,7 +88,7 @@ pub fn stop_from_force(
     let level = before - 0.05 * (before - after);
     // Walk back from the middle of the drop to its start.
     let mut j = i + w;
-    while j > start && force[j] < level {
+    while j > start && force(j) < level {
         j -= 1;
     }
     Some(t[j])

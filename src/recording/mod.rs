@@ -495,13 +495,24 @@ pub fn read_daq(
     max_gap_s: f64,
 ) -> Result<(DaqLog, Vec<String>), RecordingError> {
     let file = std::fs::File::open(path).map_err(io(path))?;
-    parse_daq(
+    // Room for every sample at once (a line is at least 8 bytes): no
+    // doubling of three long vectors while a long log streams in. Room
+    // reserved and never written is address space, not memory.
+    let bytes = file.metadata().map_or(0, |m| m.len());
+    parse_daq_sized(
         std::io::BufReader::new(file),
         path,
         bits,
         rate_hz,
         max_gap_s,
+        (bytes / 8) as usize,
     )
+    .map(|(mut log, w)| {
+        log.time_s.shrink_to_fit();
+        log.load_count.shrink_to_fit();
+        log.led_count.shrink_to_fit();
+        (log, w)
+    })
 }
 
 /// [`read_daq`] on any reader; `path` names it in errors.
@@ -511,6 +522,18 @@ pub fn parse_daq(
     bits: u32,
     rate_hz: f64,
     max_gap_s: f64,
+) -> Result<(DaqLog, Vec<String>), RecordingError> {
+    parse_daq_sized(source, path, bits, rate_hz, max_gap_s, 0)
+}
+
+/// [`parse_daq`] with room reserved for `expected` samples.
+fn parse_daq_sized(
+    source: impl std::io::Read,
+    path: &Path,
+    bits: u32,
+    rate_hz: f64,
+    max_gap_s: f64,
+    expected: usize,
 ) -> Result<(DaqLog, Vec<String>), RecordingError> {
     let mut reader = csv::ReaderBuilder::new()
         .has_headers(true)
@@ -556,7 +579,11 @@ pub fn parse_daq(
         ));
     }
     let max = f64::from(((1u64 << bits) - 1) as u32);
-    let mut log = DaqLog::default();
+    let mut log = DaqLog {
+        time_s: Vec::with_capacity(expected),
+        load_count: Vec::with_capacity(expected),
+        led_count: Vec::with_capacity(expected),
+    };
     let mut records = reader.records().peekable();
     let line_err = |line: u64, message: String| RecordingError::Line {
         path: path.to_path_buf(),

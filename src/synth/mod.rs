@@ -979,11 +979,14 @@ fn write_run(
         duration_s: plan.led_daq_time_s + motion.stop_time_s + cfg.daq.post_s,
     };
     let rows = daq::daq_log(motion, &look, &mut stream(seed, plan.index, DAQ));
+    // Microseconds, or finer for a DAQ faster than 100 kHz, so that every
+    // sample's time is distinct as written.
+    let digits = (cfg.daq.rate_hz.log10().ceil() as usize + 2).max(6);
     crate::outputs::write_csv_fields(
         &layout::daq(&dir),
         &format::DAQ_HEADER,
         rows.iter()
-            .map(|(t, load, led)| [format!("{t:.6}"), load.to_string(), led.to_string()]),
+            .map(|(t, load, led)| [format!("{t:.digits$}"), load.to_string(), led.to_string()]),
     )?;
 
     let scene = scene(cfg, plan);
