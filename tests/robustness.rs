@@ -72,6 +72,40 @@ fn a_tilted_nozzle_is_measured_and_undone_before_the_fit() {
 }
 
 #[test]
+fn natural_curvature_is_not_read_as_a_tilt() {
+    // A strongly curved wire (kappa0 0.3-0.5 /l) from an upright nozzle:
+    // its arc is tangent to the nozzle's axis, so the measured tilt must
+    // stay near zero (a first estimator, a parabola over each run's 15
+    // shortest frames, read up to 2.3 degrees here, and that tilt spoiled
+    // the fit at the clamp).
+    let mut cfg = SynthConfig::default();
+    cfg.campaign.speeds_mm_s = vec![90.0, 360.0];
+    cfg.campaign.repeats = 2;
+    cfg.campaign.kappa0_range = [0.3, 0.5];
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("curved");
+    synth::write_campaign(&cfg, 5, "test", &data, &Silent).unwrap();
+    let pc = PipelineConfig {
+        data,
+        out: dir.path().join("out"),
+        ..PipelineConfig::default()
+    };
+    let campaign = pipeline::run(&pc, &Silent).unwrap();
+    for o in &campaign.outcomes {
+        let RunOutcome::Ok { run, .. } = o else {
+            panic!("a run failed: {o:?}");
+        };
+        let tilt: Vec<f64> = run.nozzle_tilt_rad.iter().map(|a| a.to_degrees()).collect();
+        eprintln!("{}: tilt {tilt:?} deg", run.measurement.run_id);
+        assert!(
+            tilt.iter().all(|a| a.abs() < 0.5),
+            "{}: {tilt:?}",
+            run.measurement.run_id
+        );
+    }
+}
+
+#[test]
 fn random_rigs_meet_the_targets_or_say_why_not() {
     let dir = tempfile::tempdir().unwrap();
     eprintln!("{}", table_header());

@@ -115,18 +115,27 @@ pub const TILT_WARN_DEG: f64 = 1.0;
 
 /// The fewest rows of wire a frame needs to take part in [`nozzle_tilt`].
 const TILT_MIN_ROWS: usize = 24;
-/// How many of a run's shortest measurable frames [`nozzle_tilt`] uses.
-const TILT_FRAMES: usize = 15;
+/// The rows nearest the nozzle that [`nozzle_tilt`] fits in each frame.
+const TILT_ROWS: usize = 80;
+/// Frames up to this fraction of the extrusion length take part in
+/// [`nozzle_tilt`]: the wire before any drag has bent it (a campaign's
+/// fastest runs buckle past 7 bending lengths, beyond a fifth of their
+/// extrusion).
+const TILT_MAX_FRACTION: f64 = 0.3;
+/// Frames taken, the shortest first, when none is that short.
+const TILT_FALLBACK_FRAMES: usize = 5;
 
 /// The angle (rad) at which the wire leaves the nozzle in each view: the
-/// median, over the run's shortest measurable frames (at least
-/// [`TILT_MIN_ROWS`] rows, up to [`TILT_FRAMES`] of them), of the slope at
-/// the nozzle of `y = a x + b x^2` fitted through it. Short frames are the
-/// wire before any drag has bent it, its natural curvature taken up by `b`;
-/// a nozzle (or camera) tilted against the view's columns otherwise reads as
+/// median, over the run's frames shorter than [`TILT_MAX_FRACTION`] of the
+/// extrusion (at least [`TILT_MIN_ROWS`] rows), of the slope at the nozzle
+/// of `y = a x + b x^2 + c x^3` fitted through it on the [`TILT_ROWS`] rows
+/// nearest it. There the wire is its natural shape, an arc tangent to the
+/// nozzle's axis, whose curvature the `b` and `c` terms take up; a nozzle
+/// (or camera) tilted against the view's columns would otherwise read as
 /// curvature at the clamp. Zero where no frame qualifies.
 pub fn nozzle_tilt(frames: &[FrameMeasurement], setup: &Setup) -> Vec<f64> {
     let views = &setup.camera.view;
+    let short_mm = TILT_MAX_FRACTION * setup.wire.extrusion_length_mm;
     (0..views.len())
         .map(|v| {
             let mut usable: Vec<(f64, Vec<[f64; 2]>)> = frames
@@ -136,14 +145,16 @@ pub fn nozzle_tilt(frames: &[FrameMeasurement], setup: &Setup) -> Vec<f64> {
                     let t = f.traces.get(v)?;
                     t.tip_px?;
                     let length = f.length_mm?;
+                    let near = &t.raw_points[..t.raw_points.len().min(TILT_ROWS)];
                     (t.raw_points.len() >= TILT_MIN_ROWS)
-                        .then(|| (length, geometry::to_mm(&views[v], &t.raw_points)))
+                        .then(|| (length, geometry::to_mm(&views[v], near)))
                 })
                 .collect();
             usable.sort_by(|a, b| a.0.total_cmp(&b.0));
+            let short = usable.iter().filter(|u| u.0 <= short_mm).count();
             let slopes: Vec<f64> = usable
                 .iter()
-                .take(TILT_FRAMES)
+                .take(short.max(TILT_FALLBACK_FRAMES))
                 .filter_map(|(_, pts)| slope_at_nozzle(pts))
                 .collect();
             let median = crate::stats::median(&slopes);
@@ -156,18 +167,17 @@ pub fn nozzle_tilt(frames: &[FrameMeasurement], setup: &Setup) -> Vec<f64> {
         .collect()
 }
 
-/// `a` of the least-squares `y = a x + b x^2` through the origin.
+/// `a` of the least-squares `y = a x + b x^2 + c x^3` through the origin.
 fn slope_at_nozzle(pts: &[[f64; 2]]) -> Option<f64> {
-    let (mut s2, mut s3, mut s4, mut sy1, mut sy2) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    let mut m = nalgebra::Matrix3::<f64>::zeros();
+    let mut r = nalgebra::Vector3::<f64>::zeros();
     for &[x, y] in pts {
-        s2 += x * x;
-        s3 += x * x * x;
-        s4 += x * x * x * x;
-        sy1 += x * y;
-        sy2 += x * x * y;
+        let row = nalgebra::Vector3::new(x, x * x, x * x * x);
+        m += row * row.transpose();
+        r += row * y;
     }
-    let det = s2 * s4 - s3 * s3;
-    (det > 1e-12 * s2 * s4).then(|| (sy1 * s4 - sy2 * s3) / det)
+    let a = m.lu().solve(&r)?[0];
+    a.is_finite().then_some(a)
 }
 
 /// [`frame_physics`] with at most `caps[v]` modes in view `v`.
