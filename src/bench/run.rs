@@ -5,8 +5,6 @@
 use std::path::Path;
 use std::time::Instant;
 
-use rayon::prelude::*;
-
 use crate::config::PipelineConfig;
 use crate::pipeline::{self, Silent, StageTimes};
 use crate::recording::{self, Dataset};
@@ -58,14 +56,7 @@ pub fn bench_run(
     for _ in 0..repeats.max(1) {
         let _ = std::fs::remove_dir_all(&cfg.out);
         let t = Instant::now();
-        pool.install(|| {
-            runs.par_iter().try_for_each(|r| {
-                (0..r.frame_count)
-                    .into_par_iter()
-                    .try_for_each(|k| recording::read_frame(r, k).map(|_| ()))
-            })
-        })
-        .map_err(|e| e.to_string())?;
+        pool.install(|| super::vision::decode_all(&runs))?;
         let this_decode = t.elapsed().as_secs_f64();
         let t = Instant::now();
         let times = pool.install(|| -> Result<StageTimes, String> {

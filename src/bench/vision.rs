@@ -35,6 +35,19 @@ impl VisionRow {
     }
 }
 
+/// Read and decode every frame of `runs` with the pipeline's decoder, the
+/// runs in parallel as the pipeline measures them, and each run's frames
+/// in parallel within it: the floor a run's cost is held against.
+pub fn decode_all(runs: &[recording::RunFiles]) -> Result<(), String> {
+    runs.par_iter()
+        .try_for_each(|r| {
+            (0..r.frame_count)
+                .into_par_iter()
+                .try_for_each(|k| recording::read_frame(r, k).map(|_| ()))
+        })
+        .map_err(|e| e.to_string())
+}
+
 /// Measure on `threads` threads; the best of `repeats` timings of each,
 /// and the median of the repeats' ratios.
 pub fn bench_vision(
@@ -56,16 +69,7 @@ pub fn bench_vision(
     let mut ratios = Vec::new();
     for _ in 0..repeats.max(1) {
         let t = Instant::now();
-        // Runs in parallel, as the pipeline measures them, and each run's
-        // frames in parallel within it.
-        pool.install(|| {
-            runs.par_iter().try_for_each(|r| {
-                (0..r.frame_count)
-                    .into_par_iter()
-                    .try_for_each(|k| recording::read_frame(r, k).map(|_| ()))
-            })
-        })
-        .map_err(|e| e.to_string())?;
+        pool.install(|| decode_all(&runs))?;
         let this_decode = t.elapsed().as_secs_f64();
         decode = decode.min(this_decode);
         let t = Instant::now();

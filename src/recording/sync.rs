@@ -146,8 +146,12 @@ pub struct VideoEdge {
 /// fraction of a percent into an exposure, a small noisy one less.
 const DARK_SIGMAS: f64 = 4.0;
 /// Bounds of that threshold (lit fraction): never below what rounding the
-/// ROI's mean can resolve, never so wide that a quarter-lit frame is dark.
-const DARK_FRACTION_RANGE: [f64; 2] = [0.002, 0.25];
+/// ROI's mean can resolve, and never above 2 %: a noisier LED than that
+/// cannot tell a frame 2 % lit from a dark one either way, and on random
+/// rigs a wider threshold put more switch-ons that fell just inside an
+/// exposure into the gap than it saved from noise (`bench robustness`:
+/// the worst sync error beyond its limit 0.039 frame, against 0.010).
+const DARK_FRACTION_RANGE: [f64; 2] = [0.002, 0.02];
 
 /// Robust standard deviation (1.4826 MAD) of `v`; 0 when empty.
 fn robust_sigma(v: &[f64]) -> f64 {
