@@ -118,9 +118,9 @@ const TILT_MIN_ROWS: usize = 24;
 /// The rows nearest the nozzle that [`nozzle_tilt`] fits in each frame.
 const TILT_ROWS: usize = 80;
 /// Frames up to this fraction of the extrusion length take part in
-/// [`nozzle_tilt`]: the wire before any drag has bent it (a campaign's
-/// fastest runs buckle past 7 bending lengths, beyond a fifth of their
-/// extrusion).
+/// [`nozzle_tilt`]: the wire before any drag has bent it (a run buckles
+/// past about 7 bending lengths, beyond 30 % of any extrusion shorter than
+/// 23 of them).
 const TILT_MAX_FRACTION: f64 = 0.3;
 /// Frames taken, the shortest first, when none is that short.
 const TILT_FALLBACK_FRAMES: usize = 5;
