@@ -81,6 +81,15 @@ pub fn line_fit(points: &[(f64, f64)]) -> Option<Line> {
     })
 }
 
+/// Robust standard deviation of `values`: 1.4826 times the median absolute
+/// deviation from the median (the standard deviation for Gaussian noise,
+/// blind to a few outliers); NaN when empty.
+pub fn robust_sigma(values: &[f64]) -> f64 {
+    let centre = median(values);
+    let deviations: Vec<f64> = values.iter().map(|x| (x - centre).abs()).collect();
+    1.4826 * median(&deviations)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

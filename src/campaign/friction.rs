@@ -512,8 +512,7 @@ fn without_outliers(points: &[Vec<Point>]) -> Vec<Vec<Point>> {
     let residuals: Vec<Vec<f64>> = points.iter().map(|r| run_residuals(r, zeta)).collect();
     let all: Vec<f64> = residuals.iter().flatten().copied().collect();
     let centre = crate::stats::median(&all);
-    let mad: Vec<f64> = all.iter().map(|r| (r - centre).abs()).collect();
-    let sigma = 1.4826 * crate::stats::median(&mad);
+    let sigma = crate::stats::robust_sigma(&all);
     if sigma.is_nan() || sigma <= 0.0 {
         return points.to_vec();
     }

@@ -15,13 +15,7 @@ use crate::recording::format::Setup;
 
 /// A figure written as PNG and SVG, with an output error on failure.
 fn save<F: Figure>(fig: &F, stem: &Path) -> Result<(), OutputError> {
-    plot::save(fig, stem).map_err(|e| match e {
-        plot::PlotError::Output(o) => o,
-        other => OutputError::Io {
-            path: stem.to_path_buf(),
-            source: std::io::Error::other(other.to_string()),
-        },
-    })
+    plot::save(fig, stem).map_err(|e| super::plot_error(stem, e))
 }
 
 fn series(label: Option<String>, colour: RGBColor, width: u32, points: Curve) -> Series {

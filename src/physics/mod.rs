@@ -30,9 +30,6 @@ pub struct FrameResult {
     pub energies: Option<Energies>,
     /// A view was measurable but had too few rows for one mode (`too_short`).
     pub too_short: bool,
-    /// RMS residual (mm) of each view's fit (setup order); `None` where the
-    /// view was not fitted.
-    pub fit_rms_mm: Vec<Option<f64>>,
     /// Each view's mode fit (setup order), on the nozzle's axis (the view's
     /// points turned by its tilt); `None` where the view was not fitted.
     pub fits: Vec<Option<ModeFit>>,
@@ -226,7 +223,6 @@ fn frame_physics_capped(
             .iter()
             .map(|x| x.as_ref().map(ModeFit::modes))
             .collect(),
-        fit_rms_mm: fits.iter().map(|x| x.as_ref().map(|x| x.rms_mm)).collect(),
         fits,
         measurement: f,
         energies,
@@ -293,12 +289,9 @@ pub const BASIS_LIMIT: f64 = 3.0;
 /// Mark the frames whose shape the mode basis could not follow
 /// ([`BASIS_LIMIT`]); their energies are kept, flagged.
 fn mark_basis_limited(results: &mut [FrameResult], max_modes: usize) {
-    let views = results
-        .iter()
-        .map(|r| r.fit_rms_mm.len())
-        .max()
-        .unwrap_or(0);
-    let rms_of = |r: &FrameResult, v: usize| r.fit_rms_mm.get(v).copied().flatten();
+    let views = results.iter().map(|r| r.fits.len()).max().unwrap_or(0);
+    let rms_of = |r: &FrameResult, v: usize| Some(r.fits.get(v)?.as_ref()?.rms_mm);
+    let cap = max_modes.min(modes::MAX_MODES);
     for v in 0..views {
         let rms: Vec<f64> = results.iter().filter_map(|r| rms_of(r, v)).collect();
         let typical = crate::stats::median(&rms);
@@ -306,7 +299,6 @@ fn mark_basis_limited(results: &mut [FrameResult], max_modes: usize) {
             continue;
         }
         for r in results.iter_mut() {
-            let cap = max_modes.min(modes::MAX_MODES);
             let at_cap = r
                 .modes_used
                 .get(v)

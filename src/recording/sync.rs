@@ -153,16 +153,6 @@ const DARK_SIGMAS: f64 = 4.0;
 /// the worst sync error beyond its limit 0.039 frame, against 0.010).
 const DARK_FRACTION_RANGE: [f64; 2] = [0.002, 0.02];
 
-/// Robust standard deviation (1.4826 MAD) of `v`; 0 when empty.
-fn robust_sigma(v: &[f64]) -> f64 {
-    if v.is_empty() {
-        return 0.0;
-    }
-    let m = crate::stats::median(v);
-    let dev: Vec<f64> = v.iter().map(|x| (x - m).abs()).collect();
-    1.4826 * crate::stats::median(&dev)
-}
-
 /// Find the switch-on from the LED ROI's mean brightness per frame, frame
 /// k's exposure being centred on k / fps and lasting `exposure_s`.
 pub fn video_edge(means: &[f64], fps: f64, exposure_s: f64) -> Result<VideoEdge, SyncError> {
@@ -199,12 +189,12 @@ pub fn video_edge(means: &[f64], fps: f64, exposure_s: f64) -> Result<VideoEdge,
     };
     let fraction = |m: f64| ((m - dark) / (lit - dark)).clamp(0.0, 1.0);
     let dark_sigma = if k >= 2 {
-        robust_sigma(&means[..k - 1])
+        crate::stats::robust_sigma(&means[..k - 1])
     } else {
         0.0
     };
     let lit_sigma = if k + 1 < means.len() {
-        robust_sigma(&means[k + 1..])
+        crate::stats::robust_sigma(&means[k + 1..])
     } else {
         0.0
     };
