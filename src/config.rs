@@ -107,8 +107,11 @@ pub struct SimulationConfig {
     pub kappa0: f64,
     /// zeta_perp / zeta_par.
     pub drag_ratio: f64,
-    /// Time step (l/U).
-    pub dt: f64,
+    /// A fixed time step (l/U), instead of `tol`.
+    pub dt: Option<f64>,
+    /// Local error tolerance of adaptive steps (dimensionless, see
+    /// `spaghetti bench sim`); the default when `dt` is not given.
+    pub tol: Option<f64>,
     /// Nodes per bending length.
     pub resolution: f64,
     /// The rule on the mesh's intervals: "hermite-simpson" or "trapezoid".
@@ -122,10 +125,25 @@ impl Default for SimulationConfig {
         Self {
             kappa0: 0.001,
             drag_ratio: 2.0,
-            dt: simulate::DEFAULT_DT,
+            dt: None,
+            tol: None,
             resolution: simulate::DEFAULT_RESOLUTION,
             space: simulate::DEFAULT_SPACE,
             fit_kappa0: true,
+        }
+    }
+}
+
+impl SimulationConfig {
+    /// Spacing of the model's records (l/U): the fixed step when given.
+    pub fn row_dt(&self) -> f64 {
+        self.dt.unwrap_or(simulate::DEFAULT_DT)
+    }
+    /// The tolerance of adaptive steps; `None` when `dt` fixes the step.
+    pub fn tol(&self) -> Option<f64> {
+        match self.dt {
+            Some(_) => None,
+            None => Some(self.tol.unwrap_or(simulate::DEFAULT_TOL)),
         }
     }
 }
@@ -183,7 +201,7 @@ impl PipelineConfig {
         let t = &m.trace;
         let f = &self.friction;
         let sim = &self.simulation;
-        let ranges: [(&str, f64, f64, f64, &str); 15] = [
+        let ranges: [(&str, f64, f64, f64, &str); 16] = [
             (
                 "modes.max_modes",
                 self.modes.max_modes as f64,
@@ -263,7 +281,14 @@ impl PipelineConfig {
                 1e4,
                 " frames",
             ),
-            ("simulation.dt", sim.dt, 1e-4, 1.0, " l/U"),
+            ("simulation.dt", sim.row_dt(), 1e-4, 1.0, " l/U"),
+            (
+                "simulation.tol",
+                sim.tol.unwrap_or(simulate::DEFAULT_TOL),
+                1e-9,
+                0.1,
+                "",
+            ),
             (
                 "simulation.resolution",
                 sim.resolution,
@@ -295,6 +320,12 @@ impl PipelineConfig {
                     "friction.zeta_pa_s = {z}: must be positive (Pa s)"
                 )));
             }
+        }
+        if let (Some(dt), Some(tol)) = (sim.dt, sim.tol) {
+            return Err(bad(format!(
+                "simulation.dt = {dt} and simulation.tol = {tol}: must be one or the other, \
+                 dt for a fixed step, tol for adaptive ones"
+            )));
         }
         if !(sim.kappa0.is_finite() && sim.kappa0 != 0.0 && sim.kappa0.abs() <= 1.0) {
             return Err(bad(format!(

@@ -119,9 +119,16 @@ enum Command {
         /// Last time (l/U).
         #[arg(long, default_value_t = 70.0)]
         t_end: f64,
-        /// Time step (l/U).
-        #[arg(long, default_value_t = simulate::DEFAULT_DT)]
-        dt: f64,
+        /// A fixed time step (l/U); rows at every step.
+        #[arg(long, conflicts_with = "tol")]
+        dt: Option<f64>,
+        /// Adaptive steps to this local error tolerance [default: 1e-4
+        /// unless --dt is given].
+        #[arg(long)]
+        tol: Option<f64>,
+        /// Spacing of the output rows with adaptive steps (l/U).
+        #[arg(long, default_value_t = simulate::DEFAULT_DT, conflicts_with = "dt")]
+        every: f64,
         /// Implicit scheme.
         #[arg(long, value_enum, default_value = "bdf2")]
         scheme: SchemeArg,
@@ -203,6 +210,8 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             kappa0,
             t_end,
             dt,
+            tol,
+            every,
             scheme,
             resolution,
             space,
@@ -222,7 +231,11 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             let params = SimParams {
                 kappa0,
                 t_end,
-                dt,
+                dt: dt.unwrap_or(every),
+                tol: match dt {
+                    Some(_) => None,
+                    None => Some(tol.unwrap_or(simulate::DEFAULT_TOL)),
+                },
                 scheme,
                 resolution,
                 space,
@@ -456,6 +469,7 @@ fn bench_sim(out: &std::path::Path) -> anyhow::Result<()> {
         println!("{}", row.table_line())
     })
     .context("benchmark simulation failed")?;
+    let grid_rows = rows.clone();
     let path = out.join("bench_sim.csv");
     spaghetti::outputs::write_csv_fields(
         &path,
@@ -472,17 +486,24 @@ fn bench_sim(out: &std::path::Path) -> anyhow::Result<()> {
     let points: Vec<pareto::Point> = rows
         .iter()
         .map(|r| pareto::Point {
-            name: format!(
-                "{} dt {} {} res {}",
-                r.scheme.name(),
-                r.dt,
-                r.space.name(),
-                r.resolution
-            ),
+            name: match r.tol {
+                Some(tol) => format!(
+                    "{} tol {tol:e} {} res {}",
+                    r.scheme.name(),
+                    r.space.name(),
+                    r.resolution
+                ),
+                None => format!(
+                    "{} dt {} {} res {}",
+                    r.scheme.name(),
+                    r.dt,
+                    r.space.name(),
+                    r.resolution
+                ),
+            },
             cost: r.wall_70_s,
             error: r.peak_force_rel_err.abs().max(1e-6),
-            default: r.scheme == spaghetti::simulate::SimParams::default().scheme
-                && r.dt == spaghetti::simulate::DEFAULT_DT
+            default: r.tol == Some(spaghetti::simulate::DEFAULT_TOL)
                 && r.space == spaghetti::simulate::DEFAULT_SPACE
                 && r.resolution == spaghetti::simulate::DEFAULT_RESOLUTION,
         })
@@ -502,6 +523,70 @@ fn bench_sim(out: &std::path::Path) -> anyhow::Result<()> {
         },
     )?;
     eprintln!("wrote {} and bench_sim.png/svg", path.display());
+
+    // The tolerance against what it achieves on the hard cases.
+    let tolerances = bench::SIM_TOLERANCES;
+    println!(
+        "\nrequested tolerance against achieved peak force error, t* = 1 to {} \
+         (converged: fixed BDF2 dt {} with 8 nodes/l; {} nodes/l at every tolerance)",
+        bench::SIM_HARD_T_END,
+        bench::SIM_CONVERGED_DT,
+        spaghetti::simulate::DEFAULT_RESOLUTION
+    );
+    let mut header = format!("{:>8} {:>5} {:>10}", "kappa0", "drag", "converged");
+    for tol in tolerances {
+        header += &format!(" {:>12}", format!("tol {tol:.0e}"));
+    }
+    println!("{header}");
+    let mut line = String::new();
+    let rows = bench::bench_sim_tolerance(&tolerances, |r| {
+        if r.tol == tolerances[0] {
+            line = format!(
+                "{:>8.0e} {:>5} {:>10.4}",
+                r.kappa0, r.drag_ratio, r.converged_peak
+            );
+        }
+        line += &format!(" {:>+11.4}%", 100.0 * r.peak_rel_err);
+        if r.tol == tolerances[tolerances.len() - 1] {
+            println!("{line}");
+        }
+    })
+    .context("benchmark simulation failed")?;
+    let mut worst = format!("{:>25}", "worst |error|");
+    let mut steps = format!("{:>25}", "mean steps tried");
+    let mut wall = format!("{:>25}", "t* 1-70, kappa0 1e-3 (s)");
+    let wall_70 = |tol: f64| {
+        grid_rows
+            .iter()
+            .find(|r| r.tol == Some(tol))
+            .map_or(f64::NAN, |r| r.wall_70_s)
+    };
+    for tol in tolerances {
+        let of: Vec<&bench::SimToleranceRow> = rows.iter().filter(|r| r.tol == tol).collect();
+        let w = of.iter().map(|r| r.peak_rel_err.abs()).fold(0.0, f64::max);
+        let n = of.iter().map(|r| f64::from(r.steps)).sum::<f64>() / of.len() as f64;
+        worst += &format!(" {:>11.4}%", 100.0 * w);
+        steps += &format!(" {n:>12.0}");
+        wall += &format!(" {:>12.3}", wall_70(tol));
+    }
+    println!("{worst}\n{steps}\n{wall}");
+    let fixed = grid_rows
+        .iter()
+        .find(|r| {
+            r.tol.is_none()
+                && r.dt == 0.04
+                && r.resolution == 3.0
+                && r.space == spaghetti::simulate::Space::HermiteSimpson
+        })
+        .map_or(f64::NAN, |r| r.wall_70_s);
+    println!("fixed BDF2 dt 0.04 (the former default), t* 1-70: {fixed:.3} s");
+    let path = out.join("bench_sim_tol.csv");
+    spaghetti::outputs::write_csv_fields(
+        &path,
+        &bench::SIM_TOLERANCE_HEADER,
+        rows.iter().map(|r| r.csv_fields()),
+    )?;
+    eprintln!("wrote {}", path.display());
     Ok(())
 }
 

@@ -76,7 +76,7 @@ proptest! {
         cfg.friction.max_length_l = max_l;
         cfg.friction.block_frames = block;
         cfg.friction.bootstrap_samples = samples;
-        cfg.simulation.dt = dt;
+        cfg.simulation.dt = Some(dt);
         cfg.simulation.resolution = resolution;
         cfg.simulation.kappa0 = kappa0;
         cfg.modes.max_modes = modes;
@@ -91,7 +91,7 @@ proptest! {
                 cfg.data = campaign().to_path_buf();
                 cfg.out = dir.path().join("out");
                 // Slow settings stay bounded on this tiny campaign.
-                cfg.simulation.dt = cfg.simulation.dt.max(0.02);
+                cfg.simulation.dt = cfg.simulation.dt.map(|dt| dt.max(0.02));
                 cfg.simulation.resolution = cfg.simulation.resolution.min(10.0);
                 let c = pipeline::run(&cfg, &Silent).unwrap();
                 spaghetti::outputs::write(&c, &spaghetti::outputs::OutFolder::lock(&c.config.out).unwrap()).unwrap();
@@ -115,7 +115,15 @@ fn the_keys_of_the_issue_are_refused_with_their_range() {
         |c| c.measure.pairing_step_mm = 0.0,
         "measure.pairing_step_mm",
     );
-    refused(|c| c.simulation.dt = 0.0, "simulation.dt");
+    refused(|c| c.simulation.dt = Some(0.0), "simulation.dt");
+    refused(|c| c.simulation.tol = Some(0.0), "simulation.tol");
+    refused(
+        |c| {
+            c.simulation.dt = Some(0.04);
+            c.simulation.tol = Some(1e-4);
+        },
+        "simulation.tol",
+    );
     refused(|c| c.simulation.resolution = 0.0, "simulation.resolution");
     refused(
         |c| c.measure.trace.smoothing_px = -1.0,

@@ -55,6 +55,7 @@ fn straight_beam_needs_exactly_the_friction_force() {
                 kappa0: 0.0,
                 t_end: 15.0,
                 dt,
+                tol: None,
                 scheme,
                 resolution,
                 space,
@@ -149,6 +150,7 @@ fn paper_setting_backward_euler_at_dt_0_1() {
     let p = SimParams {
         scheme: Scheme::Euler,
         dt: 0.1,
+        tol: None,
         t_end: 12.0,
         ..SimParams::default()
     };
@@ -213,6 +215,7 @@ fn time_convergence_orders() {
             let p = SimParams {
                 scheme,
                 dt,
+                tol: None,
                 resolution: 10.0,
                 t_end: 9.0,
                 ..SimParams::default()
@@ -236,6 +239,7 @@ fn space_convergence_orders() {
         let forces = resolutions.map(|resolution| {
             let p = SimParams {
                 dt: 0.05,
+                tol: None,
                 resolution,
                 space,
                 t_end: 12.0,
@@ -272,7 +276,10 @@ fn opposite_imperfection_is_the_mirror_image() {
 
 #[test]
 fn large_imperfection_runs_to_70_without_newton_failure() {
-    let records = run(&params(1.0, 70.0));
+    let records = run(&SimParams {
+        tol: None,
+        ..params(1.0, 70.0)
+    });
     assert!(
         records.iter().all(|r| r.substeps <= 1),
         "a step was retried"
@@ -287,6 +294,7 @@ fn any_step_from_0_01_to_0_5_and_drag_ratio_1_to_4() {
             let p = SimParams {
                 scheme,
                 dt,
+                tol: None,
                 t_end: 15.0,
                 ..SimParams::default()
             };
@@ -329,6 +337,18 @@ fn invalid_settings_are_refused() {
             ..SimParams::default()
         },
         SimParams {
+            tol: Some(0.0),
+            ..SimParams::default()
+        },
+        SimParams {
+            tol: Some(-1e-4),
+            ..SimParams::default()
+        },
+        SimParams {
+            scheme: Scheme::Euler,
+            ..SimParams::default()
+        },
+        SimParams {
             t_end: 0.5,
             ..SimParams::default()
         },
@@ -345,5 +365,104 @@ fn invalid_settings_are_refused() {
             simulate::simulate(&p, |_, _| {}),
             Err(simulate::SimError::InvalidParameter { .. })
         ));
+    }
+}
+
+#[test]
+fn straight_beam_at_a_tolerance_needs_exactly_the_friction_force() {
+    // Adaptive steps on the straight beam: nothing to estimate but rounding,
+    // so the steps grow to their longest, and C(0) = L still holds exactly.
+    let p = SimParams {
+        kappa0: 0.0,
+        t_end: 15.0,
+        ..SimParams::default()
+    };
+    let records = run(&p);
+    for r in records.iter().skip(1) {
+        assert!((r.force - r.time).abs() < 1e-8 * r.time, "{r:?}");
+        assert_eq!(r.energy, 0.0);
+    }
+    let steps: u32 = records.iter().map(|r| r.substeps).sum();
+    assert!(steps < 40, "{steps} steps for a straight beam");
+}
+
+#[test]
+fn adaptive_rows_are_evenly_spaced_and_end_at_t_end() {
+    let p = SimParams {
+        dt: 0.1,
+        t_end: 30.05,
+        ..SimParams::default()
+    };
+    let records = run(&p);
+    assert_eq!(records.len(), 292);
+    for (i, r) in records.iter().enumerate().take(291) {
+        assert!(
+            (r.time - (1.0 + 0.1 * i as f64)).abs() < 1e-9,
+            "{i}: {}",
+            r.time
+        );
+    }
+    assert_eq!(records.last().unwrap().time, 30.05);
+    // The steps follow the physics, not the rows: short through buckling,
+    // several rows per step before it.
+    let around_peak: u32 = records
+        .iter()
+        .filter(|r| (8.0..10.0).contains(&r.time))
+        .map(|r| r.substeps)
+        .sum();
+    let before: u32 = records
+        .iter()
+        .filter(|r| (3.0..5.0).contains(&r.time))
+        .map(|r| r.substeps)
+        .sum();
+    assert!(around_peak > 20, "{around_peak} steps through the peak");
+    assert!(
+        before > 0 && before < around_peak,
+        "{before} steps at t* 3-5"
+    );
+}
+
+#[test]
+fn default_tolerance_reaches_the_converged_peak_on_hard_cases() {
+    // Each case against its own converged run (fixed BDF2 at dt 0.0025 on
+    // 8 nodes per l, some 1e-5 of the peak off): within 0.05 % at the
+    // default tolerance, from the most nearly straight wire to the most
+    // curved, at the lowest and highest drag ratios.
+    for (kappa0, drag_ratio) in [
+        (1e-6, 2.0),
+        (1e-3, 1.0),
+        (1e-3, 4.0),
+        (0.1, 2.0),
+        (1.0, 4.0),
+    ] {
+        let base = SimParams {
+            kappa0,
+            drag_ratio,
+            t_end: 15.0,
+            ..SimParams::default()
+        };
+        let converged = SimParams {
+            dt: 0.0025,
+            tol: None,
+            resolution: 8.0,
+            ..base.clone()
+        };
+        let (_, truth) = force_peak(&run(&converged)).unwrap();
+        let (_, peak) = force_peak(&run(&base)).unwrap();
+        let coarse = SimParams {
+            tol: Some(1e-3),
+            ..base.clone()
+        };
+        let (_, coarse_peak) = force_peak(&run(&coarse)).unwrap();
+        let err = peak / truth - 1.0;
+        assert!(
+            err.abs() < 5e-4,
+            "kappa0 {kappa0} drag {drag_ratio}: {peak} against {truth}"
+        );
+        // And the tolerance is what buys it.
+        assert!(
+            (coarse_peak / truth - 1.0).abs() > err.abs(),
+            "kappa0 {kappa0} drag {drag_ratio}: tol 1e-3 {coarse_peak}, default {peak}, converged {truth}"
+        );
     }
 }

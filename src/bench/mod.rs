@@ -21,8 +21,10 @@ use crate::simulate::{simulate, Scheme, SimError, SimParams, Space, StepRecord};
 pub struct SimBenchRow {
     /// Time-stepping scheme.
     pub scheme: Scheme,
-    /// Time step (l/U).
+    /// Time step (l/U), fixed; the rows' spacing with a tolerance.
     pub dt: f64,
+    /// Local error tolerance of adaptive steps; `None`: fixed steps.
+    pub tol: Option<f64>,
     /// Rule on the mesh's intervals.
     pub space: Space,
     /// Nodes per bending length.
@@ -101,6 +103,7 @@ pub fn sim_grid() -> Vec<SimParams> {
                     kappa0: 0.001,
                     t_end: 70.0,
                     dt,
+                    tol: None,
                     scheme,
                     resolution,
                     space,
@@ -109,8 +112,19 @@ pub fn sim_grid() -> Vec<SimParams> {
             }
         }
     }
+    for tol in SIM_TOLERANCES {
+        grid.push(SimParams {
+            kappa0: 0.001,
+            t_end: 70.0,
+            tol: Some(tol),
+            ..SimParams::default()
+        });
+    }
     grid
 }
+
+/// The tolerances `spaghetti bench sim` tries.
+pub const SIM_TOLERANCES: [f64; 6] = [1e-3, 3e-4, 1e-4, 3e-5, 2e-5, 1e-5];
 
 /// The converged reference: BDF2 at dt = 0.00625 with Hermite-Simpson at
 /// 10 nodes per bending length (its own error is some 2e-5 of the peak,
@@ -121,6 +135,7 @@ pub fn sim_reference() -> SimParams {
         kappa0: 0.001,
         t_end: 70.0,
         dt: 0.00625,
+        tol: None,
         scheme: Scheme::Bdf2,
         resolution: 10.0,
         space: Space::HermiteSimpson,
@@ -157,6 +172,7 @@ pub fn bench_sim(
         let row = SimBenchRow {
             scheme: params.scheme,
             dt: params.dt,
+            tol: params.tol,
             space: params.space,
             resolution: params.resolution,
             wall_30_s,
@@ -175,9 +191,10 @@ pub fn bench_sim(
 }
 
 /// Column names of [`SimBenchRow`] as written to CSV.
-pub const SIM_BENCH_HEADER: [&str; 12] = [
+pub const SIM_BENCH_HEADER: [&str; 13] = [
     "scheme",
     "dt_star",
+    "tol",
     "space",
     "nodes_per_l",
     "wall_30_s",
@@ -196,6 +213,7 @@ impl SimBenchRow {
         let mut v = vec![
             self.scheme.name().to_string(),
             self.dt.to_string(),
+            self.tol.map_or(String::new(), |t| t.to_string()),
             self.space.name().to_string(),
         ];
         v.extend(
@@ -219,9 +237,12 @@ impl SimBenchRow {
     /// One line of the printed table.
     pub fn table_line(&self) -> String {
         format!(
-            "{:<6} {:>7.4} {:<5} {:>4} {:>8.3} {:>8.3} {:>9.4} {:>+9.3}% {:>+8.4} {:>+8.3}% {:>+8.3}% {:>8.2e}",
+            "{:<6} {:>8} {:<5} {:>4} {:>8.3} {:>8.3} {:>9.4} {:>+9.3}% {:>+8.4} {:>+8.3}% {:>+8.3}% {:>8.2e}",
             self.scheme.name(),
-            self.dt,
+            match self.tol {
+                Some(t) => format!("tol {t:.0e}"),
+                None => format!("{:.4}", self.dt),
+            },
             match self.space {
                 Space::Trapezoid => "trap",
                 Space::HermiteSimpson => "h-s",
@@ -240,6 +261,120 @@ impl SimBenchRow {
 
     /// Header of the printed table.
     pub fn table_header() -> &'static str {
-        "scheme      dt space  n/l wall30 s wall70 s      peak  peak err   dt_peak  p13-30 err p30-70 err  E rms err"
+        "scheme  dt (tol) space  n/l wall30 s wall70 s      peak  peak err   dt_peak  p13-30 err p30-70 err  E rms err"
+    }
+}
+
+/// One hard case of the simulator at one tolerance, against its converged
+/// peak.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimToleranceRow {
+    /// Requested local error tolerance.
+    pub tol: f64,
+    /// Initial curvature (1/l).
+    pub kappa0: f64,
+    /// zeta_perp / zeta_par.
+    pub drag_ratio: f64,
+    /// Converged force peak (B/l^2): fixed BDF2 steps of
+    /// [`SIM_CONVERGED_DT`] on 8 nodes per l.
+    pub converged_peak: f64,
+    /// Force peak at the tolerance (B/l^2), at the default mesh.
+    pub peak: f64,
+    /// Relative error of the peak.
+    pub peak_rel_err: f64,
+    /// Implicit steps tried (accepted and rejected) to t* = [`SIM_HARD_T_END`].
+    pub steps: u32,
+    /// Wall time to t* = [`SIM_HARD_T_END`] (s).
+    pub wall_s: f64,
+}
+
+/// The hard cases of the tolerance table: kappa0 (1/l) and drag ratio.
+pub fn sim_hard_cases() -> Vec<(f64, f64)> {
+    let mut cases = Vec::new();
+    for kappa0 in [1e-6, 1e-3, 0.1, 1.0] {
+        for drag_ratio in [1.0, 2.0, 4.0] {
+            cases.push((kappa0, drag_ratio));
+        }
+    }
+    cases
+}
+
+/// Last time of the hard cases (l/U): every one peaks before t* = 13.
+pub const SIM_HARD_T_END: f64 = 20.0;
+/// Fixed step of the converged reference (l/U): BDF2's error there is some
+/// (0.04 / 0.0025)^2 = 256 times below the fixed default's 0.1-0.2 %.
+pub const SIM_CONVERGED_DT: f64 = 0.0025;
+
+/// Every hard case at every tolerance of `tolerances`, each against its
+/// own converged run, calling `progress` after each row.
+pub fn bench_sim_tolerance(
+    tolerances: &[f64],
+    mut progress: impl FnMut(&SimToleranceRow),
+) -> Result<Vec<SimToleranceRow>, SimError> {
+    let mut rows = Vec::new();
+    for (kappa0, drag_ratio) in sim_hard_cases() {
+        let base = SimParams {
+            kappa0,
+            drag_ratio,
+            t_end: SIM_HARD_T_END,
+            ..SimParams::default()
+        };
+        let converged = SimParams {
+            dt: SIM_CONVERGED_DT,
+            tol: None,
+            resolution: 8.0,
+            ..base.clone()
+        };
+        let (records, _, _) = timed(&converged)?;
+        let (_, converged_peak) = force_peak(&records).unwrap_or((f64::NAN, f64::NAN));
+        for &tol in tolerances {
+            let params = SimParams {
+                tol: Some(tol),
+                ..base.clone()
+            };
+            let (records, _, wall_s) = timed(&params)?;
+            let (_, peak) = force_peak(&records).unwrap_or((f64::NAN, f64::NAN));
+            let row = SimToleranceRow {
+                tol,
+                kappa0,
+                drag_ratio,
+                converged_peak,
+                peak,
+                peak_rel_err: peak / converged_peak - 1.0,
+                steps: records.iter().map(|r| r.substeps).sum(),
+                wall_s,
+            };
+            progress(&row);
+            rows.push(row);
+        }
+    }
+    Ok(rows)
+}
+
+/// Column names of [`SimToleranceRow`] as written to CSV.
+pub const SIM_TOLERANCE_HEADER: [&str; 8] = [
+    "tol",
+    "kappa0_star",
+    "drag_ratio",
+    "converged_peak_force_star",
+    "peak_force_star",
+    "peak_force_rel_err",
+    "steps",
+    "wall_s",
+];
+
+impl SimToleranceRow {
+    /// The row's fields as CSV strings, in [`SIM_TOLERANCE_HEADER`] order.
+    pub fn csv_fields(&self) -> Vec<String> {
+        vec![
+            self.tol.to_string(),
+            self.kappa0.to_string(),
+            self.drag_ratio.to_string(),
+            self.converged_peak.to_string(),
+            self.peak.to_string(),
+            self.peak_rel_err.to_string(),
+            self.steps.to_string(),
+            self.wall_s.to_string(),
+        ]
     }
 }

@@ -14,8 +14,10 @@ use crate::simulate::{self, Scheme, SimError, SimParams, Space, StepRecord};
 /// The simulator's discretisation and drag, all dimensionless.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ModelSettings {
-    /// Time step (l/U).
+    /// Spacing of the records (l/U), and the fixed time step without `tol`.
     pub dt: f64,
+    /// Local error tolerance of adaptive steps; `None`: fixed steps.
+    pub tol: Option<f64>,
     /// Nodes per bending length.
     pub resolution: f64,
     /// Rule on the mesh's intervals.
@@ -42,6 +44,7 @@ pub struct Model {
 pub fn model(kappa0: f64, t_end: f64, settings: &ModelSettings) -> Result<Model, SimError> {
     let ModelSettings {
         dt,
+        tol,
         resolution,
         space,
         drag_ratio,
@@ -50,16 +53,23 @@ pub fn model(kappa0: f64, t_end: f64, settings: &ModelSettings) -> Result<Model,
         kappa0,
         t_end: t_end.max(1.0 + dt),
         dt,
+        tol,
         scheme: Scheme::Bdf2,
         resolution,
         space,
         drag_ratio,
     };
-    let every = ((0.25 / dt).round() as usize).max(1);
+    // A curvature profile every quarter bending length of growth: the first
+    // state at or after each (with fixed steps, every round(0.25 / dt)-th).
+    let every = match tol {
+        None => ((0.25 / dt).round()).max(1.0) * dt,
+        Some(_) => 0.25,
+    };
     let mut curvature = Vec::new();
-    let mut step = 0usize;
+    let mut next_profile = 1.0;
     let records = simulate::simulate(&params, |_, state| {
-        if step.is_multiple_of(every) {
+        if state.time >= next_profile - 1e-9 * dt {
+            next_profile += every;
             // Nodes, and Hermite-Simpson's midpoints between them (twice
             // the samples of a coarse mesh), from the nozzle out.
             let mut profile: Vec<(f64, f64)> = Vec::with_capacity(2 * state.s.len());
@@ -72,7 +82,6 @@ pub fn model(kappa0: f64, t_end: f64, settings: &ModelSettings) -> Result<Model,
             profile.reverse();
             curvature.push((state.time, profile));
         }
-        step += 1;
     })?;
     let (critical, _) = crate::physics::buckling::critical_length(&records);
     Ok(Model {
@@ -87,38 +96,84 @@ pub fn model(kappa0: f64, t_end: f64, settings: &ModelSettings) -> Result<Model,
 pub const KAPPA0_RANGE: [f64; 2] = [1e-6, 1.0];
 
 /// The kappa0 (1/l, positive) whose simulated critical length is `target`
-/// (l): bisection in log kappa0 on [`KAPPA0_RANGE`]. Each trial is
-/// simulated only to `target + 1.5` l: one that has not buckled by then
-/// buckles later than the target, whatever the campaign's own extent.
-/// `None` when the target lies outside what that range gives (longer than
-/// the straightest wire's, or shorter than the most curved one's).
+/// (l): the root of `L_cr(log kappa0) - target` on [`KAPPA0_RANGE`] by the
+/// Illinois method (regula falsi that halves a stuck end's weight; L_cr is
+/// nearly linear in log kappa0, so some six trials instead of bisection's
+/// thirteen), to a bracket of 1e-3 in log10 kappa0 or a critical length
+/// within [`FIT_LENGTH_TOL`]. Each trial is simulated only to `target +
+/// 1.5` l: one that has not buckled by then buckles later than the target,
+/// whatever the campaign's own extent; adaptive trials at a tolerance of at
+/// most [`FIT_TOL`]. `None` when the target lies outside what that range
+/// gives (longer than the straightest wire's, or shorter than the most
+/// curved one's).
 pub fn fit_kappa0(target: f64, settings: &ModelSettings) -> Option<f64> {
     let t_end = target + 1.5;
-    // Critical length at log10 kappa0; infinite when not buckled by t_end.
-    let lc = |log_k: f64| -> f64 {
-        model(10f64.powf(log_k), t_end, settings)
+    let trial = ModelSettings {
+        tol: settings.tol.map(|t| t.max(FIT_TOL)),
+        ..*settings
+    };
+    // Critical length minus the target at log10 kappa0; infinite when not
+    // buckled by t_end.
+    let g = |log_k: f64| -> f64 {
+        model(10f64.powf(log_k), t_end, &trial)
             .ok()
             .and_then(|m| m.critical_length_star)
-            .unwrap_or(f64::INFINITY)
+            .map_or(f64::INFINITY, |lc| lc - target)
     };
+    // Larger kappa0, earlier buckling: g falls from lo to hi.
     let (mut lo, mut hi) = (KAPPA0_RANGE[0].log10(), KAPPA0_RANGE[1].log10());
-    // Larger kappa0, earlier buckling.
-    if !(lc(hi) <= target && target <= lc(lo)) {
+    let (mut g_lo, mut g_hi) = (g(lo), g(hi));
+    if !(g_hi <= 0.0 && 0.0 <= g_lo) {
         return None;
     }
-    for _ in 0..40 {
-        let mid = 0.5 * (lo + hi);
-        if lc(mid) > target {
-            lo = mid;
-        } else {
-            hi = mid;
-        }
+    let mut last_side = 0i8;
+    let mut best = 0.5 * (lo + hi);
+    for _ in 0..60 {
         if hi - lo < 1e-3 {
+            best = 0.5 * (lo + hi);
             break;
         }
+        // The secant through the bracket's ends, kept off them; bisection
+        // while an end has not buckled (g infinite).
+        let secant = lo + g_lo / (g_lo - g_hi) * (hi - lo);
+        let margin = 1e-3 * (hi - lo);
+        let x = if secant.is_finite() {
+            secant.clamp(lo + margin, hi - margin)
+        } else {
+            0.5 * (lo + hi)
+        };
+        let gx = g(x);
+        best = x;
+        if gx.abs() <= FIT_LENGTH_TOL {
+            break;
+        }
+        if gx > 0.0 {
+            lo = x;
+            g_lo = gx;
+            if last_side == 1 {
+                g_hi *= 0.5;
+            }
+            last_side = 1;
+        } else {
+            hi = x;
+            g_hi = gx;
+            if last_side == -1 {
+                g_lo *= 0.5;
+            }
+            last_side = -1;
+        }
     }
-    Some(10f64.powf(0.5 * (lo + hi)))
+    Some(10f64.powf(best))
 }
+
+/// The kappa0 fit stops when a trial's critical length is this close to
+/// the target (l): a hundredth of what a campaign's standard error
+/// usually is.
+pub const FIT_LENGTH_TOL: f64 = 1e-3;
+/// The loosest tolerance of the fit's trials: their critical length is
+/// then some 1e-4 l from the converged one (`spaghetti bench sim`, the
+/// peak's time), below [`FIT_LENGTH_TOL`].
+pub const FIT_TOL: f64 = 1e-4;
 
 /// How well the critical lengths pin kappa0: the fits at the mean critical
 /// length plus and minus its standard error (1/l); an end is `None` where
@@ -236,7 +291,8 @@ pub fn compare(
         .collect();
     let (lc_mean, lc_std) = crate::stats::mean_std(&criticals);
     let settings = ModelSettings {
-        dt: sim.dt,
+        dt: sim.row_dt(),
+        tol: sim.tol(),
         resolution: sim.resolution,
         space: sim.space,
         drag_ratio: sim.drag_ratio,
@@ -306,6 +362,7 @@ mod tests {
     fn kappa0_fit_recovers_a_simulated_critical_length() {
         let settings = ModelSettings {
             dt: 0.04,
+            tol: Some(crate::simulate::DEFAULT_TOL),
             resolution: 3.0,
             space: Space::HermiteSimpson,
             drag_ratio: 2.0,

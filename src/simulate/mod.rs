@@ -92,8 +92,12 @@ pub struct SimParams {
     pub kappa0: f64,
     /// Last time (l/U); the first is 1.
     pub t_end: f64,
-    /// Output and nominal time step (l/U).
+    /// Spacing of the output rows (l/U); without `tol`, also the fixed
+    /// time step.
     pub dt: f64,
+    /// Local error tolerance of an adaptive step (relative to each
+    /// variable's scale, see [`Integrator`]); `None`: fixed steps of `dt`.
+    pub tol: Option<f64>,
     /// Time-stepping scheme.
     pub scheme: Scheme,
     /// Mesh nodes per bending length (the node spacing is `1 / resolution` l).
@@ -105,12 +109,13 @@ pub struct SimParams {
 }
 
 impl Default for SimParams {
-    /// The defaults reach 0.1 % error in the peak force (see `spaghetti bench sim`).
+    /// Adaptive steps at [`DEFAULT_TOL`], rows every [`DEFAULT_DT`].
     fn default() -> Self {
         Self {
             kappa0: 0.001,
             t_end: 70.0,
             dt: DEFAULT_DT,
+            tol: Some(DEFAULT_TOL),
             scheme: Scheme::Bdf2,
             resolution: DEFAULT_RESOLUTION,
             space: DEFAULT_SPACE,
@@ -119,8 +124,24 @@ impl Default for SimParams {
     }
 }
 
-/// Default time step (l/U) of the default scheme, BDF2.
+/// Default spacing of the output rows (l/U), and the time step of a
+/// fixed-step BDF2 run that reaches about 0.2 % in the peak force.
 pub const DEFAULT_DT: f64 = 0.04;
+/// Default local error tolerance of the adaptive steps (see
+/// `spaghetti bench sim`).
+pub const DEFAULT_TOL: f64 = 2e-5;
+/// The longest adaptive step (l/U).
+pub const MAX_ADAPTIVE_DT: f64 = 1.0;
+/// The first adaptive step (l/U), backward Euler like every first step:
+/// the initial arc does not satisfy the free end's condition, and one
+/// L-stable step as long as a fixed one relaxes it.
+const FIRST_ADAPTIVE_DT: f64 = 1e-3;
+/// The step after it (l/U), before the error estimate has the three states
+/// it needs.
+const RESTART_DT: f64 = 1e-3;
+/// The smallest scale of a lateral variable in the error norm: a perfectly
+/// straight beam's errors are rounding.
+const LATERAL_FLOOR: f64 = 1e-12;
 /// Default mesh nodes per bending length (for the default rule).
 pub const DEFAULT_RESOLUTION: f64 = 3.0;
 /// Default rule on the mesh's intervals.
@@ -171,6 +192,9 @@ pub enum NewtonFailure {
     /// A value became NaN or infinite.
     #[error("the iterate became non-finite")]
     NonFinite,
+    /// Converged, but the step's estimated error stayed above the tolerance.
+    #[error("the local error stayed above the tolerance")]
+    ErrorTooLarge,
 }
 
 impl SimParams {
@@ -196,6 +220,15 @@ impl SimParams {
             self.dt > 0.0 && self.dt <= 1.0,
             "must lie in (0, 1]",
         )?;
+        if let Some(tol) = self.tol {
+            check("tol", tol, tol > 0.0 && tol <= 0.1, "must lie in (0, 0.1]")?;
+            check(
+                "tol",
+                tol,
+                self.scheme == Scheme::Bdf2,
+                "adaptive steps estimate BDF2's error: use the bdf2 scheme or a fixed dt",
+            )?;
+        }
         check(
             "resolution",
             self.resolution,
@@ -395,7 +428,9 @@ pub struct StepRecord {
     pub tip_y: f64,
     /// Newton iterations spent on this output step (all sub-steps).
     pub newton_iterations: u32,
-    /// Implicit steps taken to reach this output time (1 unless retried).
+    /// Implicit steps taken to reach this output time since the previous
+    /// one (with fixed steps 1 unless retried; with a tolerance every
+    /// attempt, 0 when the step reaching it also reached the previous row).
     pub substeps: u32,
 }
 
@@ -539,9 +574,11 @@ impl Integrator {
         &self.history[0]
     }
 
-    /// One implicit step to `t_new`, not yet committed: the new state and
-    /// the Newton iterations it took.
-    fn attempt(&mut self, t_new: f64) -> Result<(BeamState, u32), NewtonFailure> {
+    /// One implicit step to `t_new`, not yet committed: the new state, the
+    /// Newton iterations it took, and, with a tolerance, the step's
+    /// estimated local error relative to it (`None` before BDF2 has the
+    /// three states its estimate needs).
+    fn attempt(&mut self, t_new: f64) -> Result<(BeamState, u32, Option<f64>), NewtonFailure> {
         let h = self.h;
         let cur = &self.history[0];
         let dt = t_new - cur.time;
@@ -622,6 +659,19 @@ impl Integrator {
             };
             guess.push(g);
         }
+        // Milne's device: with the predictor a quadratic through three
+        // states, corrector minus predictor is (P + C) y''' where C is
+        // variable-step BDF2's error constant and P the extrapolation's, so
+        // the corrector's own error is C / (C + P) of the difference.
+        let estimate = match (self.params.tol, bdf2) {
+            (Some(tol), Some((_, w))) if levels == 3 => {
+                let (t1, t2) = (self.history[1].time, self.history[2].time);
+                let c = dt.powi(3) * (1.0 + w).powi(2) / (6.0 * w * (1.0 + 2.0 * w));
+                let p = dt * (t_new - t1) * (t_new - t2) / 6.0;
+                Some((tol, c / (c + p), guess[..with_history].to_vec()))
+            }
+            _ => None,
+        };
         // Hermite-Simpson: the loads at the intervals' midpoints, from the
         // old positions of the material there.
         ws.mid_loads.clear();
@@ -650,6 +700,40 @@ impl Integrator {
         ws.loads = loads;
         ws.mid_loads = mid_loads;
         let iterations = result?;
+        // The error of the shape: the angle, the curvature and the
+        // position, each an RMS over the nodes the predictor followed in the
+        // material (the few nearest the nozzle, new since two steps, have no
+        // history to extrapolate), relative to the variable's largest size on
+        // the new mesh; the worst of the four counts. The axial position is
+        // of order L (at least 1). The lateral ones are purely relative:
+        // before buckling they are the imperfection growing from kappa0 (as
+        // small as 1e-6), which decides when the beam buckles. The contact
+        // forces (C and kappa') are left out: they answer at once to the
+        // velocities the scheme differences, like a DAE's multipliers, so no
+        // polynomial through their past predicts them (with them in, the
+        // first steps after the initial arc's relaxation shrink to nothing).
+        let error = estimate.map(|(tol, factor, predicted)| {
+            const SHAPE: [usize; 4] = [THETA, KAPPA, X, Y];
+            let mut scale = SHAPE.map(|v| if v == X { 1.0 } else { LATERAL_FLOOR });
+            let mut sum = [0.0f64; 4];
+            for node in &guess {
+                for (sc, &v) in scale.iter_mut().zip(&SHAPE) {
+                    *sc = sc.max(node[v].abs());
+                }
+            }
+            for (new, old) in guess.iter().zip(&predicted) {
+                for (sq, &v) in sum.iter_mut().zip(&SHAPE) {
+                    *sq += (new[v] - old[v]).powi(2);
+                }
+            }
+            let n = predicted.len().max(1) as f64;
+            let worst = sum
+                .iter()
+                .zip(&scale)
+                .map(|(sq, sc)| (sq / n).sqrt() / sc)
+                .fold(0.0, f64::max);
+            factor * worst / tol
+        });
 
         Ok((
             BeamState {
@@ -660,6 +744,7 @@ impl Integrator {
                 mid,
             },
             iterations,
+            error,
         ))
     }
 
@@ -681,7 +766,7 @@ impl Integrator {
                 self.state().time + dt
             };
             match self.attempt(t_new) {
-                Ok((state, it)) => {
+                Ok((state, it, _)) => {
                     iterations += it;
                     steps += 1;
                     self.history.push_front(state);
@@ -704,6 +789,98 @@ impl Integrator {
     }
 }
 
+impl Integrator {
+    /// One adaptive step towards `t_limit` (never past it), retried shorter
+    /// until its estimated local error is within the tolerance: the step
+    /// after an accepted one is `0.9 (1 / error)^(1/3)` times as long, at
+    /// most twice (BDF2's zero-stable step ratio) and at least a fifth; a
+    /// rejected one is retried at that factor, a failed Newton solve at
+    /// half. Returns the Newton iterations of every attempt and the
+    /// number of attempts.
+    pub fn advance_adaptive(&mut self, t_limit: f64) -> Result<(u32, u32), SimError> {
+        let smallest = RESTART_DT / f64::from(1u32 << MAX_SPLITS);
+        let (mut iterations, mut attempts) = (0, 0);
+        loop {
+            let t = self.state().time;
+            let remaining = t_limit - t;
+            // Equal steps to the limit, none longer than planned, so the
+            // last one is no sliver.
+            let pieces = (remaining / self.next_dt - 1e-9).ceil().max(1.0);
+            let dt = remaining / pieces;
+            let t_new = if pieces == 1.0 { t_limit } else { t + dt };
+            attempts += 1;
+            let shorter = match self.attempt(t_new) {
+                Ok((state, it, error)) => {
+                    iterations += it;
+                    let error = error.unwrap_or(0.0);
+                    let factor = if error > 0.0 {
+                        (0.9 * error.powf(-1.0 / 3.0)).clamp(0.2, 2.0)
+                    } else {
+                        2.0
+                    };
+                    if error <= 1.0 {
+                        // The initial arc breaks the free end's condition
+                        // (kappa(L) = 0): the first step, backward Euler
+                        // (L-stable) and as long as a fixed step, damps the
+                        // fast relaxation at once. No polynomial through the
+                        // arc extrapolates the solution, so the steps after
+                        // it forget it and start again, short.
+                        let first = self.history[0].time == 1.0;
+                        if first {
+                            self.history.clear();
+                        }
+                        self.history.push_front(state);
+                        self.history.truncate(3);
+                        self.next_dt = if first {
+                            RESTART_DT
+                        } else {
+                            (factor * dt).min(MAX_ADAPTIVE_DT)
+                        };
+                        return Ok((iterations, attempts));
+                    }
+                    self.next_dt = factor * dt;
+                    None
+                }
+                Err(reason) => {
+                    self.next_dt = 0.5 * dt;
+                    Some(reason)
+                }
+            };
+            if self.next_dt < smallest {
+                return Err(SimError::StepFailed {
+                    time: t_new,
+                    smallest_dt: dt,
+                    reason: shorter.unwrap_or(NewtonFailure::ErrorTooLarge),
+                });
+            }
+        }
+    }
+}
+
+/// The quadratic through up to three records (times distinct), at `t`.
+fn interpolate_records(window: &VecDeque<StepRecord>, t: f64) -> StepRecord {
+    let times: Vec<f64> = window.iter().map(|r| r.time).collect();
+    let weights = extrapolation_weights(&times, t);
+    let mut out = StepRecord {
+        time: t,
+        force: 0.0,
+        energy: 0.0,
+        base_curvature: 0.0,
+        tip_x: 0.0,
+        tip_y: 0.0,
+        newton_iterations: 0,
+        substeps: 0,
+    };
+    for (r, w) in window.iter().zip(weights) {
+        out.force += w * r.force;
+        out.energy += w * r.energy;
+        out.base_curvature += w * r.base_curvature;
+        out.tip_x += w * r.tip_x;
+        out.tip_y += w * r.tip_y;
+    }
+    out
+}
+
 /// The nominal output times: `1, 1 + dt, ...`, ending exactly at `t_end`.
 pub fn output_times(dt: f64, t_end: f64) -> Vec<f64> {
     let steps = ((t_end - 1.0) / dt - 1e-9).ceil().max(0.0) as usize;
@@ -713,8 +890,11 @@ pub fn output_times(dt: f64, t_end: f64) -> Vec<f64> {
 }
 
 /// Run a whole simulation from `t = 1` to `t_end`, calling `observe` with
-/// every output state (the first is the initial arc). Returns one record per
-/// output time.
+/// every state it reaches (the first is the initial arc): with fixed steps
+/// the state at each output time, with a tolerance each accepted step's.
+/// Returns one record per output time, `dt` apart; between adaptive steps
+/// a record is the quadratic through the three nearest steps' (third
+/// order, like BDF2's local error).
 pub fn simulate(
     params: &SimParams,
     mut observe: impl FnMut(&StepRecord, &BeamState),
@@ -725,6 +905,31 @@ pub fn simulate(
     let first = StepRecord::of(integrator.state(), 0, 0);
     observe(&first, integrator.state());
     records.push(first);
+    if params.tol.is_some() {
+        integrator.next_dt = FIRST_ADAPTIVE_DT;
+        let mut window = VecDeque::from([first]);
+        let (mut iterations, mut steps) = (0, 0);
+        let mut next = 1;
+        while next < times.len() {
+            let (it, attempts) = integrator.advance_adaptive(params.t_end)?;
+            let step = StepRecord::of(integrator.state(), it, attempts);
+            observe(&step, integrator.state());
+            iterations += it;
+            steps += attempts;
+            window.push_back(step);
+            if window.len() > 3 {
+                window.pop_front();
+            }
+            while next < times.len() && times[next] <= step.time {
+                let mut row = interpolate_records(&window, times[next]);
+                row.newton_iterations = std::mem::take(&mut iterations);
+                row.substeps = std::mem::take(&mut steps);
+                records.push(row);
+                next += 1;
+            }
+        }
+        return Ok(records);
+    }
     for &t in &times[1..] {
         let (iterations, substeps) = integrator.advance_to(t)?;
         let record = StepRecord::of(integrator.state(), iterations, substeps);

@@ -78,6 +78,8 @@ impl WireMotion {
             kappa0: kappa0_star,
             t_end,
             dt: sim.dt,
+            // Fixed steps: a seed gives the same recordings as ever.
+            tol: None,
             scheme: Scheme::Bdf2,
             resolution: sim.resolution,
             // the trapezoidal rule: a campaign's seed gives the same recordings as
