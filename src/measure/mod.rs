@@ -302,7 +302,15 @@ pub fn measure_run(
         ));
     }
     let sync_offset_s = daq.edge.time_s - video_edge.time_s;
-    let mut all = frames_from_zero(streamed.traces, &daq, &video_edge, setup, settings);
+    // Frames from time zero on, every `trace_every`-th: their exposures'
+    // mean forces and the motor's stop in one more read of the log.
+    let fps = setup.camera.fps;
+    let times: Vec<(usize, f64)> = (0..streamed.traces.len())
+        .map(|k| (k, k as f64 / fps - video_edge.time_s))
+        .filter(|&(k, t)| t >= 0.0 && k % settings.trace_every.max(1) == 0)
+        .collect();
+    let (forces, force_stop_s) = read_forces(&daq, &times, setup)?;
+    let mut all = frames_from_zero(streamed.traces, &times, forces, setup, settings);
     for f in all
         .iter_mut()
         .filter(|f| corrupt.binary_search(&f.index).is_ok())
@@ -310,7 +318,8 @@ pub fn measure_run(
         f.flags.push(Flag::Corrupt);
         f.flags.sort();
     }
-    let (stop_time_s, stop_source) = find_stop(&daq, &all, &files, setup, &mut warnings);
+    let (stop_time_s, stop_source) =
+        find_stop(force_stop_s, &daq, &all, &files, setup, &mut warnings);
     let frames: Vec<FrameMeasurement> = all
         .into_iter()
         .filter(|f| f.time_s <= stop_time_s)
@@ -330,15 +339,7 @@ pub fn measure_run(
         }
     }
     warnings.extend(implausible.iter().cloned());
-    let n_per_count = setup.daq.load_n_per_count;
-    let force_series = binned_force(
-        daq.log
-            .time_s
-            .iter()
-            .zip(&daq.log.load_count)
-            .map(|(t, c)| (t - daq.edge.time_s, (c - daq.tare) * n_per_count))
-            .filter(|(t, _)| (0.0..=stop_time_s).contains(t)),
-    );
+    let force_series = force_series(&daq, stop_time_s, setup.daq.load_n_per_count)?;
     Ok(RunMeasurement {
         run_id: run_id.to_string(),
         nominal_speed_mm_s: files.settings.nominal_speed_mm_s,
@@ -355,24 +356,24 @@ pub fn measure_run(
         frames,
         frames_decoded: files.frame_count,
         force_series,
-        daq_end_s: daq
-            .log
-            .time_s
-            .last()
-            .map_or(f64::NAN, |t| t - daq.edge.time_s),
+        daq_end_s: daq.file.summary.last_s - daq.edge.time_s,
         implausible,
     })
 }
 
-/// A run's DAQ log with its LED edge and tare.
+/// A run's DAQ log, checked, with its LED edge and tare.
 struct Daq {
-    log: recording::DaqLog,
+    /// The log, read again by each stage after the first.
+    file: recording::DaqFile,
     edge: DaqEdge,
     /// Mean load count before the switch-on (counts).
     tare: f64,
 }
 
-/// Read `daq.csv`, find the LED's edge in it and the tare before it.
+/// Read `daq.csv`, checking every line, find the LED's edge in it and the
+/// tare before it: a read to check it and histogram the LED, one to find
+/// the edge (and, for a non-integer or over-16-bit LED, one for its lit
+/// level), one of the baseline.
 fn read_daq(
     dataset: &Dataset,
     files: &recording::RunFiles,
@@ -380,24 +381,104 @@ fn read_daq(
 ) -> Result<Daq, RunError> {
     let setup = &dataset.setup;
     let daq_path = layout::daq(&files.dir);
-    let (log, daq_warnings) = recording::read_daq(
+    let mut led = sync::LedLevels::new(setup.daq.bits);
+    let (file, daq_warnings) = recording::scan_daq(
         &daq_path,
         setup.daq.bits,
         setup.daq.rate_hz,
         1.0 / setup.camera.fps,
+        |s| led.push(s.led),
     )?;
     warnings.extend(daq_warnings);
-    let edge = sync::daq_edge(&log.time_s, &log.led_count).map_err(|source| RunError::Sync {
+    let levels = led.levels(&file)?;
+    let edge = sync::daq_edge_in(&file, levels)?.map_err(|source| RunError::Sync {
         path: daq_path.clone(),
         source,
     })?;
-    let tare = force::tare(&log, edge.time_s).ok_or_else(|| {
+    let tare = force::tare_in(&file, edge.time_s)?.ok_or_else(|| {
         RunError::Unusable(format!(
             "{}: fewer than 10 samples before the LED switches on: no baseline to tare from",
             daq_path.display()
         ))
     })?;
-    Ok(Daq { log, edge, tare })
+    Ok(Daq { file, edge, tare })
+}
+
+/// One read of the log for the frames at run times `times` (s): the mean
+/// force (N) over each one's exposure, and the motor's stop from the
+/// force's drop (DAQ time, s).
+fn read_forces(
+    daq: &Daq,
+    times: &[(usize, f64)],
+    setup: &crate::recording::format::Setup,
+) -> Result<(Vec<Option<f64>>, Option<f64>), RunError> {
+    let exposure = setup.camera.exposure();
+    let n_per_count = setup.daq.load_n_per_count;
+    let windows = times
+        .iter()
+        .map(|&(_, t)| {
+            let daq_t = t + daq.edge.time_s;
+            (daq_t - exposure / 2.0, daq_t + exposure / 2.0)
+        })
+        .collect();
+    let mut means = force::WindowMeans::new(windows);
+    let mut stop = force::StopFinder::new(
+        &daq.file.summary,
+        daq.tare,
+        n_per_count,
+        daq.edge.time_s,
+        STOP_MIN_DROP_COUNTS * n_per_count,
+    );
+    recording::DaqSamples::for_each_sample(&daq.file, &mut |s| {
+        means.push(s.time_s, s.load);
+        stop.push(s.index, s.time_s, s.load);
+        std::ops::ControlFlow::Continue(())
+    })?;
+    let stop_s = stop.finish();
+    Ok((means.finish(daq.tare, n_per_count), stop_s))
+}
+
+/// The run's force (N) against run time (s) from the switch-on to the
+/// stop, in one more read of the log: the samples as they are when there
+/// are at most [`FORCE_SERIES_POINTS`], else the means of bins of `n /
+/// 4000` samples (time and force alike; `n` from the stop time and the
+/// log's mean rate, so the log is not read twice to count them): the
+/// buckling rule's moving mean over 1 % of the run and its standard error
+/// come out the same from the bins.
+fn force_series(
+    daq: &Daq,
+    stop_time_s: f64,
+    n_per_count: f64,
+) -> Result<Vec<(f64, f64)>, RunError> {
+    let n = (stop_time_s.max(0.0) * daq.file.summary.rate_hz()).round() as usize + 1;
+    let per_bin = (n / FORCE_SERIES_POINTS).max(1);
+    let mut out = Vec::with_capacity(n / per_bin + 2);
+    let (mut st, mut sf, mut k) = (0.0, 0.0, 0usize);
+    recording::DaqSamples::for_each_sample(&daq.file, &mut |s| {
+        let t = s.time_s - daq.edge.time_s;
+        if t > stop_time_s {
+            return std::ops::ControlFlow::Break(());
+        }
+        if t >= 0.0 {
+            let f = (s.load - daq.tare) * n_per_count;
+            if per_bin == 1 {
+                out.push((t, f));
+            } else {
+                st += t;
+                sf += f;
+                k += 1;
+                if k == per_bin {
+                    out.push((st / k as f64, sf / k as f64));
+                    (st, sf, k) = (0.0, 0.0, 0);
+                }
+            }
+        }
+        std::ops::ControlFlow::Continue(())
+    })?;
+    if k > 0 {
+        out.push((st / k as f64, sf / k as f64));
+    }
+    Ok(out)
 }
 
 /// What streaming a run's frames gives.
@@ -735,69 +816,28 @@ fn judge_corrupt(
     Ok(frames)
 }
 
-/// Every frame from time zero on, with its force averaged over its
-/// exposure and its centreline.
+/// Every frame at `times` (frame index, run time s), with its force
+/// averaged over its exposure (`forces`, N) and its centreline.
 fn frames_from_zero(
     traces: Vec<Option<Vec<ViewTrace>>>,
-    daq: &Daq,
-    video_edge: &VideoEdge,
+    times: &[(usize, f64)],
+    forces: Vec<Option<f64>>,
     setup: &crate::recording::format::Setup,
     settings: &MeasureSettings,
 ) -> Vec<FrameMeasurement> {
-    let fps = setup.camera.fps;
-    let exposure = setup.camera.exposure();
-    let n_per_count = setup.daq.load_n_per_count;
-    let mut all: Vec<FrameMeasurement> = Vec::new();
-    for (k, trace) in traces.into_iter().enumerate() {
-        let time_s = k as f64 / fps - video_edge.time_s;
-        if time_s < 0.0 || k % settings.trace_every.max(1) != 0 {
-            continue;
-        }
-        let daq_t = time_s + daq.edge.time_s;
-        let force_n = force::mean_force(
-            &daq.log,
-            daq.tare,
-            n_per_count,
-            daq_t - exposure / 2.0,
-            daq_t + exposure / 2.0,
-        );
-        let traces = trace.unwrap_or_default();
-        all.push(frame_measurement(
-            k, time_s, force_n, traces, setup, settings,
-        ));
-    }
-    all
+    let mut traces: Vec<Option<Vec<ViewTrace>>> = traces;
+    times
+        .iter()
+        .zip(forces)
+        .map(|(&(k, time_s), force_n)| {
+            let trace = traces[k].take().unwrap_or_default();
+            frame_measurement(k, time_s, force_n, trace, setup, settings)
+        })
+        .collect()
 }
 
 /// A run's force series keeps at most about this many points.
 pub const FORCE_SERIES_POINTS: usize = 4000;
-
-/// `samples` (time s, force N) as they are when there are at most
-/// [`FORCE_SERIES_POINTS`], else the means of bins of `n / 4000` samples
-/// (time and force alike): the buckling rule's moving mean over 1 % of the
-/// run and its standard error come out the same from the bins.
-fn binned_force(samples: impl Iterator<Item = (f64, f64)> + Clone) -> Vec<(f64, f64)> {
-    let n = samples.clone().count();
-    let per_bin = (n / FORCE_SERIES_POINTS).max(1);
-    if per_bin == 1 {
-        return samples.collect();
-    }
-    let mut out = Vec::with_capacity(n / per_bin + 1);
-    let (mut st, mut sf, mut k) = (0.0, 0.0, 0usize);
-    for (t, f) in samples {
-        st += t;
-        sf += f;
-        k += 1;
-        if k == per_bin {
-            out.push((st / k as f64, sf / k as f64));
-            (st, sf, k) = (0.0, 0.0, 0);
-        }
-    }
-    if k > 0 {
-        out.push((st / k as f64, sf / k as f64));
-    }
-    out
-}
 
 /// The smallest fall of the tared force (load-cell counts) that can be the
 /// motor's stop.
@@ -810,22 +850,15 @@ const STOP_TOLERANCE: f64 = 0.2;
 /// The motor's stop (run time, s): from the force's drop, else from the
 /// video, else extrusion length / nominal speed; checked against the latter.
 fn find_stop(
+    force_stop_s: Option<f64>,
     daq: &Daq,
     frames: &[FrameMeasurement],
     files: &recording::RunFiles,
     setup: &crate::recording::format::Setup,
     warnings: &mut Vec<String>,
 ) -> (f64, StopSource) {
-    let n_per_count = setup.daq.load_n_per_count;
     let nominal_stop = setup.wire.extrusion_length_mm / files.settings.nominal_speed_mm_s;
-    let min_drop = STOP_MIN_DROP_COUNTS * n_per_count;
-    let (stop_time_s, stop_source) = match force::stop_from_force(
-        &daq.log,
-        daq.tare,
-        n_per_count,
-        daq.edge.time_s,
-        min_drop,
-    ) {
+    let (stop_time_s, stop_source) = match force_stop_s {
         Some(t) => (t - daq.edge.time_s, StopSource::Force),
         None => match stop_from_video(frames, setup.camera.fps) {
             Some(t) => {

@@ -3,9 +3,12 @@
 //! Every error names the file and the line, key or frame; what is odd but
 //! usable becomes a warning the run carries to its summary.
 
+pub mod daq;
 pub mod force;
 pub mod format;
 pub mod sync;
+
+pub use daq::{parse_daq, scan_daq, DaqFile, DaqLog, DaqSamples, DaqSummary, Sample};
 
 use std::path::{Path, PathBuf};
 
@@ -13,7 +16,7 @@ use serde::de::DeserializeOwned;
 
 use rayon::prelude::*;
 
-use crate::recording::format::{layout, RunSettings, Setup, DAQ_HEADER};
+use crate::recording::format::{layout, RunSettings, Setup};
 
 /// Why a recording cannot be read.
 #[derive(Debug, thiserror::Error)]
@@ -471,210 +474,6 @@ pub fn open_run(dataset: &Dataset, id: &str) -> Result<RunFiles, RecordingError>
         frame_ext,
         warnings,
     })
-}
-
-/// The DAQ log: one entry per sample, on the DAQ's clock.
-#[derive(Debug, Clone, Default)]
-pub struct DaqLog {
-    /// DAQ time (s).
-    pub time_s: Vec<f64>,
-    /// Raw load-cell counts.
-    pub load_count: Vec<f64>,
-    /// Raw LED drive counts.
-    pub led_count: Vec<f64>,
-}
-
-/// Read `daq.csv`, streamed, checking every line: numbers, time strictly
-/// increasing, counts inside the ADC's range. A truncated last line is
-/// dropped with a warning; a gap longer than `max_gap_s` is an error, a
-/// shorter one a warning.
-pub fn read_daq(
-    path: &Path,
-    bits: u32,
-    rate_hz: f64,
-    max_gap_s: f64,
-) -> Result<(DaqLog, Vec<String>), RecordingError> {
-    let file = std::fs::File::open(path).map_err(io(path))?;
-    // Room for every sample at once (a line is at least 8 bytes): no
-    // doubling of three long vectors while a long log streams in. Room
-    // reserved and never written is address space, not memory.
-    let bytes = file.metadata().map_or(0, |m| m.len());
-    parse_daq_sized(
-        std::io::BufReader::new(file),
-        path,
-        bits,
-        rate_hz,
-        max_gap_s,
-        (bytes / 8) as usize,
-    )
-    .map(|(mut log, w)| {
-        log.time_s.shrink_to_fit();
-        log.load_count.shrink_to_fit();
-        log.led_count.shrink_to_fit();
-        (log, w)
-    })
-}
-
-/// [`read_daq`] on any reader; `path` names it in errors.
-pub fn parse_daq(
-    source: impl std::io::Read,
-    path: &Path,
-    bits: u32,
-    rate_hz: f64,
-    max_gap_s: f64,
-) -> Result<(DaqLog, Vec<String>), RecordingError> {
-    parse_daq_sized(source, path, bits, rate_hz, max_gap_s, 0)
-}
-
-/// [`parse_daq`] with room reserved for `expected` samples.
-fn parse_daq_sized(
-    source: impl std::io::Read,
-    path: &Path,
-    bits: u32,
-    rate_hz: f64,
-    max_gap_s: f64,
-    expected: usize,
-) -> Result<(DaqLog, Vec<String>), RecordingError> {
-    let mut reader = csv::ReaderBuilder::new()
-        .has_headers(true)
-        .flexible(true)
-        .from_reader(source);
-    let header = reader
-        .headers()
-        .map_err(|e| invalid(path, format!("cannot read the header: {e}")))?
-        .clone();
-    if header.is_empty() || (header.len() == 1 && header[0].is_empty()) {
-        return Err(invalid(
-            path,
-            "empty file: expected the header `time_s,load_count,led_count`",
-        ));
-    }
-    // Columns by name: DAQ software adds channels (a temperature, a
-    // second load cell) and orders them as it likes.
-    let names: Vec<&str> = header.iter().map(str::trim).collect();
-    let mut columns = [0usize; 3];
-    for (slot, wanted) in columns.iter_mut().zip(DAQ_HEADER) {
-        *slot = names.iter().position(|n| *n == wanted).ok_or_else(|| {
-            RecordingError::Line {
-                path: path.to_path_buf(),
-                line: 1,
-                message: format!(
-                    "no `{wanted}` column in the header `{}` (expected `{}`, in any order, other columns allowed)",
-                    names.join(","),
-                    DAQ_HEADER.join(",")
-                ),
-            }
-        })?;
-    }
-    let extra: Vec<&str> = names
-        .iter()
-        .copied()
-        .filter(|n| !DAQ_HEADER.contains(n))
-        .collect();
-    let mut warnings = Vec::new();
-    if !extra.is_empty() {
-        warnings.push(format!(
-            "daq.csv: extra column(s) `{}` ignored",
-            extra.join("`, `")
-        ));
-    }
-    let max = f64::from(((1u64 << bits) - 1) as u32);
-    let mut log = DaqLog {
-        time_s: Vec::with_capacity(expected),
-        load_count: Vec::with_capacity(expected),
-        led_count: Vec::with_capacity(expected),
-    };
-    let mut records = reader.records().peekable();
-    let line_err = |line: u64, message: String| RecordingError::Line {
-        path: path.to_path_buf(),
-        line,
-        message,
-    };
-    let mut gaps = 0usize;
-    while let Some(record) = records.next() {
-        let last = records.peek().is_none();
-        let record = record.map_err(|e| invalid(path, e.to_string()))?;
-        let line = record.position().map_or(0, |p| p.line());
-        let values = match parse_daq_fields(&record, names.len(), columns) {
-            Ok(values) => values,
-            Err(_) if last => {
-                warnings.push(format!("daq.csv: truncated last line {line} dropped"));
-                break;
-            }
-            Err(message) => return Err(line_err(line, message)),
-        };
-        let [t, load, led] = values;
-        for (name, v) in [("load_count", load), ("led_count", led)] {
-            if v < 0.0 || v > max {
-                return Err(line_err(
-                    line,
-                    format!("`{name}` = {v} is outside the {bits}-bit ADC's range 0..={max}"),
-                ));
-            }
-        }
-        if let Some(&previous) = log.time_s.last() {
-            if t <= previous {
-                return Err(line_err(
-                    line,
-                    format!("time_s = {t} does not increase (previous sample {previous})"),
-                ));
-            }
-            let step = t - previous;
-            if step > 1.5 / rate_hz {
-                if step > max_gap_s {
-                    return Err(line_err(
-                        line,
-                        format!("a gap of {step:.4} s in the samples, longer than a frame period ({max_gap_s:.4} s)"),
-                    ));
-                }
-                gaps += 1;
-                if gaps == 1 {
-                    warnings.push(format!(
-                        "daq.csv: a gap of {step:.4} s in the samples before line {line}"
-                    ));
-                }
-            }
-        }
-        log.time_s.push(t);
-        log.load_count.push(load);
-        log.led_count.push(led);
-    }
-    if gaps > 1 {
-        warnings.push(format!("daq.csv: {gaps} gaps in the samples in all"));
-    }
-    if log.time_s.len() < 10 {
-        return Err(invalid(
-            path,
-            format!("only {} samples: a DAQ log needs a baseline, the LED's switch-on and the extrusion", log.time_s.len()),
-        ));
-    }
-    Ok((log, warnings))
-}
-
-/// The three numbers of a DAQ line (its `columns`, of `width` fields), or
-/// what is wrong with it.
-fn parse_daq_fields(
-    record: &csv::StringRecord,
-    width: usize,
-    columns: [usize; 3],
-) -> Result<[f64; 3], String> {
-    if record.len() != width {
-        return Err(format!(
-            "expected {width} fields, as in the header, found {}",
-            record.len()
-        ));
-    }
-    let mut values = [0.0; 3];
-    for ((value, column), name) in values.iter_mut().zip(columns).zip(DAQ_HEADER) {
-        let field = &record[column];
-        *value = field
-            .trim()
-            .parse::<f64>()
-            .ok()
-            .filter(|v| v.is_finite())
-            .ok_or_else(|| format!("`{name}` is `{field}`, not a number"))?;
-    }
-    Ok(values)
 }
 
 /// One decoded frame in grey levels on the 8-bit scale (0..255, a 16-bit

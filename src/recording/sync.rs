@@ -5,6 +5,10 @@
 //! exposure holds the switch-on, and that frame is lit for the fraction of
 //! its exposure after the switch, which places the switch-on inside it.
 
+use std::ops::ControlFlow;
+
+use crate::recording::{DaqLog, DaqSamples, RecordingError};
+
 /// Why the LED cannot be found.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SyncError {
@@ -91,37 +95,150 @@ pub struct DaqEdge {
     pub sample: usize,
 }
 
-/// Find the switch-on in `led_count` sampled at `time_s`.
+/// Find the switch-on in `led_count` sampled at `time_s` (a log in memory).
 pub fn daq_edge(time_s: &[f64], led_count: &[f64]) -> Result<DaqEdge, SyncError> {
-    let (lo, hi) = levels(led_count, 10);
+    let log = DaqLog {
+        time_s: time_s.to_vec(),
+        load_count: vec![0.0; time_s.len()],
+        led_count: led_count.to_vec(),
+    };
+    let levels = levels(led_count, DAQ_HEAD);
+    // A log in memory reads without I/O errors.
+    daq_edge_in(&log, levels).unwrap_or(Err(SyncError::DaqNeverOn { span: f64::NAN }))
+}
+
+/// Samples at the start of a log whose median is the LED's dark level.
+pub const DAQ_HEAD: usize = 10;
+
+/// The LED's levels in a DAQ log read as a stream, exactly as [`levels`]
+/// gives them for the whole log in memory: the median of the first
+/// [`DAQ_HEAD`] samples, and the 95th percentile, from a histogram of whole
+/// counts (at most 65536 bins) and, unless every count is whole and has its
+/// own bin, a second read for the values of the one bin that holds it.
+#[derive(Debug, Clone)]
+pub struct LedLevels {
+    head: Vec<f64>,
+    bins: Vec<u64>,
+    shift: u32,
+    whole: bool,
+    n: usize,
+}
+
+impl LedLevels {
+    /// For counts of a `bits`-bit ADC.
+    pub fn new(bits: u32) -> Self {
+        let shift = bits.saturating_sub(16);
+        Self {
+            head: Vec::with_capacity(DAQ_HEAD),
+            bins: vec![0; 1usize << (bits - shift)],
+            shift,
+            whole: true,
+            n: 0,
+        }
+    }
+
+    fn bin(&self, v: f64) -> usize {
+        (((v.max(0.0).floor() as u64) >> self.shift) as usize).min(self.bins.len() - 1)
+    }
+
+    /// One more LED count, in order.
+    pub fn push(&mut self, v: f64) {
+        if self.head.len() < DAQ_HEAD {
+            self.head.push(v);
+        }
+        let b = self.bin(v);
+        self.bins[b] += 1;
+        self.whole &= v.fract() == 0.0;
+        self.n += 1;
+    }
+
+    /// The dark and the lit level (counts); `src` is read again only when
+    /// the 95th percentile's bin holds more than one possible value.
+    pub fn levels(&self, src: &dyn DaqSamples) -> Result<(f64, f64), RecordingError> {
+        let (lo, _) = levels(&self.head, DAQ_HEAD);
+        if self.n == 0 {
+            return Ok((lo, f64::NAN));
+        }
+        let rank = ((self.n - 1) as f64 * 0.95).round() as usize;
+        let (mut below, mut bin) = (0usize, 0usize);
+        for (b, &count) in self.bins.iter().enumerate() {
+            if below + count as usize > rank {
+                bin = b;
+                break;
+            }
+            below += count as usize;
+        }
+        if self.whole && self.shift == 0 {
+            return Ok((lo, bin as f64));
+        }
+        let mut values = Vec::new();
+        src.for_each_sample(&mut |s| {
+            if self.bin(s.led) == bin {
+                values.push(s.led);
+            }
+            ControlFlow::Continue(())
+        })?;
+        values.sort_by(f64::total_cmp);
+        Ok((lo, values.get(rank - below).copied().unwrap_or(f64::NAN)))
+    }
+}
+
+/// Find the switch-on in a DAQ log read as a stream, its LED's `(dark,
+/// lit)` levels known. The outer error is the log's reading, the inner
+/// one what is wrong with its LED.
+pub fn daq_edge_in(
+    src: &dyn DaqSamples,
+    (lo, hi): (f64, f64),
+) -> Result<Result<DaqEdge, SyncError>, RecordingError> {
     let span = hi - lo;
     // Whole counts and a little noise: a real switch spans tens of counts.
     if span.is_nan() || span < 10.0 {
-        return Err(SyncError::DaqNeverOn { span });
+        return Ok(Err(SyncError::DaqNeverOn { span }));
     }
     let mid = 0.5 * (lo + hi);
-    if led_count[0] > mid {
-        return Err(SyncError::DaqOnAtStart);
-    }
-    let up = rises(led_count, mid, 0.25 * span);
-    if up.len() > 1 {
-        return Err(SyncError::DaqSwitchesAgain {
-            count: up.len(),
+    let band = 0.25 * span;
+    // Rises through `mid`, with hysteresis: a rise counts after the signal
+    // has been below `mid - band`.
+    let (mut armed, mut on_at_start) = (false, false);
+    let mut rise_lines = Vec::new();
+    let mut first: Option<DaqEdge> = None;
+    let mut previous_s = f64::NAN;
+    src.for_each_sample(&mut |s| {
+        if s.index == 0 && s.led > mid {
+            on_at_start = true;
+            return ControlFlow::Break(());
+        }
+        if s.led < mid - band {
+            armed = true;
+        } else if armed && s.led > mid {
             // File lines: the header is line 1.
-            lines: up.iter().map(|i| i + 2).collect(),
-        });
+            rise_lines.push(s.index + 2);
+            armed = false;
+            // The switch happened between this sample and the one before;
+            // without a model of the drive's rise the best estimate is their
+            // middle.
+            if first.is_none() && s.index > 0 {
+                first = Some(DaqEdge {
+                    time_s: 0.5 * (previous_s + s.time_s),
+                    sample: s.index,
+                });
+            }
+        }
+        previous_s = s.time_s;
+        ControlFlow::Continue(())
+    })?;
+    if on_at_start {
+        return Ok(Err(SyncError::DaqOnAtStart));
+    }
+    if rise_lines.len() > 1 {
+        return Ok(Err(SyncError::DaqSwitchesAgain {
+            count: rise_lines.len(),
+            lines: rise_lines,
+        }));
     }
     // A signal that is low at the start and never rises through half way
     // after being clearly low (noise around one level) never switches on.
-    let Some(&i) = up.first().filter(|&&i| i > 0) else {
-        return Err(SyncError::DaqNeverOn { span });
-    };
-    // The switch happened between samples i-1 and i; without a model of the
-    // drive's rise the best estimate is their middle.
-    Ok(DaqEdge {
-        time_s: 0.5 * (time_s[i - 1] + time_s[i]),
-        sample: i,
-    })
+    Ok(first.ok_or(SyncError::DaqNeverOn { span }))
 }
 
 /// The LED's switch-on in the video.

@@ -1,0 +1,406 @@
+//! `daq.csv` read as a stream, as often as a stage needs it, never held
+//! whole: memory stays flat however long the log (a 10-million-line log
+//! held as three `Vec<f64>` took 240 MB, and the sort of the LED's levels
+//! as much again).
+//!
+//! The first read checks every line ([`scan_daq`]); the stages after it
+//! (the LED's edge, the tare, each frame's exposure mean, the motor's stop,
+//! the force series) each read it again through [`DaqSamples`], parsing
+//! the same lines the same way. A [`DaqLog`] in memory is a source too,
+//! for tests and small logs.
+
+use std::ops::ControlFlow;
+use std::path::{Path, PathBuf};
+
+use crate::recording::format::DAQ_HEADER;
+use crate::recording::{invalid, io, RecordingError};
+
+/// The DAQ log in memory: one entry per sample, on the DAQ's clock.
+#[derive(Debug, Clone, Default)]
+pub struct DaqLog {
+    /// DAQ time (s).
+    pub time_s: Vec<f64>,
+    /// Raw load-cell counts.
+    pub load_count: Vec<f64>,
+    /// Raw LED drive counts.
+    pub led_count: Vec<f64>,
+}
+
+/// One sample: its index from 0, DAQ time (s), load and LED counts.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sample {
+    /// Index of the sample (0 is the first line after the header).
+    pub index: usize,
+    /// DAQ time (s).
+    pub time_s: f64,
+    /// Raw load-cell count.
+    pub load: f64,
+    /// Raw LED drive count.
+    pub led: f64,
+}
+
+/// A DAQ log that can be read in order, again and again.
+pub trait DaqSamples: Sync {
+    /// Call `each` with every sample in order until it breaks.
+    fn for_each_sample(
+        &self,
+        each: &mut dyn FnMut(Sample) -> ControlFlow<()>,
+    ) -> Result<(), RecordingError>;
+}
+
+impl DaqSamples for DaqLog {
+    fn for_each_sample(
+        &self,
+        each: &mut dyn FnMut(Sample) -> ControlFlow<()>,
+    ) -> Result<(), RecordingError> {
+        for (index, ((&time_s, &load), &led)) in self
+            .time_s
+            .iter()
+            .zip(&self.load_count)
+            .zip(&self.led_count)
+            .enumerate()
+        {
+            if each(Sample {
+                index,
+                time_s,
+                load,
+                led,
+            })
+            .is_break()
+            {
+                break;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// What the checking read of a log found.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DaqSummary {
+    /// Number of samples.
+    pub samples: usize,
+    /// Time of the first and the last sample (s).
+    pub first_s: f64,
+    /// Time of the last sample (s).
+    pub last_s: f64,
+}
+
+impl DaqSummary {
+    /// Mean sample rate (Hz) from the first to the last sample.
+    pub fn rate_hz(&self) -> f64 {
+        (self.samples - 1) as f64 / (self.last_s - self.first_s)
+    }
+}
+
+/// `daq.csv` on disk, checked once, read again by every stage.
+#[derive(Debug, Clone)]
+pub struct DaqFile {
+    path: PathBuf,
+    bits: u32,
+    rate_hz: f64,
+    max_gap_s: f64,
+    /// What the checking read found.
+    pub summary: DaqSummary,
+}
+
+impl DaqFile {
+    /// The file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+}
+
+impl DaqSamples for DaqFile {
+    fn for_each_sample(
+        &self,
+        each: &mut dyn FnMut(Sample) -> ControlFlow<()>,
+    ) -> Result<(), RecordingError> {
+        let file = std::fs::File::open(&self.path).map_err(io(&self.path))?;
+        // The same parser and checks as the first read: the lines parse the
+        // same way each time.
+        stream(
+            file,
+            &self.path,
+            self.bits,
+            self.rate_hz,
+            self.max_gap_s,
+            each,
+        )?;
+        Ok(())
+    }
+}
+
+/// Read `daq.csv` once, checking every line (numbers, time strictly
+/// increasing, counts inside the ADC's range) and calling `each` with every
+/// sample. A truncated last line is dropped with a warning; a gap longer
+/// than `max_gap_s` is an error, a shorter one a warning.
+pub fn scan_daq(
+    path: &Path,
+    bits: u32,
+    rate_hz: f64,
+    max_gap_s: f64,
+    mut each: impl FnMut(Sample),
+) -> Result<(DaqFile, Vec<String>), RecordingError> {
+    let file = std::fs::File::open(path).map_err(io(path))?;
+    let (summary, warnings) = stream(file, path, bits, rate_hz, max_gap_s, &mut |s| {
+        each(s);
+        ControlFlow::Continue(())
+    })?;
+    let summary = check_length(summary, path)?;
+    Ok((
+        DaqFile {
+            path: path.to_path_buf(),
+            bits,
+            rate_hz,
+            max_gap_s,
+            summary,
+        },
+        warnings,
+    ))
+}
+
+/// The whole log in memory, checked as [`scan_daq`] checks it; `path`
+/// names `source` in errors.
+pub fn parse_daq(
+    source: impl std::io::Read,
+    path: &Path,
+    bits: u32,
+    rate_hz: f64,
+    max_gap_s: f64,
+) -> Result<(DaqLog, Vec<String>), RecordingError> {
+    let mut log = DaqLog::default();
+    let (summary, warnings) = stream(source, path, bits, rate_hz, max_gap_s, &mut |s| {
+        log.time_s.push(s.time_s);
+        log.load_count.push(s.load);
+        log.led_count.push(s.led);
+        ControlFlow::Continue(())
+    })?;
+    check_length(summary, path)?;
+    Ok((log, warnings))
+}
+
+fn check_length(summary: Option<DaqSummary>, path: &Path) -> Result<DaqSummary, RecordingError> {
+    match summary {
+        Some(s) if s.samples >= 10 => Ok(s),
+        s => Err(invalid(
+            path,
+            format!(
+                "only {} samples: a DAQ log needs a baseline, the LED's switch-on and the extrusion",
+                s.map_or(0, |s| s.samples)
+            ),
+        )),
+    }
+}
+
+/// The one parser of `daq.csv`: every line checked, every sample given to
+/// `each` until it breaks. Returns the samples read (`None`: none) and the
+/// warnings. Records are reused, not allocated per line.
+fn stream(
+    source: impl std::io::Read,
+    path: &Path,
+    bits: u32,
+    rate_hz: f64,
+    max_gap_s: f64,
+    each: &mut dyn FnMut(Sample) -> ControlFlow<()>,
+) -> Result<(Option<DaqSummary>, Vec<String>), RecordingError> {
+    let mut reader = csv::ReaderBuilder::new()
+        .has_headers(true)
+        .flexible(true)
+        .buffer_capacity(1 << 16)
+        .from_reader(source);
+    let header = reader
+        .headers()
+        .map_err(|e| invalid(path, format!("cannot read the header: {e}")))?
+        .clone();
+    if header.is_empty() || (header.len() == 1 && header[0].is_empty()) {
+        return Err(invalid(
+            path,
+            "empty file: expected the header `time_s,load_count,led_count`",
+        ));
+    }
+    // Columns by name: DAQ software adds channels (a temperature, a
+    // second load cell) and orders them as it likes.
+    let names: Vec<&str> = header.iter().map(str::trim).collect();
+    let mut columns = [0usize; 3];
+    for (slot, wanted) in columns.iter_mut().zip(DAQ_HEADER) {
+        *slot = names.iter().position(|n| *n == wanted).ok_or_else(|| {
+            RecordingError::Line {
+                path: path.to_path_buf(),
+                line: 1,
+                message: format!(
+                    "no `{wanted}` column in the header `{}` (expected `{}`, in any order, other columns allowed)",
+                    names.join(","),
+                    DAQ_HEADER.join(",")
+                ),
+            }
+        })?;
+    }
+    let extra: Vec<&str> = names
+        .iter()
+        .copied()
+        .filter(|n| !DAQ_HEADER.contains(n))
+        .collect();
+    let mut warnings = Vec::new();
+    if !extra.is_empty() {
+        warnings.push(format!(
+            "daq.csv: extra column(s) `{}` ignored",
+            extra.join("`, `")
+        ));
+    }
+    let max = f64::from(((1u64 << bits) - 1) as u32);
+    let line_err = |line: u64, message: String| RecordingError::Line {
+        path: path.to_path_buf(),
+        line,
+        message,
+    };
+    // Two records in turn: the current one, and the next, read ahead to
+    // know whether the current one is the last (a truncated last line is
+    // dropped, any other bad line is an error).
+    let read = |reader: &mut csv::Reader<_>, record: &mut csv::ByteRecord| {
+        reader
+            .read_byte_record(record)
+            .map_err(|e| invalid(path, e.to_string()))
+    };
+    let (mut current, mut next) = (csv::ByteRecord::new(), csv::ByteRecord::new());
+    let mut have = read(&mut reader, &mut current)?;
+    let (mut samples, mut first_s, mut previous) = (0usize, f64::NAN, f64::NAN);
+    let mut gaps = 0usize;
+    while have {
+        let more = read(&mut reader, &mut next)?;
+        let line = current.position().map_or(0, |p| p.line());
+        let values = match parse_fields(&current, names.len(), columns) {
+            Ok(values) => values,
+            Err(_) if !more => {
+                warnings.push(format!("daq.csv: truncated last line {line} dropped"));
+                break;
+            }
+            Err(message) => return Err(line_err(line, message)),
+        };
+        let [t, load, led] = values;
+        for (name, v) in [("load_count", load), ("led_count", led)] {
+            if v < 0.0 || v > max {
+                return Err(line_err(
+                    line,
+                    format!("`{name}` = {v} is outside the {bits}-bit ADC's range 0..={max}"),
+                ));
+            }
+        }
+        if samples > 0 {
+            if t <= previous {
+                return Err(line_err(
+                    line,
+                    format!("time_s = {t} does not increase (previous sample {previous})"),
+                ));
+            }
+            let step = t - previous;
+            if step > 1.5 / rate_hz {
+                if step > max_gap_s {
+                    return Err(line_err(
+                        line,
+                        format!("a gap of {step:.4} s in the samples, longer than a frame period ({max_gap_s:.4} s)"),
+                    ));
+                }
+                gaps += 1;
+                if gaps == 1 {
+                    warnings.push(format!(
+                        "daq.csv: a gap of {step:.4} s in the samples before line {line}"
+                    ));
+                }
+            }
+        } else {
+            first_s = t;
+        }
+        let sample = Sample {
+            index: samples,
+            time_s: t,
+            load,
+            led,
+        };
+        samples += 1;
+        previous = t;
+        if each(sample).is_break() {
+            break;
+        }
+        std::mem::swap(&mut current, &mut next);
+        have = more;
+    }
+    if gaps > 1 {
+        warnings.push(format!("daq.csv: {gaps} gaps in the samples in all"));
+    }
+    let summary = (samples > 0).then_some(DaqSummary {
+        samples,
+        first_s,
+        last_s: previous,
+    });
+    Ok((summary, warnings))
+}
+
+/// The three numbers of a DAQ line (its `columns`, of `width` fields), or
+/// what is wrong with it.
+fn parse_fields(
+    record: &csv::ByteRecord,
+    width: usize,
+    columns: [usize; 3],
+) -> Result<[f64; 3], String> {
+    if record.len() != width {
+        return Err(format!(
+            "expected {width} fields, as in the header, found {}",
+            record.len()
+        ));
+    }
+    let mut values = [0.0; 3];
+    for ((value, column), name) in values.iter_mut().zip(columns).zip(DAQ_HEADER) {
+        let field = record[column].trim_ascii();
+        *value = parse_number(field).ok_or_else(|| {
+            format!(
+                "`{name}` is `{}`, not a number",
+                String::from_utf8_lossy(field)
+            )
+        })?;
+    }
+    Ok(values)
+}
+
+/// A finite number: whole counts (most of a log's fields) read digit by
+/// digit, exactly as `str::parse::<f64>` reads them below 2^53; anything
+/// else by `str::parse::<f64>`.
+fn parse_number(field: &[u8]) -> Option<f64> {
+    if !field.is_empty() && field.len() <= 15 && field.iter().all(u8::is_ascii_digit) {
+        let n = field
+            .iter()
+            .fold(0u64, |n, &d| 10 * n + u64::from(d - b'0'));
+        return Some(n as f64);
+    }
+    std::str::from_utf8(field)
+        .ok()?
+        .parse::<f64>()
+        .ok()
+        .filter(|v| v.is_finite())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn whole_counts_read_as_the_float_parser_reads_them() {
+        for text in ["0", "7", "1023", "000123", "999999999999999", "65535"] {
+            assert_eq!(
+                parse_number(text.as_bytes()),
+                text.parse::<f64>().ok(),
+                "{text}"
+            );
+        }
+        for text in ["1.5", "-3", "1e3", "0.0004", " 12"] {
+            assert_eq!(
+                parse_number(text.as_bytes()),
+                text.parse::<f64>().ok(),
+                "{text}"
+            );
+        }
+        for text in ["", "abc", "inf", "NaN", "1.2.3"] {
+            assert_eq!(parse_number(text.as_bytes()), None, "{text}");
+        }
+    }
+}
