@@ -15,7 +15,7 @@
 //!    ([`crate::campaign::master`]);
 //! 6. **model**: the simulator at the campaign's settings, kappa0 fitted to
 //!    the critical lengths ([`crate::model`]);
-//! 7. **provenance**: every input file's size and SHA-256.
+//! 7. **provenance**: every input file's size and BLAKE3 hash.
 //!
 //! A stage that cannot be made (zeta, the model) is a `problem` of the
 //! campaign, and every result before it is kept.
@@ -128,7 +128,7 @@ pub struct Campaign {
     pub model: Option<ModelComparison>,
     /// Campaign-level results that could not be made, and why.
     pub problems: Vec<String>,
-    /// The dataset's files, with their sizes and SHA-256.
+    /// The dataset's files, with their sizes and BLAKE3 hashes.
     pub inputs: Vec<InputFile>,
     /// Wall time per stage (s).
     pub times: StageTimes,

@@ -178,12 +178,7 @@ fn provenance_hashes_what_is_read_and_special_files_cost_nothing() {
     assert_eq!(first["path"], "runs/u090_r01/daq.csv");
     let bytes = std::fs::read(data.join("runs/u090_r01/daq.csv")).unwrap();
     assert_eq!(first["bytes"], bytes.len() as u64);
-    use sha2::Digest;
-    let hash: String = sha2::Sha256::digest(&bytes)
-        .iter()
-        .map(|b| format!("{b:02x}"))
-        .collect();
-    assert_eq!(first["sha256"], hash);
+    assert_eq!(first["blake3"], blake3::hash(&bytes).to_hex().as_str());
 }
 
 #[test]

@@ -146,7 +146,7 @@ fn scaling_collapses_force_and_energy() {
     let inputs = p["inputs"].as_array().unwrap();
     assert!(inputs
         .iter()
-        .any(|f| f["path"] == "setup.toml" && f["sha256"].as_str().unwrap().len() == 64));
+        .any(|f| f["path"] == "setup.toml" && f["blake3"].as_str().unwrap().len() == 64));
 }
 
 #[test]

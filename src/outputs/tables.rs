@@ -202,7 +202,7 @@ pub(super) struct Provenance<'a> {
     pub crate_version: &'static str,
     /// The settings, every key.
     pub config: &'a PipelineConfig,
-    /// Every input file with its size and SHA-256.
+    /// Every input file with its size and BLAKE3 hash.
     pub inputs: &'a [InputFile],
     /// Wall time per stage (s).
     pub stage_times_s: StageTimes,

@@ -317,14 +317,14 @@ pub struct InputFile {
     pub path: String,
     /// Size (bytes).
     pub bytes: u64,
-    /// SHA-256, hex; empty when the file could not be read (see `note`).
-    pub sha256: String,
+    /// BLAKE3 hash, hex (`b3sum`); empty when the file could not be read (see `note`).
+    pub blake3: String,
     /// Why the file has no hash (not a regular file, unreadable).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub note: Option<String>,
 }
 
-/// The files the pipeline reads, sorted, with their sizes and SHA-256:
+/// The files the pipeline reads, sorted, with their sizes and BLAKE3 hashes:
 /// setup.toml, and per run its run.toml, daq.csv and frames. Nothing else
 /// in the dataset is opened (an unrelated 4 GB file costs nothing, a FIFO
 /// cannot hang the run); a file that cannot be hashed keeps its entry with
@@ -345,32 +345,32 @@ pub fn input_files(dataset: &Dataset) -> Vec<InputFile> {
         .par_iter()
         .filter(|p| p.symlink_metadata().is_ok())
         .map(|p| {
-            let (bytes, sha256, note) = match hash_file(p) {
+            let (bytes, blake3, note) = match hash_file(p) {
                 Ok((bytes, hash)) => (bytes, hash, None),
                 Err(note) => (0, String::new(), Some(note)),
             };
             InputFile {
                 path: p.strip_prefix(root).unwrap_or(p).display().to_string(),
                 bytes,
-                sha256,
+                blake3,
                 note,
             }
         })
         .collect()
 }
 
-/// Size and SHA-256 (hex) of a regular file, streamed.
+/// Size and BLAKE3 hash (hex) of a regular file, streamed. BLAKE3, not
+/// SHA-256: some 15 times faster here (SHA-256 was a tenth of a run's CPU
+/// time on data-samples), as collision-resistant, checked with `b3sum`.
 fn hash_file(path: &Path) -> Result<(u64, String), String> {
-    use sha2::{Digest, Sha256};
     let meta = std::fs::metadata(path).map_err(|e| e.to_string())?;
     if !meta.is_file() {
         return Err("not a regular file: not read".into());
     }
     let mut file = std::fs::File::open(path).map_err(|e| e.to_string())?;
-    let mut hasher = Sha256::new();
+    let mut hasher = blake3::Hasher::new();
     let bytes = std::io::copy(&mut file, &mut hasher).map_err(|e| e.to_string())?;
-    let hash = hasher.finalize();
-    Ok((bytes, hash.iter().map(|b| format!("{b:02x}")).collect()))
+    Ok((bytes, hasher.finalize().to_hex().to_string()))
 }
 
 /// A run's settings and files.
