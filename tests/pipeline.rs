@@ -414,7 +414,9 @@ fn frames_before_buckling_get_no_spurious_energy() {
     // wire truly had (B/l units). Before the robust mode count (the rows'
     // correlation from the tracer's smoothing, no one-frame jump in the
     // mode count) 9 of these frames were off by more than 0.005 B/l, the
-    // worst by 0.049.
+    // worst by 0.049; before the highest mode had to be significant (3
+    // standard errors), one, by 0.0071 (u315_r01 frame 12, 1.1 l, 3 modes).
+    // Issue 16's target: none above 0.005 B/l.
     let t = truth();
     let b = t.bending_rigidity_n_mm2;
     let (mut n, mut over, mut worst) = (0, 0, 0.0f64);
@@ -445,8 +447,5 @@ fn frames_before_buckling_get_no_spurious_energy() {
     }
     eprintln!("{over} of {n} frames off by more than 0.005 B/l; worst {worst:.4} B/l");
     assert!(n > 300, "{n}");
-    assert!(
-        over <= n / 100 && worst < 0.01,
-        "{over} of {n}, worst {worst}"
-    );
+    assert!(over == 0 && worst < 0.005, "{over} of {n}, worst {worst}");
 }

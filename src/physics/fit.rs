@@ -147,6 +147,29 @@ pub fn fit_modes_correlated(
     choice: ModeChoice,
     rho_floor: f64,
 ) -> Option<ModeFit> {
+    fit_significant(points, x_tip_mm, max_modes, choice, rho_floor, MODE_T_MIN)
+}
+
+/// By BIC, the highest mode is kept only when its amplitude is at least
+/// this many standard errors: BIC's penalty (`ln m'` per mode, a t of 1.7
+/// on 20 effective rows) let noise through on short wires, where a
+/// cantilever's third mode carries 300 times the first one's curvature per
+/// unit amplitude (data-samples' u315_r01 frame 12, 1.1 l: 3 modes, 0.0071
+/// B/l against a truth of 1e-5; a curved campaign's straight frames up to
+/// 0.010 B/l). At 3, no straight frame of data-samples, a paper-like and a
+/// curved campaign is above 0.001 B/l; at 2.5 two of the curved still were.
+pub const MODE_T_MIN: f64 = 3.0;
+
+/// [`fit_modes_correlated`] with the significance `t_min` of the highest
+/// mode (BIC only).
+fn fit_significant(
+    points: &[[f64; 2]],
+    x_tip_mm: f64,
+    max_modes: usize,
+    choice: ModeChoice,
+    rho_floor: f64,
+    t_min: f64,
+) -> Option<ModeFit> {
     let data: Vec<[f64; 2]> = points
         .iter()
         .copied()
@@ -193,7 +216,25 @@ pub fn fit_modes_correlated(
             best = Some((score, amps, rss));
         }
     }
-    let (_, amplitudes, rss) = best?;
+    let (_, mut amplitudes, mut rss) = best?;
+    if choice == ModeChoice::Bic {
+        // The last mode must stand out of its own noise by `t_min` standard
+        // errors (the residual's variance, inflated by the rows'
+        // correlation, over the QR's last pivot squared), else it goes.
+        while amplitudes.len() > 1 {
+            let n = amplitudes.len();
+            let pivot = fits.r[(n - 1, n - 1)].abs();
+            let se = (rss / (m - n).max(1) as f64 * m as f64 / m_eff).sqrt() / pivot;
+            if amplitudes[n - 1].abs() >= t_min * se {
+                break;
+            }
+            let Some((a, r)) = fits.solve(n - 1) else {
+                break;
+            };
+            amplitudes = a;
+            rss = r;
+        }
+    }
     let n = amplitudes.len();
     Some(ModeFit {
         x_tip_mm,
