@@ -98,8 +98,9 @@ pub const KAPPA0_RANGE: [f64; 2] = [1e-6, 1.0];
 /// The kappa0 (1/l, positive) whose simulated critical length is `target`
 /// (l): the root of `L_cr(log kappa0) - target` on [`KAPPA0_RANGE`] by the
 /// Illinois method (regula falsi that halves a stuck end's weight; L_cr is
-/// nearly linear in log kappa0, so some six trials instead of bisection's
-/// thirteen), to a bracket of 1e-3 in log10 kappa0 or a critical length
+/// nearly linear in log kappa0, so six to eight trials, the two ends
+/// included, instead of bisection's fifteen on the kappa0 fit test), to a
+/// bracket of 1e-3 in log10 kappa0 or a critical length
 /// within [`FIT_LENGTH_TOL`]. Each trial is simulated only to `target +
 /// 1.5` l: one that has not buckled by then buckles later than the target,
 /// whatever the campaign's own extent; adaptive trials at a tolerance of at

@@ -390,18 +390,17 @@ mod tests {
         }
     }
 
+    /// Uniform draws in [0, 1), from `seed`.
+    fn uniform(seed: u64) -> impl FnMut() -> f64 {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        move || rng.random::<f64>()
+    }
+
     /// A random log: noise, a ramp, a drop, spikes and dips of any width,
     /// and, in some, gaps.
     fn random_log(seed: u64) -> DaqLog {
-        let mut x = seed
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        let mut next = move || {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            (x >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut next = uniform(seed);
         let n = 200 + (next() * 3000.0) as usize;
         let mut t = 0.0;
         let (mut time_s, mut load_count) = (Vec::new(), Vec::new());
@@ -434,18 +433,11 @@ mod tests {
         }
     }
 
-    /// A random staircase: levels of any sign (a load below its tare) held
-    /// for 1 to 40 samples, so the walk back can leave the drop's windows.
+    /// A random staircase: levels held for 1 to 40 samples, with steps of
+    /// any height and sign, where the windows' sums tie and a best drop is
+    /// often beaten.
     fn random_staircase(seed: u64) -> DaqLog {
-        let mut x = seed
-            .wrapping_mul(2862933555777941757)
-            .wrapping_add(3037000493);
-        let mut next = move || {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            (x >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut next = uniform(seed);
         let n = 300 + (next() * 600.0) as usize;
         let mut load_count = Vec::with_capacity(n);
         while load_count.len() < n {

@@ -132,12 +132,13 @@ pub const DEFAULT_DT: f64 = 0.04;
 pub const DEFAULT_TOL: f64 = 2e-5;
 /// The longest adaptive step (l/U).
 pub const MAX_ADAPTIVE_DT: f64 = 1.0;
-/// The first adaptive step (l/U), backward Euler like every first step:
-/// the initial arc does not satisfy the free end's condition, and one
-/// L-stable step as long as a fixed one relaxes it.
+/// The first adaptive step (l/U), backward Euler like every first step.
+/// Short: the relaxation of the initial arc's free end is part of the
+/// solution the tolerance is about (one step of 0.04 put the peak 0.26 %
+/// off at kappa0 = 1, 0.51 % at drag ratio 1).
 const FIRST_ADAPTIVE_DT: f64 = 1e-3;
-/// The step after it (l/U), before the error estimate has the three states
-/// it needs.
+/// The step after it (l/U), the arc forgotten, before the error estimate
+/// has the three states it needs.
 const RESTART_DT: f64 = 1e-3;
 /// The smallest scale of a lateral variable in the error norm: a perfectly
 /// straight beam's errors are rounding.
@@ -820,11 +821,10 @@ impl Integrator {
                     };
                     if error <= 1.0 {
                         // The initial arc breaks the free end's condition
-                        // (kappa(L) = 0): the first step, backward Euler
-                        // (L-stable) and as long as a fixed step, damps the
-                        // fast relaxation at once. No polynomial through the
-                        // arc extrapolates the solution, so the steps after
-                        // it forget it and start again, short.
+                        // (kappa(L) = 0), which the first step (backward
+                        // Euler, L-stable) restores at once: no polynomial
+                        // through the arc extrapolates the solution, so the
+                        // steps after it forget it and start again, short.
                         let first = self.history[0].time == 1.0;
                         if first {
                             self.history.clear();
