@@ -306,7 +306,7 @@ mod tests {
             .map(|k: i32| (-f64::from(k * k) / 2.0).exp())
             .collect();
         let norm: f64 = kernel.iter().sum();
-        let (mut loose_extra, mut floored_extra, mut floored_one) = (0, 0, 0);
+        let (mut loose_extra, mut floored_extra, mut floored_one, mut default_extra) = (0, 0, 0, 0);
         for seed in 0..20 {
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
             let white: Vec<f64> = (0..86)
@@ -319,21 +319,23 @@ mod tests {
                     [i as f64 * 0.75, noise]
                 })
                 .collect();
-            let loose = fit_modes_correlated(&points, 60.0, 10, ModeChoice::Bic, 0.0).unwrap();
-            let floored = fit_modes_correlated(
-                &points,
-                60.0,
-                10,
-                ModeChoice::Bic,
-                smoothing_correlation(1.0),
-            )
-            .unwrap();
+            // BIC alone (no significance test), without and with the floor;
+            // then the default, with both.
+            let rho = smoothing_correlation(1.0);
+            let loose = fit_significant(&points, 60.0, 10, ModeChoice::Bic, 0.0, 0.0).unwrap();
+            let floored = fit_significant(&points, 60.0, 10, ModeChoice::Bic, rho, 0.0).unwrap();
+            let default = fit_modes_correlated(&points, 60.0, 10, ModeChoice::Bic, rho).unwrap();
             loose_extra += loose.modes() - 1;
             floored_extra += floored.modes() - 1;
             floored_one += usize::from(floored.modes() == 1);
+            default_extra += default.modes() - 1;
         }
         eprintln!(
-            "noise modes over 20 wires: {loose_extra} without the floor, {floored_extra} with it"
+            "noise modes over 20 wires by BIC: {loose_extra} without the floor, {floored_extra} with it; {default_extra} with the significance test too"
+        );
+        assert!(
+            default_extra <= floored_extra,
+            "{default_extra} vs {floored_extra}"
         );
         assert!(
             floored_extra < loose_extra,
