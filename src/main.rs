@@ -122,7 +122,7 @@ enum Command {
         /// A fixed time step (l/U); rows at every step.
         #[arg(long, conflicts_with = "tol")]
         dt: Option<f64>,
-        /// Adaptive steps to this local error tolerance [default: 1e-4
+        /// Adaptive steps to this local error tolerance [default: 2e-5
         /// unless --dt is given].
         #[arg(long)]
         tol: Option<f64>,
