@@ -49,6 +49,13 @@
 //! twice as long as its predecessor, where variable-step BDF2 loses
 //! zero-stability.
 //!
+//! With a tolerance ([`SimParams::tol`], the default) the steps adapt
+//! instead: each BDF2 step's local error is estimated by Milne's device
+//! (corrector against the quadratic predictor) on the shape, and the step
+//! is accepted, lengthened or retried to keep it at the tolerance
+//! ([`Integrator::advance_adaptive`]); the output rows stay `dt` apart,
+//! interpolated between steps.
+//!
 //! # Initial condition
 //! At `t = 1` the beam of length 1 is the circular arc `theta = kappa0 s`.
 //! It does not satisfy `kappa(L) = 0`; the first step relaxes it.
