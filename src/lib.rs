@@ -11,7 +11,7 @@
 //! [`outputs`] (files, figures, report) and [`pipeline`], the stage sequence
 //! of `spaghetti run` in one function. [`simulate`] is the built-in
 //! simulator. [`synth`] (synthetic campaigns with ground truth) and
-//! [`bench`] (speed against error) are leaves: no other module uses them.
+//! [`bench`](mod@bench) (speed against error) are leaves: no other module uses them.
 
 pub mod bench;
 pub mod campaign;

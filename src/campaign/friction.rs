@@ -280,7 +280,7 @@ struct Candidates {
 /// the force peak of a run that buckles. The bending length needs zeta, so
 /// the window is iterated from a first guess (the lengths up to half the
 /// critical length, or half the longest), to a fixed point. Outliers
-/// (beyond [`OUTLIER_SIGMAS`] robust sigmas of the force residual) are left
+/// (beyond `OUTLIER_SIGMAS` robust sigmas of the force residual) are left
 /// out; a run without a measured speed is left out.
 pub fn from_slow_runs(
     runs: &[ScaledRun],

@@ -1,7 +1,7 @@
-//! Writing outputs. [`write`] writes a finished [`Campaign`]: the contract's
+//! Writing outputs. [`write`](fn@write) writes a finished [`Campaign`]: the contract's
 //! `friction.json`, `summary.csv` and `runs/<id>/timeseries.csv`, then
-//! `master_curves.csv`, the figures ([`figures`], PNG and SVG),
-//! `report.html` ([`html`]) and `provenance.json` ([`tables`]). It computes
+//! `master_curves.csv`, the figures (`figures`, PNG and SVG),
+//! `report.html` (`html`) and `provenance.json` ([`tables`]). It computes
 //! nothing. Every file is written to a temporary file in its own folder and
 //! renamed into place, so a reader (or a killed run) never sees a
 //! half-written file.

@@ -123,9 +123,9 @@ const TILT_MAX_FRACTION: f64 = 0.3;
 const TILT_FALLBACK_FRAMES: usize = 5;
 
 /// The angle (rad) at which the wire leaves the nozzle in each view: the
-/// median, over the run's frames shorter than [`TILT_MAX_FRACTION`] of the
-/// extrusion (at least [`TILT_MIN_ROWS`] rows), of the slope at the nozzle
-/// of `y = a x + b x^2 + c x^3` fitted through it on the [`TILT_ROWS`] rows
+/// median, over the run's frames shorter than `TILT_MAX_FRACTION` of the
+/// extrusion (at least `TILT_MIN_ROWS` rows), of the slope at the nozzle
+/// of `y = a x + b x^2 + c x^3` fitted through it on the `TILT_ROWS` rows
 /// nearest it. There the wire is its natural shape, an arc tangent to the
 /// nozzle's axis, whose curvature the `b` and `c` terms take up; a nozzle
 /// (or camera) tilted against the view's columns would otherwise read as
