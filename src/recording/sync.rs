@@ -110,7 +110,7 @@ pub fn daq_edge(time_s: &[f64], led_count: &[f64]) -> Result<DaqEdge, SyncError>
 /// Samples at the start of a log whose median is the LED's dark level.
 pub const DAQ_HEAD: usize = 10;
 
-/// The LED's levels in a DAQ log read as a stream, exactly as the in-memory `levels`
+/// The LED's levels in a DAQ log read as a stream, exactly as `levels`
 /// gives them for the whole log in memory: the median of the first
 /// [`DAQ_HEAD`] samples, and the 95th percentile, from a histogram of whole
 /// counts (at most 65536 bins) and, unless every count is whole and has its
