@@ -469,7 +469,6 @@ fn bench_sim(out: &std::path::Path) -> anyhow::Result<()> {
         println!("{}", row.table_line())
     })
     .context("benchmark simulation failed")?;
-    let grid_rows = rows.clone();
     let path = out.join("bench_sim.csv");
     spaghetti::outputs::write_csv_fields(
         &path,
@@ -539,7 +538,7 @@ fn bench_sim(out: &std::path::Path) -> anyhow::Result<()> {
     }
     println!("{header}");
     let mut line = String::new();
-    let rows = bench::bench_sim_tolerance(&tolerances, |r| {
+    let tol_rows = bench::bench_sim_tolerance(&tolerances, |r| {
         if r.tol == tolerances[0] {
             line = format!(
                 "{:>8.0e} {:>5} {:>10.4}",
@@ -556,13 +555,12 @@ fn bench_sim(out: &std::path::Path) -> anyhow::Result<()> {
     let mut steps = format!("{:>25}", "mean steps tried");
     let mut wall = format!("{:>25}", "t* 1-70, kappa0 1e-3 (s)");
     let wall_70 = |tol: f64| {
-        grid_rows
-            .iter()
+        rows.iter()
             .find(|r| r.tol == Some(tol))
             .map_or(f64::NAN, |r| r.wall_70_s)
     };
     for tol in tolerances {
-        let of: Vec<&bench::SimToleranceRow> = rows.iter().filter(|r| r.tol == tol).collect();
+        let of: Vec<&bench::SimToleranceRow> = tol_rows.iter().filter(|r| r.tol == tol).collect();
         let w = of.iter().map(|r| r.peak_rel_err.abs()).fold(0.0, f64::max);
         let n = of.iter().map(|r| f64::from(r.steps)).sum::<f64>() / of.len() as f64;
         worst += &format!(" {:>11.4}%", 100.0 * w);
@@ -570,7 +568,7 @@ fn bench_sim(out: &std::path::Path) -> anyhow::Result<()> {
         wall += &format!(" {:>12.3}", wall_70(tol));
     }
     println!("{worst}\n{steps}\n{wall}");
-    let fixed = grid_rows
+    let fixed = rows
         .iter()
         .find(|r| {
             r.tol.is_none()
@@ -584,7 +582,7 @@ fn bench_sim(out: &std::path::Path) -> anyhow::Result<()> {
     spaghetti::outputs::write_csv_fields(
         &path,
         &bench::SIM_TOLERANCE_HEADER,
-        rows.iter().map(|r| r.csv_fields()),
+        tol_rows.iter().map(|r| r.csv_fields()),
     )?;
     eprintln!("wrote {}", path.display());
     Ok(())

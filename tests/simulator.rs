@@ -405,16 +405,14 @@ fn adaptive_rows_are_evenly_spaced_and_end_at_t_end() {
     assert_eq!(records.last().unwrap().time, 30.05);
     // The steps follow the physics, not the rows: short through buckling,
     // several rows per step before it.
-    let around_peak: u32 = records
-        .iter()
-        .filter(|r| (8.0..10.0).contains(&r.time))
-        .map(|r| r.substeps)
-        .sum();
-    let before: u32 = records
-        .iter()
-        .filter(|r| (3.0..5.0).contains(&r.time))
-        .map(|r| r.substeps)
-        .sum();
+    let steps_in = |lo: f64, hi: f64| -> u32 {
+        records
+            .iter()
+            .filter(|r| (lo..hi).contains(&r.time))
+            .map(|r| r.substeps)
+            .sum()
+    };
+    let (around_peak, before) = (steps_in(8.0, 10.0), steps_in(3.0, 5.0));
     assert!(around_peak > 20, "{around_peak} steps through the peak");
     assert!(
         before > 0 && before < around_peak,

@@ -104,13 +104,6 @@ pub struct DaqFile {
     pub summary: DaqSummary,
 }
 
-impl DaqFile {
-    /// The file.
-    pub fn path(&self) -> &Path {
-        &self.path
-    }
-}
-
 impl DaqSamples for DaqFile {
     fn for_each_sample(
         &self,

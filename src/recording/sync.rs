@@ -451,4 +451,48 @@ mod tests {
             }
         );
     }
+
+    #[test]
+    fn streamed_led_levels_are_the_in_memory_ones() {
+        // Against the sort of the whole log: whole counts of a 10-bit ADC
+        // (one bin per count, no second read), fractional counts (a DAQ
+        // that averages) and a 24-bit ADC (bins of 256 counts): the second
+        // read must find the same order statistic.
+        use rand::{Rng, SeedableRng};
+        for (bits, whole) in [(10u32, true), (10, false), (24, true), (16, false)] {
+            for seed in 0..20u64 {
+                let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+                let max = ((1u64 << bits) - 1) as f64;
+                let n = 50 + (rng.random::<f64>() * 2000.0) as usize;
+                let on = (n as f64 * (0.05 + 0.9 * rng.random::<f64>())) as usize;
+                let (dark, lit) = (0.05 * max, (0.5 + 0.4 * rng.random::<f64>()) * max);
+                let led: Vec<f64> = (0..n)
+                    .map(|i| {
+                        let v = if i < on { dark } else { lit } + 0.01 * max * rng.random::<f64>();
+                        if whole {
+                            v.round()
+                        } else {
+                            v
+                        }
+                    })
+                    .collect();
+                let log = DaqLog {
+                    time_s: (0..n).map(|i| i as f64 * 1e-3).collect(),
+                    load_count: vec![0.0; n],
+                    led_count: led.clone(),
+                };
+                let mut streamed = LedLevels::new(bits);
+                for &v in &led {
+                    streamed.push(v);
+                }
+                let got = streamed.levels(&log).unwrap();
+                let want = levels(&led, DAQ_HEAD);
+                assert_eq!(
+                    (got.0.to_bits(), got.1.to_bits()),
+                    (want.0.to_bits(), want.1.to_bits()),
+                    "{bits} bits, whole {whole}, seed {seed}: {got:?} against {want:?}"
+                );
+            }
+        }
+    }
 }

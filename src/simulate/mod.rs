@@ -141,8 +141,10 @@ pub const DEFAULT_TOL: f64 = 2e-5;
 pub const MAX_ADAPTIVE_DT: f64 = 1.0;
 /// The first adaptive step (l/U), backward Euler like every first step.
 /// Short: the relaxation of the initial arc's free end is part of the
-/// solution the tolerance is about (one step of 0.04 put the peak 0.26 %
-/// off at kappa0 = 1, 0.51 % at drag ratio 1).
+/// solution the tolerance is about (a first step of 0.04 put the peak
+/// 0.26 % off at kappa0 = 1, 0.51 % at kappa0 = 1 and drag ratio 1, against
+/// `spaghetti simulate --dt 0.0025 --resolution 8`; 1e-3 leaves +0.04 and
+/// +0.02 %).
 const FIRST_ADAPTIVE_DT: f64 = 1e-3;
 /// The step after it (l/U), the arc forgotten, before the error estimate
 /// has the three states it needs.
@@ -571,7 +573,11 @@ impl Integrator {
         Ok(Self {
             history: VecDeque::from([initial_arc(params.kappa0, h, params.space)]),
             h,
-            next_dt: params.dt,
+            // The first step: dt when fixed; with a tolerance a short one.
+            next_dt: match params.tol {
+                Some(_) => FIRST_ADAPTIVE_DT,
+                None => params.dt,
+            },
             params,
             ws: Workspace::default(),
         })
@@ -913,7 +919,6 @@ pub fn simulate(
     observe(&first, integrator.state());
     records.push(first);
     if params.tol.is_some() {
-        integrator.next_dt = FIRST_ADAPTIVE_DT;
         let mut window = VecDeque::from([first]);
         let (mut iterations, mut steps) = (0, 0);
         let mut next = 1;

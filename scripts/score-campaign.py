@@ -1,0 +1,86 @@
+#!/usr/bin/env python3
+"""Score a `spaghetti run` of a synthetic campaign against its truth.json.
+
+    scripts/score-campaign.py DATA OUT
+
+DATA is a campaign made by `spaghetti synth` (it holds truth.json), OUT the
+folder `spaghetti run --data DATA --out OUT` wrote. Prints, in the units the
+issues use:
+
+- zeta's relative error and whether its 95 % interval holds the truth;
+- the largest critical-length error (l) over the runs that buckle in both;
+- straight frames (truth energy under 0.005 B/l, 1 to 6 l long): how many,
+  how many measured more than 0.005 B/l off, and the worst (B/l);
+- bent frames (truth energy over 0.05 B/l): RMS relative energy error;
+- at the fastest speed, the frames between the true critical length and the
+  stop: RMS relative energy error over all, and over those not flagged
+  `basis_limited`.
+
+The campaigns of issue 16's items 2 and 3 were made from data-samples'
+synth.toml: item 2 with `fps = 60.0`, `exposure_s = 0.0166666`,
+`kappa0_range = [0.04, 0.06]`, `repeats = 1`, `--seed 3`; item 3 with
+`kappa0_range = [0.3, 0.5]`, `repeats = 3`, `speeds_mm_s = [90.0, 180.0,
+360.0]`, `--seed 5`.
+"""
+import csv
+import json
+import math
+import sys
+
+
+def rms(values):
+    return math.sqrt(sum(v * v for v in values) / len(values)) if values else float("nan")
+
+
+def main(data, out):
+    truth = json.load(open(f"{data}/truth.json"))
+    b = truth["bending_rigidity_n_mm2"]
+    friction = json.load(open(f"{out}/friction.json"))
+    zeta, zeta_true = friction["zeta_pa_s"], truth["zeta_pa_s"]
+    lo, hi = friction["fit"]["interval_95_pa_s"] if friction.get("fit") else (math.nan, math.nan)
+    print(f"zeta {zeta:.4f} Pa s ({100 * (zeta / zeta_true - 1):+.3f} %), "
+          f"interval {lo:.4f} to {hi:.4f}, holds the truth: {lo <= zeta_true <= hi}")
+
+    summary = {r["run_id"]: r for r in csv.DictReader(open(f"{out}/summary.csv"))}
+    lcr = [abs(float(summary[r["run_id"]]["critical_length_star"]) - r["critical_length_star"])
+           for r in truth["runs"]
+           if r["critical_length_star"] and summary.get(r["run_id"], {}).get("critical_length_star")]
+    print(f"critical length: largest error {max(lcr) if lcr else math.nan:.3f} l over {len(lcr)} runs")
+
+    straight, bent, after, after_unflagged = [], [], [], []
+    fastest = max(r["nominal_speed_mm_s"] for r in truth["runs"])
+    for run in truth["runs"]:
+        frames = {f["frame"]: f for f in run["frames"]}
+        l = run["bending_length_mm"]
+        try:
+            rows = list(csv.DictReader(open(f"{out}/runs/{run['run_id']}/timeseries.csv")))
+        except FileNotFoundError:
+            continue
+        for row in rows:
+            f = frames.get(int(row["frame"]))
+            if f is None or row["energy_n_mm"] == "":
+                continue
+            e, e_true, length = float(row["energy_n_mm"]), f["energy_n_mm"], f["length_mm"] / l
+            if 1 <= length <= 6 and e_true * l / b < 0.005:
+                straight.append(abs(e - e_true) * l / b)
+            elif e_true * l / b > 0.05:
+                bent.append((e - e_true) / e_true)
+            lcr_true = run["critical_length_star"]
+            if (run["nominal_speed_mm_s"] == fastest and lcr_true and length > lcr_true
+                    and f["time_s"] <= run["stop_time_s"]):
+                err = (e - e_true) / e_true
+                after.append(err)
+                if "basis_limited" not in row["flag"]:
+                    after_unflagged.append(err)
+    over = sum(1 for s in straight if s > 0.005)
+    print(f"straight frames: {over} of {len(straight)} over 0.005 B/l, "
+          f"worst {max(straight) if straight else math.nan:.4f} B/l")
+    print(f"bent frames: energy RMS relative error {100 * rms(bent):.1f} % over {len(bent)}")
+    print(f"after buckling at {fastest:g} mm/s: {100 * rms(after):.1f} % RMS over {len(after)} frames, "
+          f"{100 * rms(after_unflagged):.1f} % over the {len(after_unflagged)} not flagged basis_limited")
+
+
+if __name__ == "__main__":
+    if len(sys.argv) != 3:
+        sys.exit(__doc__)
+    main(sys.argv[1], sys.argv[2])
