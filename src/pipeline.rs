@@ -316,12 +316,11 @@ pub fn process_run(
     let mut warnings = dataset.setup_warnings.clone();
     warnings.append(&mut m.warnings);
     m.warnings = warnings;
-    let rho_floor = physics::fit::smoothing_correlation(f64::from(cfg.measure.trace.smoothing_px));
     physics::fit_run(
         m,
         &dataset.setup,
         &cfg.modes,
-        rho_floor,
+        &cfg.measure.trace,
         &dataset.run_dir(run_id),
     )
 }

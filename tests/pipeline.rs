@@ -233,9 +233,11 @@ fn a_bent_frame_beyond_the_mode_basis_says_so() {
     // fastest speeds (slopes above 1): fitted even on its exact centreline
     // such a frame's energy is 5-15 % high. Those frames must be flagged
     // `basis_limited`, and the flag must stay rare (it is measured against
-    // the run's own median residual, not a fixed number of px).
+    // the run's own median residual, not a fixed number of px); their
+    // energy, with the residual's curvature, must still be right.
     let t = truth();
     let (mut flagged, mut frames, mut missed) = (0, 0, Vec::new());
+    let mut flagged_errors = Vec::new();
     for run in &t.runs {
         let (header, rows) = csv_rows(
             &out_dir()
@@ -255,11 +257,23 @@ fn a_bent_frame_beyond_the_mode_basis_says_so() {
             if truth > 0.05 && (e / truth - 1.0).abs() > 0.05 && !limited {
                 missed.push((run.run_id.clone(), row[col("frame")].clone()));
             }
+            if truth > 0.05 && limited {
+                flagged_errors.push(e / truth - 1.0);
+            }
         }
     }
     eprintln!("{flagged} of {frames} frames basis_limited");
     assert!(missed.is_empty(), "off by over 5 % unflagged: {missed:?}");
     assert!(flagged * 50 < frames, "{flagged} of {frames}");
+    // Without the residual's curvature these were +1.7, +5.9 and +7.5 %.
+    assert!(!flagged_errors.is_empty());
+    let rms =
+        (flagged_errors.iter().map(|e| e * e).sum::<f64>() / flagged_errors.len() as f64).sqrt();
+    assert!(
+        rms < 0.04,
+        "flagged frames' energy {:.1} % RMS",
+        100.0 * rms
+    );
 }
 
 /// A view of the sample rig, with its look fixed.

@@ -78,19 +78,26 @@ fn natural_curvature_is_not_read_as_a_tilt() {
     // stay near zero (a first estimator, a parabola over each run's 15
     // shortest frames, read up to 2.3 degrees here, and that tilt spoiled
     // the fit at the clamp).
+    //
+    // Its fast runs fold beyond the modes' reach before the stop: there the
+    // largest fit's residual is shape, and taken for noise it made BIC keep
+    // six modes and the energy 8-16 % high at 9.3-9.8 l. Those views must be
+    // fitted with all their modes, and the energy after buckling stay
+    // within 5 % RMS.
     let mut cfg = SynthConfig::default();
     cfg.campaign.speeds_mm_s = vec![90.0, 360.0];
     cfg.campaign.repeats = 2;
     cfg.campaign.kappa0_range = [0.3, 0.5];
     let dir = tempfile::tempdir().unwrap();
     let data = dir.path().join("curved");
-    synth::write_campaign(&cfg, 5, "test", &data, &Silent).unwrap();
+    let truth = synth::write_campaign(&cfg, 5, "test", &data, &Silent).unwrap();
     let pc = PipelineConfig {
         data,
         out: dir.path().join("out"),
         ..PipelineConfig::default()
     };
     let campaign = pipeline::run(&pc, &Silent).unwrap();
+    let (mut errors, mut refitted) = (Vec::new(), 0);
     for o in &campaign.outcomes {
         let RunOutcome::Ok { run, .. } = o else {
             panic!("a run failed: {o:?}");
@@ -102,7 +109,35 @@ fn natural_curvature_is_not_read_as_a_tilt() {
             "{}: {tilt:?}",
             run.measurement.run_id
         );
+        let t = truth
+            .runs
+            .iter()
+            .find(|t| t.run_id == run.measurement.run_id)
+            .unwrap();
+        let Some(lcr) = t.critical_length_star else {
+            continue;
+        };
+        for f in &run.frames {
+            refitted += usize::from(f.all_modes.iter().any(|&a| a));
+            let (Some(e), ft) = (f.energies, &t.frames[f.measurement.index]) else {
+                continue;
+            };
+            if t.nominal_speed_mm_s == 360.0
+                && ft.length_mm > lcr * t.bending_length_mm
+                && ft.time_s <= t.stop_time_s
+            {
+                errors.push(e.energy_n_mm / ft.energy_n_mm - 1.0);
+            }
+        }
     }
+    let rms = (errors.iter().map(|e| e * e).sum::<f64>() / errors.len() as f64).sqrt();
+    eprintln!(
+        "after buckling at 360 mm/s: {:.1} % RMS over {} frames; {refitted} frames fitted with all modes",
+        100.0 * rms,
+        errors.len()
+    );
+    assert!(errors.len() >= 8 && rms < 0.05, "{:.1} %", 100.0 * rms);
+    assert!(refitted > 0);
 }
 
 #[test]

@@ -47,8 +47,9 @@ pub struct RigScore {
     /// Critical-length intervals holding the truth, and intervals.
     pub critical_covered: [usize; 2],
     /// RMS relative error of the energy after the force peak at the
-    /// fastest speed (frames with a true energy above 0.5 B/l), over the
-    /// frames not flagged `basis_limited` (those say their energy may be off).
+    /// fastest speed (frames with a true energy above 0.5 B/l), all of
+    /// them: those flagged `basis_limited` too (their energy has the
+    /// residual's curvature added).
     pub energy_after_rms: f64,
     /// Of those frames after the peak, how many were flagged
     /// `basis_limited`, and how many there were.
@@ -160,12 +161,9 @@ pub fn score_rig(seed: u64, dir: &Path) -> Result<RigScore, String> {
                 && ft.energy_n_mm > 0.5 * scale
             {
                 score.energy_after_limited[1] += 1;
-                if f.basis_limited {
-                    score.energy_after_limited[0] += 1;
-                } else {
-                    esq += (e.energy_n_mm / ft.energy_n_mm - 1.0).powi(2);
-                    en += 1;
-                }
+                score.energy_after_limited[0] += usize::from(f.basis_limited);
+                esq += (e.energy_n_mm / ft.energy_n_mm - 1.0).powi(2);
+                en += 1;
             }
         }
     }

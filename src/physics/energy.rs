@@ -6,6 +6,15 @@
 //! (`x_T` the shorter view's visible length: the wire beyond has no
 //! curvature at its free tip). Beside it, the paper's small-slope estimator
 //! `B/2 * integral of (y''^2 + z''^2) dx`.
+//!
+//! A view whose shape ten modes cannot follow (a wire folded into more
+//! than two waves: `basis_limited`) leaves a residual that is shape, not
+//! noise. Its slope and curvature, by a local quadratic through the
+//! residuals of the rows around each row ([`ResidualCurvature`]), are added
+//! to the modes' before the energy is taken. On the exact centrelines of a
+//! fast run at 9.7 to 10.4 l, ten modes alone give +5.6 to +16.6 %, ten
+//! modes and the residual's curvature over 12 rows either side +1.2 to
+//! -0.2 %.
 
 use crate::physics::fit::ModeFit;
 use crate::physics::modes::composite_gauss;
@@ -36,19 +45,115 @@ pub struct Energies {
 const PANELS: usize = 16;
 const ORDER: usize = 8;
 
+/// A view's residual from its mode fit, smoothed along the wire: at each
+/// fitted row, the slope (1) and curvature (1/mm) of the least-squares
+/// quadratic through the residuals (mm) of the rows within `half_rows` of
+/// it (fewer at the ends); linear between rows.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ResidualCurvature {
+    /// The rows' x (mm from the nozzle), increasing.
+    x_mm: Vec<f64>,
+    /// `[slope, curvature]` of the residual at each.
+    derivatives: Vec<[f64; 2]>,
+}
+
+impl ResidualCurvature {
+    /// From the fitted `points` (`[x, w]`, mm, x increasing, as given to
+    /// the fit) and their `fit`, over `half_rows` rows either side.
+    pub fn new(points: &[[f64; 2]], fit: &ModeFit, half_rows: usize) -> Self {
+        let residual: Vec<[f64; 2]> = points
+            .iter()
+            .filter(|p| p[0] > 0.0 && p[0] <= fit.x_tip_mm * (1.0 + 1e-9))
+            .map(|p| [p[0], p[1] - fit.eval(p[0])[0]])
+            .collect();
+        let n = residual.len();
+        let half = half_rows.max(2);
+        let derivatives = (0..n)
+            .map(|i| {
+                let (a, b) = (i.saturating_sub(half), (i + half + 1).min(n));
+                // Normal equations on x centred at the row: a few dozen
+                // points about a pixel apart, well conditioned.
+                let mut m = nalgebra::Matrix3::<f64>::zeros();
+                let mut r = nalgebra::Vector3::<f64>::zeros();
+                for q in &residual[a..b] {
+                    let x = q[0] - residual[i][0];
+                    let basis = nalgebra::Vector3::new(1.0, x, x * x);
+                    m += basis * basis.transpose();
+                    r += basis * q[1];
+                }
+                match m.lu().solve(&r) {
+                    Some(c) if b - a >= 5 => [c[1], 2.0 * c[2]],
+                    _ => [0.0, 0.0],
+                }
+            })
+            .collect();
+        Self {
+            x_mm: residual.iter().map(|p| p[0]).collect(),
+            derivatives,
+        }
+    }
+
+    /// Rows it holds.
+    pub fn rows(&self) -> usize {
+        self.x_mm.len()
+    }
+
+    /// `[slope, curvature]` (1, 1/mm) at `x_mm`: linear between rows, the
+    /// end rows' beyond them.
+    pub fn at(&self, x_mm: f64) -> [f64; 2] {
+        let n = self.x_mm.len();
+        if n == 0 {
+            return [0.0, 0.0];
+        }
+        let j = self.x_mm.partition_point(|&v| v < x_mm);
+        if j == 0 || j == n {
+            return self.derivatives[j.min(n - 1)];
+        }
+        let (x0, x1) = (self.x_mm[j - 1], self.x_mm[j]);
+        let t = if x1 > x0 {
+            (x_mm - x0) / (x1 - x0)
+        } else {
+            0.0
+        };
+        let (d0, d1) = (self.derivatives[j - 1], self.derivatives[j]);
+        [d0[0] + t * (d1[0] - d0[0]), d0[1] + t * (d1[1] - d0[1])]
+    }
+}
+
 /// Energies of the centreline given by the front fit `y(x)` and the mirror
 /// fit `z(x)`, for bending rigidity `b_n_mm2` (N mm^2).
 pub fn energies(front: &ModeFit, mirror: &ModeFit, b_n_mm2: f64) -> Energies {
+    energies_with_residuals(front, mirror, [None, None], b_n_mm2)
+}
+
+/// [`energies`] with, in the views where one is given (front, mirror),
+/// the residual's slope and curvature added to the fit's.
+pub fn energies_with_residuals(
+    front: &ModeFit,
+    mirror: &ModeFit,
+    residuals: [Option<&ResidualCurvature>; 2],
+    b_n_mm2: f64,
+) -> Energies {
     let x_t = front.x_tip_mm.min(mirror.x_tip_mm);
+    // A residual's curvature is linear between rows: a panel per two rows.
+    let rows = residuals.iter().flatten().map(|r| r.rows()).max();
+    let panels = PANELS.max(rows.unwrap_or(0).div_ceil(2));
+    let eval = |fit: &ModeFit, residual: Option<&ResidualCurvature>, x: f64| {
+        let [_, d, dd] = fit.eval(x);
+        let [rd, rdd] = residual.map_or([0.0, 0.0], |r| r.at(x));
+        [d + rd, dd + rdd]
+    };
     let (mut k, mut paper, mut arc) = (0.0, 0.0, 0.0);
-    for (x, w) in composite_gauss(0.0, x_t, PANELS, ORDER) {
-        let [_, dy, ddy] = front.eval(x);
-        let [_, dz, ddz] = mirror.eval(x);
+    for (x, w) in composite_gauss(0.0, x_t, panels, ORDER) {
+        let [dy, ddy] = eval(front, residuals[0], x);
+        let [dz, ddz] = eval(mirror, residuals[1], x);
         let speed = (1.0 + dy * dy + dz * dz).sqrt();
         k += w * curvature(dy, ddy, dz, ddz).powi(2) * speed;
         paper += w * (ddy * ddy + ddz * ddz);
         arc += w * speed;
     }
+    // The modes' own: at the nozzle a residual's quadratic is one-sided,
+    // its curvature several times noisier than inside.
     let [_, dy0, ddy0] = front.eval(0.0);
     let [_, dz0, ddz0] = mirror.eval(0.0);
     Energies {
@@ -93,6 +198,47 @@ mod tests {
                 e.energy_n_mm < e.energy_paper_n_mm && e.energy_n_mm > 0.99 * e.energy_paper_n_mm
             );
         }
+    }
+
+    #[test]
+    fn the_residual_curvature_restores_a_shape_beyond_ten_modes() {
+        // w = a1 phi_1 + a12 phi_12 on [0, L]: ten modes see none of mode
+        // 12 (the modes are orthogonal), whose energy is here mode 1's. Its
+        // residual's curvature by a local quadratic over 12 rows either
+        // side (rows 0.1 mm apart, mode 12's half-wave 17 mm) brings it back.
+        let (l, b) = (200.0, 22.0);
+        let (m1, m12) = (
+            crate::physics::modes::Mode::new(1),
+            crate::physics::modes::Mode::new(12),
+        );
+        let a1 = 1.0;
+        let a12 = a1 * (m1.beta / m12.beta).powi(2);
+        let pts: Vec<[f64; 2]> = (1..=2000)
+            .map(|i| i as f64 * l / 2000.0)
+            .map(|x| [x, a1 * m1.eval(x / l)[0] + a12 * m12.eval(x / l)[0]])
+            .collect();
+        let flat: Vec<[f64; 2]> = pts.iter().map(|p| [p[0], 0.0]).collect();
+        let fit = |p: &[[f64; 2]]| {
+            crate::physics::fit::fit_modes(p, l, 10, crate::physics::fit::ModeChoice::Fixed)
+                .unwrap()
+        };
+        let (front, mirror) = (fit(&pts), fit(&flat));
+        // The small-slope energy is exact: B/2 sum a^2 beta^4 / L^3.
+        let exact = b * a1 * a1 * m1.beta.powi(4) / l.powi(3);
+        let plain = energies(&front, &mirror, b).energy_paper_n_mm;
+        assert!((plain / exact - 0.5).abs() < 0.01, "{}", plain / exact);
+        let residual = ResidualCurvature::new(&pts, &front, 12);
+        let restored =
+            energies_with_residuals(&front, &mirror, [Some(&residual), None], b).energy_paper_n_mm;
+        assert!(
+            (restored / exact - 1.0).abs() < 0.02,
+            "{}",
+            restored / exact
+        );
+        // A view whose residual is nothing but its fit's: nothing added.
+        let none = ResidualCurvature::new(&flat, &mirror, 12);
+        let same = energies_with_residuals(&front, &mirror, [None, Some(&none)], b);
+        assert!((same.energy_paper_n_mm / plain - 1.0).abs() < 1e-9);
     }
 
     #[test]

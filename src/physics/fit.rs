@@ -27,6 +27,10 @@ pub struct ModeFit {
     pub rms_mm: f64,
     /// Points fitted.
     pub points: usize,
+    /// The lag-one correlation of the largest candidate fit's residuals, as
+    /// measured (NaN for an exact fit): the tracer's noise where the modes
+    /// follow the shape, more where they cannot.
+    pub residual_correlation: f64,
 }
 
 /// Rows of data per mode a fit needs.
@@ -188,20 +192,28 @@ fn fit_significant(
         ModeChoice::Fixed => vec![most],
     };
     let fits = NestedFits::new(design.clone(), &w);
-    // Effective sample size from the largest fit's residuals.
+    // Effective sample size from the largest fit's residuals (their
+    // correlation measured for any choice: the run compares it across
+    // frames).
+    let mut measured = f64::NAN;
     let m_eff = match fits.solve(most) {
-        Some((amps, _)) if choice == ModeChoice::Bic => {
+        Some((amps, _)) => {
             let r = &w - &design * DVector::from_column_slice(&amps);
             let num: f64 = r.as_slice().windows(2).map(|p| p[0] * p[1]).sum();
             let den: f64 = r.norm_squared();
             let rho = if den > 0.0 {
-                (num / den).clamp(rho_floor.clamp(0.0, 0.95), 0.95)
+                measured = num / den;
+                measured.clamp(rho_floor.clamp(0.0, 0.95), 0.95)
             } else {
                 0.0
             };
-            (m as f64 * (1.0 - rho) / (1.0 + rho)).max(most as f64 + 2.0)
+            if choice == ModeChoice::Bic {
+                (m as f64 * (1.0 - rho) / (1.0 + rho)).max(most as f64 + 2.0)
+            } else {
+                m as f64
+            }
         }
-        _ => m as f64,
+        None => m as f64,
     };
     let mut best: Option<(f64, Vec<f64>, f64)> = None;
     for n in candidates {
@@ -242,6 +254,7 @@ fn fit_significant(
         modes: all[..n].to_vec(),
         rms_mm: (rss / m as f64).sqrt(),
         points: m,
+        residual_correlation: measured,
     })
 }
 

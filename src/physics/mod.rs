@@ -13,9 +13,10 @@ use rayon::prelude::*;
 
 use crate::config::ModesConfig;
 use crate::measure::{Flag, FrameMeasurement, RunError, RunMeasurement};
-use crate::recording::format::Setup;
+use crate::recording::format::{Setup, View};
+use crate::vision::{TraceSettings, ViewTrace};
 use energy::Energies;
-use fit::ModeFit;
+use fit::{ModeChoice, ModeFit};
 
 /// One frame's physics: its measurement, the modes fitted to each view and
 /// the energy of the 3-D centreline they give.
@@ -36,6 +37,10 @@ pub struct FrameResult {
     /// Some view's fit used every mode allowed and still left residuals
     /// beyond [`BASIS_LIMIT`] times the run's typical one (`basis_limited`).
     pub basis_limited: bool,
+    /// The views fitted with every mode their rows support, without a
+    /// choice: their largest fit's residual was shape, not noise
+    /// ([`MISFIT_CORRELATION`]).
+    pub all_modes: Vec<bool>,
 }
 
 impl FrameResult {
@@ -85,7 +90,8 @@ pub fn frame_physics(
     tilt_rad: &[f64],
 ) -> FrameResult {
     let caps = vec![modes.max_modes; f.traces.len()];
-    frame_physics_capped(f, setup, modes, rho_floor, &caps, tilt_rad)
+    let all_modes = vec![false; f.traces.len()];
+    frame_physics_capped(f, setup, modes, rho_floor, &all_modes, &caps, tilt_rad)
 }
 
 /// Points `[x, y]` (mm from the nozzle) turned by `-angle` (rad): a wire
@@ -177,12 +183,26 @@ fn slope_at_nozzle(pts: &[[f64; 2]]) -> Option<f64> {
     a.is_finite().then_some(a)
 }
 
-/// [`frame_physics`] with at most `caps[v]` modes in view `v`.
+/// A view's traced rows as the fit takes them, `[x, w]` (mm, on the
+/// nozzle's axis: turned by the view's `tilt` (rad)), and its tip's x
+/// (mm); `None` without a tip.
+fn view_points(t: &ViewTrace, v: &View, tilt: f64) -> Option<(Vec<[f64; 2]>, f64)> {
+    let [col, row] = t.tip_px?;
+    let mut tip = [[v.x_mm(row), v.lateral_mm(col)]];
+    untilt(&mut tip, tilt);
+    let mut points = geometry::to_mm(v, &t.raw_points);
+    untilt(&mut points, tilt);
+    Some((points, tip[0][0]))
+}
+
+/// [`frame_physics`] with at most `caps[v]` modes in view `v`, and all of
+/// them where `all_modes[v]`.
 fn frame_physics_capped(
     f: FrameMeasurement,
     setup: &Setup,
     modes: &ModesConfig,
     rho_floor: f64,
+    all_modes: &[bool],
     caps: &[usize],
     tilt_rad: &[f64],
 ) -> FrameResult {
@@ -196,17 +216,13 @@ fn frame_physics_capped(
         f.traces
             .iter()
             .zip(&setup.camera.view)
-            .zip(caps)
+            .zip(caps.iter().zip(all_modes))
             .zip(tilt_rad.iter().chain(std::iter::repeat(&0.0)))
-            .map(|(((t, v), &cap), &tilt)| {
-                let [col, row] = t.tip_px?;
-                let mut tip = [[v.x_mm(row), v.lateral_mm(col)]];
-                untilt(&mut tip, tilt);
-                let tip_x = tip[0][0];
-                let mut points = geometry::to_mm(v, &t.raw_points);
-                untilt(&mut points, tilt);
+            .map(|(((t, v), (&cap, &all)), &tilt)| {
+                let (points, tip_x) = view_points(t, v, tilt)?;
                 let most = cap.min(modes.max_modes).max(1);
-                fit::fit_modes_correlated(&points, tip_x, most, modes.choice, rho_floor)
+                let choice = if all { ModeChoice::Fixed } else { modes.choice };
+                fit::fit_modes_correlated(&points, tip_x, most, choice, rho_floor)
             })
             .collect()
     };
@@ -228,7 +244,78 @@ fn frame_physics_capped(
         energies,
         too_short,
         basis_limited: false,
+        all_modes: all_modes.to_vec(),
     }
+}
+
+/// A view's fit whose largest candidate's residuals correlate so much more
+/// than the run's typical frame's that they count as fewer than this
+/// fraction of its effective rows (`m (1 - rho) / (1 + rho)`) has not
+/// measured its noise but the shape the modes leave: a wire folded beyond
+/// the basis leaves a smooth residual (rho 0.95 and more), and BIC and the
+/// modes' significance, taking it for noise, kept six modes where ten
+/// follow the shape better (a curved wire at 9.8 l: +16 %). Such a view is
+/// fitted with every mode its rows support. The tracer's noise correlates
+/// at 0.53 to 0.77 (10th and 90th percentiles over data-samples and a
+/// curved campaign): at the median, 0.70, a frame above 0.84 is refitted.
+pub const MISFIT_CORRELATION: f64 = 0.5;
+
+/// Each view's median measured row correlation over the run's fits (NaN
+/// where none was measured).
+fn run_correlations(results: &[FrameResult], views: usize) -> Vec<f64> {
+    (0..views)
+        .map(|v| {
+            let measured: Vec<f64> = results
+                .iter()
+                .filter_map(|r| r.fits.get(v)?.as_ref())
+                .map(|f| f.residual_correlation)
+                .filter(|c| c.is_finite())
+                .collect();
+            crate::stats::median(&measured)
+        })
+        .collect()
+}
+
+/// Refit with every mode the views whose residuals' correlation is the
+/// shape's, not the noise's ([`MISFIT_CORRELATION`] of the run's,
+/// [`run_correlations`]).
+fn refit_misfits(
+    results: &mut [FrameResult],
+    setup: &Setup,
+    modes: &ModesConfig,
+    rho_floor: f64,
+    tilt_rad: &[f64],
+) {
+    let typical = run_correlations(results, setup.camera.view.len());
+    let effective = |rho: f64| {
+        let rho = rho.clamp(0.0, 0.95);
+        (1.0 - rho) / (1.0 + rho)
+    };
+    results.par_iter_mut().for_each(|r| {
+        let all_modes: Vec<bool> = (0..r.fits.len())
+            .map(|v| {
+                let run = typical.get(v).copied().unwrap_or(f64::NAN).max(rho_floor);
+                r.fits[v].as_ref().is_some_and(|f| {
+                    let own = f.residual_correlation;
+                    run.is_finite()
+                        && own.is_finite()
+                        && effective(own.max(rho_floor)) < MISFIT_CORRELATION * effective(run)
+                })
+            })
+            .collect();
+        if all_modes.iter().any(|&a| a) {
+            let caps = vec![modes.max_modes; all_modes.len()];
+            *r = frame_physics_capped(
+                r.measurement.clone(),
+                setup,
+                modes,
+                rho_floor,
+                &all_modes,
+                &caps,
+                tilt_rad,
+            );
+        }
+    });
 }
 
 /// A view's mode count may exceed the larger of its neighbouring frames'
@@ -247,7 +334,7 @@ fn keep_modes_consistent(
     rho_floor: f64,
     tilt_rad: &[f64],
 ) {
-    if modes.choice == crate::physics::fit::ModeChoice::Fixed {
+    if modes.choice == ModeChoice::Fixed {
         return;
     }
     let views = setup.camera.view.len();
@@ -263,8 +350,10 @@ fn keep_modes_consistent(
         None
     };
     for i in 0..results.len() {
+        // A view fitted with all its modes follows a shape, not noise.
         let caps: Vec<usize> = (0..views)
             .map(|v| match (neighbour(i, v, -1), neighbour(i, v, 1)) {
+                _ if results[i].all_modes.get(v) == Some(&true) => modes.max_modes,
                 (Some(a), Some(b)) => a.max(b) + MODE_JUMP,
                 _ => modes.max_modes,
             })
@@ -275,7 +364,9 @@ fn keep_modes_consistent(
             .any(|(n, cap)| n.is_some_and(|n| n > *cap));
         if over {
             let f = results[i].measurement.clone();
-            results[i] = frame_physics_capped(f, setup, modes, rho_floor, &caps, tilt_rad);
+            let all_modes = results[i].all_modes.clone();
+            results[i] =
+                frame_physics_capped(f, setup, modes, rho_floor, &all_modes, &caps, tilt_rad);
         }
     }
 }
@@ -286,10 +377,23 @@ fn keep_modes_consistent(
 /// median is that noise, measured on the run itself.
 pub const BASIS_LIMIT: f64 = 3.0;
 
+/// The residual a fit beyond its basis leaves is smoothed over this many
+/// rows either side of each row: the rows' noise, differentiated twice,
+/// falls as the window's 2.5th power, and the residual of modes beyond the
+/// tenth spans some 50 rows a wave. On the exact centrelines of a fast run
+/// at 9.7 to 10.4 l (2 views of 260 rows), 3 rows either side leave -0.3 %
+/// to 0, 12 rows +1.2 to -0.2 %. On the same run as traced (60 fps, a
+/// full-period exposure), with the residual's curvature added to every
+/// frame at 10 modes, the energy after buckling at 360 mm/s was 44.8 % RMS
+/// at 4 rows, 8.0 at 6, 2.9 at 8, 1.6 at 12 and at 16; added to the
+/// flagged frames only, as here, 1.8 % at 12.
+pub const RESIDUAL_HALF_ROWS: usize = 12;
+
 /// Mark the frames whose shape the mode basis could not follow
-/// ([`BASIS_LIMIT`]); their energies are kept, flagged.
-fn mark_basis_limited(results: &mut [FrameResult], max_modes: usize) {
+/// ([`BASIS_LIMIT`]); returns, per frame, which views could not.
+fn mark_basis_limited(results: &mut [FrameResult], max_modes: usize) -> Vec<Vec<bool>> {
     let views = results.iter().map(|r| r.fits.len()).max().unwrap_or(0);
+    let mut limited = vec![vec![false; views]; results.len()];
     let rms_of = |r: &FrameResult, v: usize| Some(r.fits.get(v)?.as_ref()?.rms_mm);
     let cap = max_modes.min(modes::MAX_MODES);
     for v in 0..views {
@@ -298,7 +402,7 @@ fn mark_basis_limited(results: &mut [FrameResult], max_modes: usize) {
         if !typical.is_finite() {
             continue;
         }
-        for r in results.iter_mut() {
+        for (r, limited) in results.iter_mut().zip(&mut limited) {
             let at_cap = r
                 .modes_used
                 .get(v)
@@ -307,21 +411,66 @@ fn mark_basis_limited(results: &mut [FrameResult], max_modes: usize) {
                 .is_some_and(|n| n >= cap);
             if at_cap && rms_of(r, v).is_some_and(|x| x > BASIS_LIMIT * typical) {
                 r.basis_limited = true;
+                limited[v] = true;
             }
+        }
+    }
+    limited
+}
+
+/// The energy of every frame some view of which the modes could not follow
+/// (`limited`, per frame and view), again with those views' residual
+/// slope and curvature added to the modes' ([`energy::ResidualCurvature`],
+/// over [`RESIDUAL_HALF_ROWS`] rows either side). Only there: where the modes follow
+/// the shape the residual is the tracer's noise, and its curvature would
+/// only add energy.
+fn add_residual_curvature(
+    results: &mut [FrameResult],
+    limited: &[Vec<bool>],
+    setup: &Setup,
+    tilt_rad: &[f64],
+) {
+    let front = setup.camera.front_view();
+    for (r, limited) in results.iter_mut().zip(limited) {
+        if !limited.iter().any(|&x| x) || r.energies.is_none() {
+            continue;
+        }
+        let residuals: Vec<Option<energy::ResidualCurvature>> = (0..r.fits.len())
+            .map(|v| {
+                let fit = r.fits[v].as_ref().filter(|_| limited[v])?;
+                let tilt = tilt_rad.get(v).copied().unwrap_or(0.0);
+                let (points, _) =
+                    view_points(&r.measurement.traces[v], &setup.camera.view[v], tilt)?;
+                Some(energy::ResidualCurvature::new(
+                    &points,
+                    fit,
+                    RESIDUAL_HALF_ROWS,
+                ))
+            })
+            .collect();
+        if let (Some(Some(a)), Some(Some(b))) = (r.fits.get(front), r.fits.get(1 - front)) {
+            r.energies = Some(energy::energies_with_residuals(
+                a,
+                b,
+                [residuals[front].as_ref(), residuals[1 - front].as_ref()],
+                setup.wire.bending_rigidity_n_mm2,
+            ));
         }
     }
 }
 
-/// Fit every frame of a measured run (in parallel), its rows' errors
-/// correlated by at least `rho_floor`. Fails when no frame holds enough
-/// rows of wire for one mode: such a run says nothing.
+/// Fit every frame of a measured run (in parallel), traced by a tracer
+/// with settings `trace` (its smoothing correlates the rows' errors). Fails when
+/// no frame holds enough rows of wire for one mode: such a run says
+/// nothing.
 pub fn fit_run(
     mut m: RunMeasurement,
     setup: &Setup,
     modes: &ModesConfig,
-    rho_floor: f64,
+    trace: &TraceSettings,
     run_dir: &std::path::Path,
 ) -> Result<RunResult, RunError> {
+    let rho_floor = fit::smoothing_correlation(f64::from(trace.smoothing_px));
     let frames: Vec<FrameMeasurement> = std::mem::take(&mut m.frames);
     let tilt_rad = nozzle_tilt(&frames, setup);
     for (v, t) in setup.camera.view.iter().zip(&tilt_rad) {
@@ -337,8 +486,10 @@ pub fn fit_run(
         .into_par_iter()
         .map(|f| frame_physics(f, setup, modes, rho_floor, &tilt_rad))
         .collect();
+    refit_misfits(&mut results, setup, modes, rho_floor, &tilt_rad);
     keep_modes_consistent(&mut results, setup, modes, rho_floor, &tilt_rad);
-    mark_basis_limited(&mut results, modes.max_modes);
+    let limited = mark_basis_limited(&mut results, modes.max_modes);
+    add_residual_curvature(&mut results, &limited, setup, &tilt_rad);
     if results.iter().all(|r| r.energies.is_none()) {
         return Err(RunError::Unusable(format!(
             "{}: no frame holds enough rows of wire for one mode ({} rows per mode)",

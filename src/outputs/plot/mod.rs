@@ -242,8 +242,14 @@ pub fn draw_panel<DB: DrawingBackend>(
         .y_label_area_size(64)
         .build_cartesian_2d(x0..x1, y0..y1)
         .map_err(|x| e(&x))?;
+    // The grid in the opaque greys that plotters' default translucent
+    // black (0.2 and 0.1) makes on white: an opaque line is a fill, a
+    // translucent one a blend of every pixel, which was a sixth of a
+    // figure's drawing.
     chart
         .configure_mesh()
+        .bold_line_style(RGBColor(204, 204, 204))
+        .light_line_style(RGBColor(230, 230, 230))
         .x_desc(panel.x_label.as_str())
         .y_desc(panel.y_label.as_str())
         .label_style(("sans-serif", 14))
@@ -400,14 +406,17 @@ pub fn panels(path: &Path, size: (u32, u32), panels: Vec<Panel>) -> Result<(), P
 /// Write any image as PNG, atomically.
 ///
 /// Fast deflate: a figure is mostly flat colour, which any level packs
-/// well, and the default level cost a third of the outputs' time.
+/// well, and the default level cost a third of the outputs' time. Paeth's
+/// filter on every row: choosing each row's filter (adaptive) tries all
+/// five, 1.4 to 2.6 times the time for files 1 to 4 % smaller (this run's
+/// figures); Up and Sub alone made them 1.4 to 3 times larger.
 pub fn write_png_image(path: &Path, img: &image::DynamicImage) -> Result<(), PlotError> {
     use image::codecs::png::{CompressionType, FilterType, PngEncoder};
     let mut bytes = Vec::new();
     img.write_with_encoder(PngEncoder::new_with_quality(
         &mut bytes,
         CompressionType::Fast,
-        FilterType::Adaptive,
+        FilterType::Paeth,
     ))
     .map_err(|e| PlotError::Draw {
         path: path.display().to_string(),
