@@ -329,9 +329,7 @@ fn run_campaign(
     let folder = spaghetti::outputs::OutFolder::lock(&cfg.out)?;
     let progress = Bar::new();
     let start = std::time::Instant::now();
-    let campaign = spaghetti::pipeline::run(&cfg, &progress)?;
-    progress.start("writing outputs", 0);
-    spaghetti::outputs::write(&campaign, &folder)?;
+    let (campaign, _) = spaghetti::pipeline::run_and_write(&cfg, &progress, &folder)?;
     progress.finish();
     let Counts { ok, failed } = campaign.counts();
     for line in

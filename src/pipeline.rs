@@ -137,6 +137,19 @@ pub struct Campaign {
 }
 
 impl Campaign {
+    /// Take in what the model stage made.
+    fn add_model(&mut self, stage: ModelStage) {
+        if let Some(model) = stage.model {
+            if model.model.is_none() {
+                self.problems
+                    .push("the model could not be simulated at [simulation]'s settings".into());
+            }
+            self.model = Some(model);
+        }
+        self.inputs = stage.inputs;
+        self.times.simulation_s = stage.seconds;
+    }
+
     /// The runs that were measured, with their peaks (and scales once zeta
     /// is known), in run-id order.
     pub fn scaled_runs(&self) -> Vec<ScaledRun<'_>> {
@@ -190,6 +203,84 @@ pub enum PipelineError {
 /// Run every stage of `spaghetti run` on `cfg`. Only a wrong configuration
 /// or an unreadable dataset is an error; a run that fails is an outcome.
 pub fn run(cfg: &PipelineConfig, progress: &dyn Progress) -> Result<Campaign, PipelineError> {
+    let mut campaign = measure_and_scale(cfg, progress)?;
+    let stage = model_stage(&campaign, progress);
+    campaign.add_model(stage);
+    Ok(campaign)
+}
+
+/// [`run`], then [`outputs::write`](crate::outputs::write) into `folder`,
+/// the model made while the runs' own files (which need no model) are
+/// written: the kappa0 fit is one sequence of simulations, which left a
+/// core idle for a tenth of the run. Returns the campaign and the outputs'
+/// wall time (s).
+pub fn run_and_write(
+    cfg: &PipelineConfig,
+    progress: &dyn Progress,
+    folder: &crate::outputs::OutFolder,
+) -> Result<(Campaign, f64), PipelineError> {
+    let mut campaign = measure_and_scale(cfg, progress)?;
+    let writer = crate::outputs::Writer::start(folder);
+    let (stage, runs) = rayon::join(
+        || model_stage(&campaign, progress),
+        || writer.runs(&campaign),
+    );
+    campaign.add_model(stage);
+    progress.start("writing outputs", 0);
+    let outputs_s = writer.finish(&campaign, runs?)?;
+    Ok((campaign, outputs_s))
+}
+
+/// What the model stage adds to a campaign.
+#[derive(Debug)]
+pub struct ModelStage {
+    /// The model against the campaign; `None` without zeta.
+    model: Option<ModelComparison>,
+    /// The dataset's files, hashed.
+    inputs: Vec<InputFile>,
+    /// Its wall time (s).
+    seconds: f64,
+}
+
+/// 6. The model, on dimensionless axes, and 7. provenance (the inputs'
+/// hashes) beside it: the kappa0 fit is one sequence of simulations, so a
+/// core is free for the hashing.
+fn model_stage(campaign: &Campaign, progress: &dyn Progress) -> ModelStage {
+    if campaign.curves.is_none() {
+        // No run was measured: nothing to model or to hash for.
+        return ModelStage {
+            model: None,
+            inputs: Vec::new(),
+            seconds: 0.0,
+        };
+    }
+    progress.start("model", 0);
+    let t = Instant::now();
+    let zeta_known = matches!(campaign.friction, Some(Ok(_)));
+    let (model, inputs) = rayon::join(
+        || match &campaign.curves {
+            Some(curves) if zeta_known => Some(model::compare(
+                &campaign.scaled_runs(),
+                curves,
+                &campaign.config.simulation,
+            )),
+            _ => None,
+        },
+        || recording::input_files(&campaign.dataset),
+    );
+    ModelStage {
+        model,
+        inputs,
+        seconds: since(t),
+    }
+}
+
+/// Stages 1 to 5: check, measure and fit every run, find the peaks, fit
+/// zeta, scale (the master curves in `curves`).
+fn measure_and_scale(
+    cfg: &PipelineConfig,
+    progress: &dyn Progress,
+) -> Result<Campaign, PipelineError> {
     let started = Instant::now();
     // 1. Check.
     config::check_out_folder(&cfg.data, &cfg.out)?;
@@ -274,32 +365,8 @@ pub fn run(cfg: &PipelineConfig, progress: &dyn Progress) -> Result<Campaign, Pi
             }
         }
     }
-    let curves = master::curves(&campaign.scaled_runs());
+    campaign.curves = Some(master::curves(&campaign.scaled_runs()));
     campaign.times.scaling_s = since(t);
-
-    // 6. Model, on dimensionless axes, and 7. provenance (the inputs'
-    // hashes) beside it: the kappa0 fit is one sequence of simulations,
-    // so a core is free for the hashing.
-    progress.start("model", 0);
-    let t = Instant::now();
-    let (model, inputs) = rayon::join(
-        || {
-            zeta.is_some()
-                .then(|| model::compare(&campaign.scaled_runs(), &curves, &cfg.simulation))
-        },
-        || recording::input_files(&campaign.dataset),
-    );
-    if let Some(model) = model {
-        if model.model.is_none() {
-            campaign
-                .problems
-                .push("the model could not be simulated at [simulation]'s settings".into());
-        }
-        campaign.model = Some(model);
-    }
-    campaign.curves = Some(curves);
-    campaign.inputs = inputs;
-    campaign.times.simulation_s = since(t);
     Ok(campaign)
 }
 

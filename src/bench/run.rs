@@ -61,8 +61,8 @@ pub fn bench_run(
         let t = Instant::now();
         let times = pool.install(|| -> Result<StageTimes, String> {
             let folder = crate::outputs::OutFolder::lock(&cfg.out).map_err(|e| e.to_string())?;
-            let campaign = pipeline::run(&cfg, &Silent).map_err(|e| e.to_string())?;
-            let outputs_s = crate::outputs::write(&campaign, &folder).map_err(|e| e.to_string())?;
+            let (campaign, outputs_s) =
+                pipeline::run_and_write(&cfg, &Silent, &folder).map_err(|e| e.to_string())?;
             Ok(StageTimes {
                 outputs_s,
                 ..campaign.times.clone()

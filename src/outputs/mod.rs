@@ -311,15 +311,88 @@ fn plot_error(path: &Path, e: plot::PlotError) -> OutputError {
 /// measured), then remove the previous run's stale files (its manifest)
 /// and record this run's. Returns the files' stage time (s).
 pub fn write(campaign: &Campaign, folder: &OutFolder) -> Result<f64, OutputError> {
-    let before = identities(folder.path());
-    let outputs_s = write_files(campaign)?;
-    replace_manifest(folder.path(), &before)?;
-    Ok(outputs_s)
+    let writer = Writer::start(folder);
+    let runs = writer.runs(campaign)?;
+    writer.finish(campaign, runs)
 }
 
-/// The files of [`write`].
-fn write_files(campaign: &Campaign) -> Result<f64, OutputError> {
+/// [`write`] in two steps, so that the runs' own files (time series,
+/// figures, overlays: they need zeta but not the model) can be written
+/// while the model is made: [`Writer::runs`], then [`Writer::finish`].
+#[derive(Debug)]
+pub struct Writer<'a> {
+    folder: &'a OutFolder,
+    /// The out folder's files before this run wrote any (for the manifest).
+    before: std::collections::BTreeMap<PathBuf, u64>,
+}
+
+/// What [`Writer::runs`] wrote: each run's overlay frame (its number and
+/// time, s), in run order, and the time it took (s).
+#[derive(Debug)]
+pub struct RunFilesWritten {
+    overlays: Vec<Option<(usize, f64)>>,
+    seconds: f64,
+}
+
+impl<'a> Writer<'a> {
+    /// Note what `folder` holds before anything is written.
+    pub fn start(folder: &'a OutFolder) -> Self {
+        Self {
+            before: identities(folder.path()),
+            folder,
+        }
+    }
+
+    /// Each measured run's files, in parallel.
+    pub fn runs(&self, campaign: &Campaign) -> Result<RunFilesWritten, OutputError> {
+        let t = Instant::now();
+        let out = &campaign.config.out;
+        let friction = match &campaign.friction {
+            Some(Ok(f)) => Some(f),
+            _ => None,
+        };
+        let window_of = |id: &str| {
+            let f = friction?;
+            let i = f.runs.iter().position(|r| r == id)?;
+            f.windows_s.get(i).copied()
+        };
+        let overlays = if campaign.curves.is_none() {
+            Vec::new()
+        } else {
+            let setup = &campaign.dataset.setup;
+            campaign
+                .scaled_runs()
+                .par_iter()
+                .map(|p| {
+                    let dir = out.join("runs").join(p.id());
+                    tables::timeseries(&dir.join("timeseries.csv"), p)?;
+                    figures::run_figures(&dir, p, setup, window_of(p.id()))?;
+                    overlay::write_overlay(&dir.join("frame_overlay.png"), &campaign.dataset, p)
+                        .map_err(|e| plot_error(&dir, e))
+                })
+                .collect::<Result<Vec<_>, OutputError>>()?
+        };
+        Ok(RunFilesWritten {
+            overlays,
+            seconds: since(t),
+        })
+    }
+
+    /// The campaign's files (with `runs`, what [`Writer::runs`] wrote),
+    /// then the manifest. Returns the outputs' time (s): both steps', not
+    /// the model's between them.
+    pub fn finish(self, campaign: &Campaign, runs: RunFilesWritten) -> Result<f64, OutputError> {
+        let outputs_s = write_campaign_files(campaign, runs)?;
+        replace_manifest(self.folder.path(), &self.before)?;
+        Ok(outputs_s)
+    }
+}
+
+/// The campaign's own files of [`write`], the runs' (`written`) done.
+/// Returns the time of both (s).
+fn write_campaign_files(campaign: &Campaign, written: RunFilesWritten) -> Result<f64, OutputError> {
     let t = Instant::now();
+    let overlays = written.overlays;
     let out = &campaign.config.out;
     let io = |path: &Path| {
         let path = path.to_path_buf();
@@ -329,7 +402,7 @@ fn write_files(campaign: &Campaign) -> Result<f64, OutputError> {
     let Some(curves) = &campaign.curves else {
         // No run was measured: the summary says why each failed.
         tables::write_summary(&summary, &campaign.outcomes, "")?;
-        return Ok(since(t));
+        return Ok(written.seconds + since(t));
     };
     let runs = campaign.scaled_runs();
     let setup = &campaign.dataset.setup;
@@ -351,66 +424,45 @@ fn write_files(campaign: &Campaign) -> Result<f64, OutputError> {
         )?,
     }
     let note = campaign.problems.join("; ");
-    let window_of = |id: &str| {
-        let f = friction.as_ref().ok()?;
-        let i = f.runs.iter().position(|r| r == id)?;
-        f.windows_s.get(i).copied()
-    };
-    // Each run's files, and the campaign's figures, drawn in parallel: the
-    // figures are the outputs' cost. Every file is its own, so the bytes
-    // do not depend on the order.
+    // The campaign's figures in parallel. Every file is its own, so the
+    // bytes do not depend on the order.
     let figures_dir = out.join("figures");
     let model = campaign.model.as_ref();
     let simulation = model.and_then(|m| m.model.as_ref());
-    let (overlays, campaign_figures) = rayon::join(
-        || {
-            runs.par_iter()
-                .map(|p| {
-                    let dir = out.join("runs").join(p.id());
-                    tables::timeseries(&dir.join("timeseries.csv"), p)?;
-                    figures::run_figures(&dir, p, setup, window_of(p.id()))?;
-                    overlay::write_overlay(&dir.join("frame_overlay.png"), &campaign.dataset, p)
-                        .map_err(|e| plot_error(&dir, e))
-                })
-                .collect::<Result<Vec<_>, OutputError>>()
-        },
-        || -> Result<(), OutputError> {
-            let jobs: Vec<Box<dyn Fn() -> Result<(), OutputError> + Sync + '_>> = vec![
-                Box::new(|| {
-                    figures::master_figures(
-                        &figures_dir,
-                        &runs,
-                        &curves.all,
-                        model.and_then(|m| m.model.as_ref()),
-                        model.and_then(|m| m.fitted.as_ref()),
-                    )
-                }),
-                Box::new(|| match &friction {
-                    Ok(f) if f.fit.is_some() => {
-                        figures::friction_figure(&figures_dir.join("friction_fit"), &runs, f)
-                    }
-                    _ => Ok(()),
-                }),
-                Box::new(|| {
-                    figures::critical_length_figure(
-                        &figures_dir.join("critical_length"),
-                        &runs,
-                        model.and_then(|m| m.comparison.model_critical_length_star),
-                    )
-                }),
-                Box::new(|| match simulation {
-                    Some(m) => figures::simulation_figure(&figures_dir.join("simulation"), m),
-                    None => Ok(()),
-                }),
-            ];
-            jobs.par_iter().try_for_each(|job| job())
-        },
-    );
-    let overlays = overlays?;
-    campaign_figures?;
+    {
+        let jobs: Vec<Box<dyn Fn() -> Result<(), OutputError> + Sync + '_>> = vec![
+            Box::new(|| {
+                figures::master_figures(
+                    &figures_dir,
+                    &runs,
+                    &curves.all,
+                    model.and_then(|m| m.model.as_ref()),
+                    model.and_then(|m| m.fitted.as_ref()),
+                )
+            }),
+            Box::new(|| match &friction {
+                Ok(f) if f.fit.is_some() => {
+                    figures::friction_figure(&figures_dir.join("friction_fit"), &runs, f)
+                }
+                _ => Ok(()),
+            }),
+            Box::new(|| {
+                figures::critical_length_figure(
+                    &figures_dir.join("critical_length"),
+                    &runs,
+                    model.and_then(|m| m.comparison.model_critical_length_star),
+                )
+            }),
+            Box::new(|| match simulation {
+                Some(m) => figures::simulation_figure(&figures_dir.join("simulation"), m),
+                None => Ok(()),
+            }),
+        ];
+        jobs.par_iter().try_for_each(|job| job())?;
+    }
     tables::write_summary(&summary, &campaign.outcomes, &note)?;
     tables::write_master_csv(&out.join("master_curves.csv"), curves)?;
-    let outputs_s = since(t);
+    let outputs_s = written.seconds + since(t);
     let friction_figure = friction.as_ref().is_ok_and(|f| f.fit.is_some());
     html::write_html(
         &out.join("report.html"),

@@ -262,10 +262,21 @@ pub struct ViewTrace {
     pub unusable: bool,
 }
 
-/// Median of a sample of `values` (every `step`-th).
-fn sampled_median(values: &[f32], step: usize) -> f32 {
-    let mut s: Vec<f32> = values.iter().step_by(step.max(1)).copied().collect();
-    crate::stats::median_by(&mut s, f32::total_cmp).unwrap_or(0.0)
+/// The upper median of `values` in `f32::total_cmp`'s order (0 when
+/// empty), selected on that order's integer keys: the same element, and
+/// integers compare several times faster (the medians were a tenth of the
+/// tracer's time).
+fn median_f32(values: &[f32]) -> f32 {
+    // total_cmp's key: the bits as i32, the magnitude bits flipped for
+    // negative numbers. The map is its own inverse.
+    let key = |bits: i32| bits ^ ((((bits >> 31) as u32) >> 1) as i32);
+    let mut keys: Vec<i32> = values.iter().map(|v| key(v.to_bits() as i32)).collect();
+    if keys.is_empty() {
+        return 0.0;
+    }
+    let mid = keys.len() / 2;
+    let k = *keys.select_nth_unstable(mid).1;
+    f32::from_bits(key(k) as u32)
 }
 
 /// Trace the wire in one view.
@@ -383,7 +394,7 @@ fn inverse_gain(frame: &Frame, background: &Background, roi: Roi) -> Option<f32>
             ratios.push(row[c] * inverse[c]);
         }
     }
-    let gain = sampled_median(&ratios, 1);
+    let gain = median_f32(&ratios);
     (gain >= MIN_GAIN).then(|| 1.0 / gain)
 }
 
@@ -409,9 +420,9 @@ fn darkness_threshold(
             }
         }
     }
-    let centre = sampled_median(&considered, 1);
+    let centre = median_f32(&considered);
     let deviations: Vec<f32> = considered.iter().map(|d| (d - centre).abs()).collect();
-    let sigma = 1.4826 * sampled_median(&deviations, 1);
+    let sigma = 1.4826 * median_f32(&deviations);
     centre + threshold_sigma * sigma.max(1e-4)
 }
 
@@ -576,33 +587,60 @@ fn flood_fill(
     const OUTSIDE: u8 = 2;
     let (w, h) = values.size();
     // Each pixel is compared with the threshold once, however many of its
-    // neighbours are wire.
-    let mut state = vec![UNSEEN; w * h];
+    // neighbours are wire. The states are padded with a border of OUTSIDE,
+    // so that a pixel's eight neighbours are fixed offsets with no bounds
+    // to clamp (the clamped ranges were a third of the tracer's time).
+    let pw = w + 2;
+    let mut state = vec![UNSEEN; pw * (h + 2)];
+    state[..pw].fill(OUTSIDE);
+    state[(h + 1) * pw..].fill(OUTSIDE);
+    for r in 1..=h {
+        state[r * pw] = OUTSIDE;
+        state[r * pw + w + 1] = OUTSIDE;
+    }
+    let at = |r: usize, c: usize| (r + 1) * pw + c + 1;
     let mut bounds: Vec<Option<(usize, usize)>> = vec![None; h];
     let mut stack: Vec<(usize, usize)> = Vec::with_capacity(4 * h);
     for &s in seeds {
-        if state[s] != INSIDE {
-            state[s] = INSIDE;
-            stack.push((s / w, s % w));
+        let (r, c) = (s / w, s % w);
+        if state[at(r, c)] != INSIDE {
+            state[at(r, c)] = INSIDE;
+            stack.push((r, c));
         }
     }
+    // The neighbours in the order rows then columns.
+    const AROUND: [(isize, isize); 8] = [
+        (-1, -1),
+        (-1, 0),
+        (-1, 1),
+        (0, -1),
+        (0, 1),
+        (1, -1),
+        (1, 0),
+        (1, 1),
+    ];
     while let Some((r, c)) = stack.pop() {
         bounds[r] = Some(bounds[r].map_or((c, c), |(a, b)| (a.min(c), b.max(c))));
-        for rr in r.saturating_sub(1)..=(r + 1).min(h - 1) {
-            for cc in c.saturating_sub(1)..=(c + 1).min(w - 1) {
-                let j = rr * w + cc;
-                if state[j] == UNSEEN {
-                    state[j] = if values.get(rr, cc) > threshold {
-                        stack.push((rr, cc));
-                        INSIDE
-                    } else {
-                        OUTSIDE
-                    };
-                }
+        let here = at(r, c);
+        for (dr, dc) in AROUND {
+            let j = here.wrapping_add_signed(dr * pw as isize + dc);
+            if state[j] == UNSEEN {
+                // Not on the border: a real pixel.
+                let (rr, cc) = (r.wrapping_add_signed(dr), c.wrapping_add_signed(dc));
+                state[j] = if values.get(rr, cc) > threshold {
+                    stack.push((rr, cc));
+                    INSIDE
+                } else {
+                    OUTSIDE
+                };
             }
         }
     }
-    (state.iter().map(|&v| v == INSIDE).collect(), bounds)
+    let mut inside = Vec::with_capacity(w * h);
+    for r in 0..h {
+        inside.extend(state[at(r, 0)..at(r, 0) + w].iter().map(|&v| v == INSIDE));
+    }
+    (inside, bounds)
 }
 
 /// Correlate a row-major `w x h` image with `across` along its rows and
@@ -736,6 +774,35 @@ fn gaussian_kernel(sigma: f32) -> Vec<f32> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_integer_key_median_is_the_total_order_median() {
+        // Negative, positive, zeros of both signs, ties, odd and even counts.
+        let mut x = 0x2545_f491_u32;
+        for n in [1usize, 2, 3, 10, 101, 1000] {
+            let values: Vec<f32> = (0..n)
+                .map(|i| {
+                    x ^= x << 13;
+                    x ^= x >> 17;
+                    x ^= x << 5;
+                    match i % 7 {
+                        0 => -0.0,
+                        1 => 0.0,
+                        2 => 0.25,
+                        _ => (x as f32 / u32::MAX as f32 - 0.5) * 3.0,
+                    }
+                })
+                .collect();
+            let mut sorted = values.clone();
+            sorted.sort_by(f32::total_cmp);
+            assert_eq!(
+                median_f32(&values).to_bits(),
+                sorted[n / 2].to_bits(),
+                "n = {n}"
+            );
+        }
+        assert_eq!(median_f32(&[]), 0.0);
+    }
 
     #[test]
     fn median_background_ignores_what_passes_through_a_few_frames() {
