@@ -242,9 +242,9 @@ pub struct ModelStage {
     seconds: f64,
 }
 
-/// 6. The model, on dimensionless axes, and 7. provenance (the inputs'
-/// hashes) beside it: the kappa0 fit is one sequence of simulations, so a
-/// core is free for the hashing.
+/// Stages 6, the model on dimensionless axes, and 7, provenance (the
+/// inputs' hashes) beside it: the kappa0 fit is one sequence of
+/// simulations, so a core is free for the hashing.
 fn model_stage(campaign: &Campaign, progress: &dyn Progress) -> ModelStage {
     if campaign.curves.is_none() {
         // No run was measured: nothing to model or to hash for.
