@@ -97,7 +97,7 @@ fn natural_curvature_is_not_read_as_a_tilt() {
         ..PipelineConfig::default()
     };
     let campaign = pipeline::run(&pc, &Silent).unwrap();
-    let (mut errors, mut refitted) = (Vec::new(), 0);
+    let mut refitted = 0;
     for o in &campaign.outcomes {
         let RunOutcome::Ok { run, .. } = o else {
             panic!("a run failed: {o:?}");
@@ -109,6 +109,34 @@ fn natural_curvature_is_not_read_as_a_tilt() {
             "{}: {tilt:?}",
             run.measurement.run_id
         );
+        refitted += run
+            .frames
+            .iter()
+            .filter(|f| f.all_modes.iter().any(|&a| a))
+            .count();
+    }
+    let (rms, n) = energy_after_buckling(&campaign, &truth, 360.0);
+    eprintln!(
+        "after buckling at 360 mm/s: {:.1} % RMS over {n} frames; {refitted} frames fitted with all modes",
+        100.0 * rms,
+    );
+    assert!(n >= 8 && rms < 0.05, "{:.1} %", 100.0 * rms);
+    assert!(refitted > 0);
+}
+
+/// The RMS relative energy error over the frames of the runs at
+/// `speed_mm_s` between their true critical length and their stop, and
+/// how many frames.
+fn energy_after_buckling(
+    campaign: &pipeline::Campaign,
+    truth: &spaghetti::synth::truth::Truth,
+    speed_mm_s: f64,
+) -> (f64, usize) {
+    let mut errors = Vec::new();
+    for o in &campaign.outcomes {
+        let RunOutcome::Ok { run, .. } = o else {
+            continue;
+        };
         let t = truth
             .runs
             .iter()
@@ -118,11 +146,10 @@ fn natural_curvature_is_not_read_as_a_tilt() {
             continue;
         };
         for f in &run.frames {
-            refitted += usize::from(f.all_modes.iter().any(|&a| a));
             let (Some(e), ft) = (f.energies, &t.frames[f.measurement.index]) else {
                 continue;
             };
-            if t.nominal_speed_mm_s == 360.0
+            if t.nominal_speed_mm_s == speed_mm_s
                 && ft.length_mm > lcr * t.bending_length_mm
                 && ft.time_s <= t.stop_time_s
             {
@@ -131,13 +158,48 @@ fn natural_curvature_is_not_read_as_a_tilt() {
         }
     }
     let rms = (errors.iter().map(|e| e * e).sum::<f64>() / errors.len() as f64).sqrt();
+    (rms, errors.len())
+}
+
+#[test]
+fn a_full_period_exposure_keeps_the_energy_after_buckling() {
+    // The paper's camera: 60 fps, every frame exposed for its whole period
+    // (written 0.0166666 s), a slightly curved wire. Its fastest run folds
+    // beyond ten modes before the stop (slopes up to 2): with the modes'
+    // curvature alone the energy there was 5 to 13 % high (6.2 % RMS here;
+    // the residual's curvature brings it to 1.0). Blur is not the cause:
+    // issue 16's paper-like campaign (7 speeds) exposed for 2 ms instead
+    // gave the same frame errors within 1 % (-1.6 to +3.0 % against -0.6
+    // to +2.9).
+    let mut cfg = SynthConfig::default();
+    cfg.campaign.speeds_mm_s = vec![90.0, 360.0];
+    cfg.campaign.repeats = 1;
+    cfg.campaign.kappa0_range = [0.04, 0.06];
+    cfg.camera.fps = 60.0;
+    cfg.camera.exposure_s = 0.0166666;
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("paper");
+    let truth = synth::write_campaign(&cfg, 3, "test", &data, &Silent).unwrap();
+    let pc = PipelineConfig {
+        data,
+        out: dir.path().join("out"),
+        ..PipelineConfig::default()
+    };
+    let campaign = pipeline::run(&pc, &Silent).unwrap();
+    assert_eq!(campaign.counts().failed, 0);
+    let (rms, n) = energy_after_buckling(&campaign, &truth, 360.0);
+    let limited: usize = campaign
+        .outcomes
+        .iter()
+        .filter_map(|o| o.scaled())
+        .map(|p| p.run.frames.iter().filter(|f| f.basis_limited).count())
+        .sum();
     eprintln!(
-        "after buckling at 360 mm/s: {:.1} % RMS over {} frames; {refitted} frames fitted with all modes",
-        100.0 * rms,
-        errors.len()
+        "after buckling at 360 mm/s: {:.1} % RMS over {n} frames, {limited} flagged basis_limited",
+        100.0 * rms
     );
-    assert!(errors.len() >= 8 && rms < 0.05, "{:.1} %", 100.0 * rms);
-    assert!(refitted > 0);
+    assert!(n >= 6 && rms < 0.05, "{:.1} %", 100.0 * rms);
+    assert!(limited > 0);
 }
 
 #[test]
