@@ -266,7 +266,20 @@ fn model_stage(campaign: &Campaign, progress: &dyn Progress) -> ModelStage {
             )),
             _ => None,
         },
-        || recording::input_files(&campaign.dataset),
+        || {
+            // The frames were hashed as they were decoded.
+            let known = campaign
+                .outcomes
+                .iter()
+                .filter_map(|o| match o {
+                    RunOutcome::Ok { run, .. } => Some(&run.measurement.frame_hashes),
+                    RunOutcome::Failed { .. } => None,
+                })
+                .flatten()
+                .cloned()
+                .collect();
+            recording::input_files(&campaign.dataset, &known)
+        },
     );
     ModelStage {
         model,

@@ -179,6 +179,19 @@ fn provenance_hashes_what_is_read_and_special_files_cost_nothing() {
     let bytes = std::fs::read(data.join("runs/u090_r01/daq.csv")).unwrap();
     assert_eq!(first["bytes"], bytes.len() as u64);
     assert_eq!(first["blake3"], blake3::hash(&bytes).to_hex().as_str());
+    // A frame's hash is taken from the bytes it was decoded from: the same.
+    for run in ["u090_r01", "u360_r01"] {
+        let name = format!("runs/{run}/frames/frame_000005.png");
+        let frame = prov["inputs"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|f| f["path"] == name.as_str())
+            .unwrap();
+        let bytes = std::fs::read(data.join(&name)).unwrap();
+        assert_eq!(frame["bytes"], bytes.len() as u64);
+        assert_eq!(frame["blake3"], blake3::hash(&bytes).to_hex().as_str());
+    }
 }
 
 #[test]

@@ -202,6 +202,9 @@ pub struct RunMeasurement {
     pub frames: Vec<FrameMeasurement>,
     /// Frames decoded.
     pub frames_decoded: usize,
+    /// Each frame file read, with its size and hash from the bytes decoded
+    /// (provenance reads no frame again).
+    pub frame_hashes: Vec<(std::path::PathBuf, recording::FileHash)>,
     /// The load-cell force `(run time (s), force (N))` from time zero to
     /// the stop: every sample, or for a log of more than
     /// [`FORCE_SERIES_POINTS`] samples the means of consecutive bins of
@@ -220,6 +223,7 @@ pub struct RunMeasurement {
 struct Decoded {
     frame: Frame,
     note: FrameNote,
+    hash: recording::FileHash,
     /// All white or all black.
     flat: bool,
     /// Mean brightness of the LED's ROI (grey levels); NaN if flat.
@@ -355,6 +359,7 @@ pub fn measure_run(
         speed_se_mm_s: speed_fit.map(|f| f.1),
         frames,
         frames_decoded: files.frame_count,
+        frame_hashes: streamed.hashes,
         force_series,
         daq_end_s: daq.file.summary.last_s - daq.edge.time_s,
         implausible,
@@ -489,6 +494,8 @@ struct Streamed {
     traces: Vec<Option<Vec<ViewTrace>>>,
     /// Frames that could not be read or decoded, with why.
     corrupt: Vec<(usize, String)>,
+    /// The frame files decoded, with their sizes and hashes.
+    hashes: Vec<(std::path::PathBuf, recording::FileHash)>,
 }
 
 /// The streaming's state between chunks.
@@ -508,6 +515,7 @@ struct Stream<'a> {
     flat_frames: Vec<usize>,
     /// Frames whose file could not be read or decoded, with why.
     corrupt: Vec<(usize, String)>,
+    hashes: Vec<(std::path::PathBuf, recording::FileHash)>,
 }
 
 /// Decode every frame once, in chunks of `settings.chunk_frames`: the
@@ -539,6 +547,7 @@ fn stream_frames(
         colour_warned: false,
         flat_frames: Vec::new(),
         corrupt: Vec::new(),
+        hashes: Vec::with_capacity(files.frame_count),
     };
     let chunk = settings.chunk_frames.max(1);
     for start in (0..files.frame_count).step_by(chunk) {
@@ -559,6 +568,7 @@ fn stream_frames(
         led_means: st.led_means,
         traces: st.traces,
         corrupt: st.corrupt,
+        hashes: st.hashes,
     })
 }
 
@@ -574,7 +584,7 @@ fn decode_chunk(
     frames
         .into_par_iter()
         .map(|k| {
-            let (frame, note) = recording::read_frame(files, k)?;
+            let (frame, note, hash) = recording::read_frame_hashed(files, k)?;
             let flat = is_flat(&frame.pixels);
             let led = if flat {
                 f64::NAN
@@ -595,6 +605,7 @@ fn decode_chunk(
             Ok(Decoded {
                 frame,
                 note,
+                hash,
                 flat,
                 led,
                 traced,
@@ -631,6 +642,7 @@ impl Stream<'_> {
             let Decoded {
                 frame,
                 note,
+                hash,
                 flat,
                 led,
                 traced,
@@ -642,6 +654,7 @@ impl Stream<'_> {
                     continue;
                 }
             };
+            self.hashes.push((files.frame_path(k), hash));
             self.check_size(dataset, files, k, &frame)?;
             if note == FrameNote::Colour && !self.colour_warned {
                 warnings.push(format!(

@@ -324,12 +324,27 @@ pub struct InputFile {
     pub note: Option<String>,
 }
 
+/// A file's size and hash, taken where it was read.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct FileHash {
+    /// Size (bytes).
+    pub bytes: u64,
+    /// BLAKE3 hash, hex.
+    pub blake3: String,
+}
+
 /// The files the pipeline reads, sorted, with their sizes and BLAKE3 hashes:
 /// setup.toml, and per run its run.toml, daq.csv and frames. Nothing else
 /// in the dataset is opened (an unrelated 4 GB file costs nothing, a FIFO
 /// cannot hang the run); a file that cannot be hashed keeps its entry with
 /// a note.
-pub fn input_files(dataset: &Dataset) -> Vec<InputFile> {
+///
+/// `known` holds the hashes taken as files were read (the frames, as they
+/// were decoded): those files are not read again.
+pub fn input_files(
+    dataset: &Dataset,
+    known: &std::collections::BTreeMap<PathBuf, FileHash>,
+) -> Vec<InputFile> {
     let root = &dataset.root;
     let mut paths = vec![layout::setup(root)];
     for id in &dataset.run_ids {
@@ -345,7 +360,11 @@ pub fn input_files(dataset: &Dataset) -> Vec<InputFile> {
         .par_iter()
         .filter(|p| p.symlink_metadata().is_ok())
         .map(|p| {
-            let (bytes, blake3, note) = match hash_file(p) {
+            let hashed = match known.get(p) {
+                Some(h) => Ok((h.bytes, h.blake3.clone())),
+                None => hash_file(p),
+            };
+            let (bytes, blake3, note) = match hashed {
                 Ok((bytes, hash)) => (bytes, hash, None),
                 Err(note) => (0, String::new(), Some(note)),
             };
@@ -510,6 +529,27 @@ impl RunFiles {
 /// file (a FIFO, a folder) is refused before it is opened: reading a FIFO
 /// would wait forever.
 pub fn read_frame(files: &RunFiles, index: usize) -> Result<(Frame, FrameNote), RecordingError> {
+    let (path, bytes) = frame_bytes(files, index)?;
+    decode_frame(&bytes, &path, index)
+}
+
+/// [`read_frame`], and the frame file's size and BLAKE3 hash from the same
+/// bytes, for provenance: a frame is read once.
+pub fn read_frame_hashed(
+    files: &RunFiles,
+    index: usize,
+) -> Result<(Frame, FrameNote, FileHash), RecordingError> {
+    let (path, bytes) = frame_bytes(files, index)?;
+    let hash = FileHash {
+        bytes: bytes.len() as u64,
+        blake3: blake3::hash(&bytes).to_hex().to_string(),
+    };
+    let (frame, note) = decode_frame(&bytes, &path, index)?;
+    Ok((frame, note, hash))
+}
+
+/// A frame file's path and bytes.
+fn frame_bytes(files: &RunFiles, index: usize) -> Result<(PathBuf, Vec<u8>), RecordingError> {
     let path = files.frame_path(index);
     let meta = std::fs::metadata(&path).map_err(io(&path))?;
     if !meta.is_file() {
@@ -520,7 +560,7 @@ pub fn read_frame(files: &RunFiles, index: usize) -> Result<(Frame, FrameNote), 
         });
     }
     let bytes = std::fs::read(&path).map_err(io(&path))?;
-    decode_frame(&bytes, &path, index)
+    Ok((path, bytes))
 }
 
 /// Decode a PNG's or TIFF's bytes (the format by the path's extension).
