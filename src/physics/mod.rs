@@ -255,9 +255,11 @@ fn frame_physics_capped(
 /// the basis leaves a smooth residual (rho 0.95 and more), and BIC and the
 /// modes' significance, taking it for noise, kept six modes where ten
 /// follow the shape better (a curved wire at 9.8 l: +16 %). Such a view is
-/// fitted with every mode its rows support. The tracer's noise correlates
-/// at 0.53 to 0.77 (10th and 90th percentiles over data-samples and a
-/// curved campaign): at the median, 0.70, a frame above 0.84 is refitted.
+/// fitted with every mode its rows support. The run's correlation is at
+/// least the floor the tracer's smoothing makes (0.78 at its default 1 px),
+/// and the tracer's noise correlates at 0.53 to 0.77 (10th and 90th
+/// percentiles over data-samples and a curved campaign): a view above 0.88
+/// is refitted (about 1 in 100 on data-samples).
 pub const MISFIT_CORRELATION: f64 = 0.5;
 
 /// Each view's median measured row correlation over the run's fits (NaN
@@ -286,6 +288,9 @@ fn refit_misfits(
     rho_floor: f64,
     tilt_rad: &[f64],
 ) {
+    if modes.choice == ModeChoice::Fixed {
+        return;
+    }
     let typical = run_correlations(results, setup.camera.view.len());
     let effective = |rho: f64| {
         let rho = rho.clamp(0.0, 0.95);
@@ -419,11 +424,11 @@ fn mark_basis_limited(results: &mut [FrameResult], max_modes: usize) -> Vec<Vec<
 }
 
 /// The energy of every frame some view of which the modes could not follow
-/// (`limited`, per frame and view), again with those views' residual
-/// slope and curvature added to the modes' ([`energy::ResidualCurvature`],
-/// over [`RESIDUAL_HALF_ROWS`] rows either side). Only there: where the modes follow
-/// the shape the residual is the tracer's noise, and its curvature would
-/// only add energy.
+/// (`limited`, per frame and view), again with those views' residual slope
+/// and curvature added to the modes' ([`energy::ResidualCurvature`], over
+/// [`RESIDUAL_HALF_ROWS`] rows either side). Only there: where the modes
+/// follow the shape, the residual is the tracer's noise, and its curvature
+/// would only add energy.
 fn add_residual_curvature(
     results: &mut [FrameResult],
     limited: &[Vec<bool>],
@@ -460,9 +465,9 @@ fn add_residual_curvature(
 }
 
 /// Fit every frame of a measured run (in parallel), traced by a tracer
-/// with settings `trace` (its smoothing correlates the rows' errors). Fails when
-/// no frame holds enough rows of wire for one mode: such a run says
-/// nothing.
+/// with settings `trace` (its smoothing correlates the rows' errors).
+/// Fails when no frame holds enough rows of wire for one mode: such a run
+/// says nothing.
 pub fn fit_run(
     mut m: RunMeasurement,
     setup: &Setup,
