@@ -16,7 +16,23 @@
 use spaghetti::bench::robustness::{score_rig, table_header};
 use spaghetti::config::PipelineConfig;
 use spaghetti::pipeline::{self, RunOutcome, Silent};
+use spaghetti::synth::truth::Truth;
 use spaghetti::synth::{self, SynthConfig};
+
+/// `cfg`'s campaign made with `seed` in a temporary folder (kept while the
+/// first value lives), its truth, and the pipeline's run of it.
+fn synth_and_run(cfg: &SynthConfig, seed: u64) -> (tempfile::TempDir, Truth, pipeline::Campaign) {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("campaign");
+    let truth = synth::write_campaign(cfg, seed, "test", &data, &Silent).unwrap();
+    let pc = PipelineConfig {
+        data,
+        out: dir.path().join("out"),
+        ..PipelineConfig::default()
+    };
+    let campaign = pipeline::run(&pc, &Silent).unwrap();
+    (dir, truth, campaign)
+}
 
 #[test]
 fn a_tilted_nozzle_is_measured_and_undone_before_the_fit() {
@@ -28,15 +44,7 @@ fn a_tilted_nozzle_is_measured_and_undone_before_the_fit() {
     cfg.campaign.speeds_mm_s = vec![90.0, 360.0];
     cfg.campaign.repeats = 1;
     cfg.rig.nozzle_tilt_deg = [3.0, -2.0];
-    let dir = tempfile::tempdir().unwrap();
-    let data = dir.path().join("tilted");
-    let truth = synth::write_campaign(&cfg, 4, "test", &data, &Silent).unwrap();
-    let pc = PipelineConfig {
-        data,
-        out: dir.path().join("out"),
-        ..PipelineConfig::default()
-    };
-    let campaign = pipeline::run(&pc, &Silent).unwrap();
+    let (_dir, truth, campaign) = synth_and_run(&cfg, 4);
     let b = cfg.rig.bending_rigidity_n_mm2;
     for o in &campaign.outcomes {
         let RunOutcome::Ok { run, .. } = o else {
@@ -88,15 +96,7 @@ fn natural_curvature_is_not_read_as_a_tilt() {
     cfg.campaign.speeds_mm_s = vec![90.0, 360.0];
     cfg.campaign.repeats = 2;
     cfg.campaign.kappa0_range = [0.3, 0.5];
-    let dir = tempfile::tempdir().unwrap();
-    let data = dir.path().join("curved");
-    let truth = synth::write_campaign(&cfg, 5, "test", &data, &Silent).unwrap();
-    let pc = PipelineConfig {
-        data,
-        out: dir.path().join("out"),
-        ..PipelineConfig::default()
-    };
-    let campaign = pipeline::run(&pc, &Silent).unwrap();
+    let (_dir, truth, campaign) = synth_and_run(&cfg, 5);
     let mut refitted = 0;
     for o in &campaign.outcomes {
         let RunOutcome::Ok { run, .. } = o else {
@@ -129,7 +129,7 @@ fn natural_curvature_is_not_read_as_a_tilt() {
 /// how many frames.
 fn energy_after_buckling(
     campaign: &pipeline::Campaign,
-    truth: &spaghetti::synth::truth::Truth,
+    truth: &Truth,
     speed_mm_s: f64,
 ) -> (f64, usize) {
     let mut errors = Vec::new();
@@ -177,15 +177,7 @@ fn a_full_period_exposure_keeps_the_energy_after_buckling() {
     cfg.campaign.kappa0_range = [0.04, 0.06];
     cfg.camera.fps = 60.0;
     cfg.camera.exposure_s = 0.0166666;
-    let dir = tempfile::tempdir().unwrap();
-    let data = dir.path().join("paper");
-    let truth = synth::write_campaign(&cfg, 3, "test", &data, &Silent).unwrap();
-    let pc = PipelineConfig {
-        data,
-        out: dir.path().join("out"),
-        ..PipelineConfig::default()
-    };
-    let campaign = pipeline::run(&pc, &Silent).unwrap();
+    let (_dir, truth, campaign) = synth_and_run(&cfg, 3);
     assert_eq!(campaign.counts().failed, 0);
     let (rms, n) = energy_after_buckling(&campaign, &truth, 360.0);
     let limited: usize = campaign
