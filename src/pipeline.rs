@@ -227,7 +227,7 @@ pub fn run_and_write(
     );
     campaign.add_model(stage);
     progress.start("writing outputs", 0);
-    let outputs_s = writer.finish(&campaign, runs?)?;
+    let outputs_s = writer.finish(&campaign, runs)?;
     Ok((campaign, outputs_s))
 }
 

@@ -312,7 +312,7 @@ fn plot_error(path: &Path, e: plot::PlotError) -> OutputError {
 /// and record this run's. Returns the files' stage time (s).
 pub fn write(campaign: &Campaign, folder: &OutFolder) -> Result<f64, OutputError> {
     let writer = Writer::start(folder);
-    let runs = writer.runs(campaign)?;
+    let runs = writer.runs(campaign);
     writer.finish(campaign, runs)
 }
 
@@ -380,11 +380,29 @@ impl<'a> Writer<'a> {
 
     /// The campaign's files (with `runs`, what [`Writer::runs`] wrote),
     /// then the manifest. Returns the outputs' time (s): both steps', not
-    /// the model's between them.
-    pub fn finish(self, campaign: &Campaign, runs: RunFilesWritten) -> Result<f64, OutputError> {
-        let outputs_s = write_campaign_files(campaign, runs)?;
+    /// the model's between them. When a run's file could not be written,
+    /// the campaign's are still written, and then that error returned.
+    pub fn finish(
+        self,
+        campaign: &Campaign,
+        runs: Result<RunFilesWritten, OutputError>,
+    ) -> Result<f64, OutputError> {
+        let (written, failed) = match runs {
+            Ok(w) => (w, None),
+            Err(e) => {
+                let none = RunFilesWritten {
+                    overlays: vec![None; campaign.scaled_runs().len()],
+                    seconds: 0.0,
+                };
+                (none, Some(e))
+            }
+        };
+        let outputs_s = write_campaign_files(campaign, written)?;
         replace_manifest(self.folder.path(), &self.before)?;
-        Ok(outputs_s)
+        match failed {
+            Some(e) => Err(e),
+            None => Ok(outputs_s),
+        }
     }
 }
 

@@ -259,28 +259,32 @@ fn frame_physics_capped(
 /// least the floor the tracer's smoothing makes (0.78 at its default 1 px),
 /// and the tracer's noise correlates at 0.53 to 0.77 (10th and 90th
 /// percentiles over data-samples and a curved campaign): a view above 0.88
-/// is refitted (about 1 in 100 on data-samples).
+/// is refitted when its residual is also over [`BASIS_LIMIT`] times the
+/// run's median (a straight wire's correlated wiggle is not a shape the
+/// modes miss).
 pub const MISFIT_CORRELATION: f64 = 0.5;
 
-/// Each view's median measured row correlation over the run's fits (NaN
-/// where none was measured).
-fn run_correlations(results: &[FrameResult], views: usize) -> Vec<f64> {
+/// Each view's median of `of` over the run's fits (NaN values left out;
+/// NaN where none is left).
+fn view_medians(results: &[FrameResult], views: usize, of: impl Fn(&ModeFit) -> f64) -> Vec<f64> {
     (0..views)
         .map(|v| {
-            let measured: Vec<f64> = results
+            let values: Vec<f64> = results
                 .iter()
                 .filter_map(|r| r.fits.get(v)?.as_ref())
-                .map(|f| f.residual_correlation)
-                .filter(|c| c.is_finite())
+                .map(&of)
+                .filter(|x| !x.is_nan())
                 .collect();
-            crate::stats::median(&measured)
+            crate::stats::median(&values)
         })
         .collect()
 }
 
-/// Refit with every mode the views whose residuals' correlation is the
-/// shape's, not the noise's ([`MISFIT_CORRELATION`] of the run's,
-/// [`run_correlations`]).
+/// Refit with every mode the views whose residual is the shape's, not the
+/// noise's: correlated beyond [`MISFIT_CORRELATION`] of the run's median
+/// correlation, and larger than [`BASIS_LIMIT`] times the run's median
+/// residual (a residual at the noise's level says nothing of the shape,
+/// however correlated).
 fn refit_misfits(
     results: &mut [FrameResult],
     setup: &Setup,
@@ -291,7 +295,9 @@ fn refit_misfits(
     if modes.choice == ModeChoice::Fixed {
         return;
     }
-    let typical = run_correlations(results, setup.camera.view.len());
+    let views = setup.camera.view.len();
+    let typical = view_medians(results, views, |f| f.residual_correlation);
+    let typical_rms = view_medians(results, views, |f| f.rms_mm);
     let effective = |rho: f64| {
         let rho = rho.clamp(0.0, 0.95);
         (1.0 - rho) / (1.0 + rho)
@@ -302,9 +308,9 @@ fn refit_misfits(
                 let run = typical.get(v).copied().unwrap_or(f64::NAN).max(rho_floor);
                 r.fits[v].as_ref().is_some_and(|f| {
                     let own = f.residual_correlation;
-                    run.is_finite()
-                        && own.is_finite()
+                    own.is_finite()
                         && effective(own.max(rho_floor)) < MISFIT_CORRELATION * effective(run)
+                        && f.rms_mm > BASIS_LIMIT * typical_rms[v]
                 })
             })
             .collect();
@@ -401,9 +407,8 @@ fn mark_basis_limited(results: &mut [FrameResult], max_modes: usize) -> Vec<Vec<
     let mut limited = vec![vec![false; views]; results.len()];
     let rms_of = |r: &FrameResult, v: usize| Some(r.fits.get(v)?.as_ref()?.rms_mm);
     let cap = max_modes.min(modes::MAX_MODES);
-    for v in 0..views {
-        let rms: Vec<f64> = results.iter().filter_map(|r| rms_of(r, v)).collect();
-        let typical = crate::stats::median(&rms);
+    let typical_rms = view_medians(results, views, |f| f.rms_mm);
+    for (v, &typical) in typical_rms.iter().enumerate() {
         if !typical.is_finite() {
             continue;
         }
