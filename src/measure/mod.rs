@@ -832,13 +832,12 @@ fn judge_corrupt(
 /// Every frame at `times` (frame index, run time s), with its force
 /// averaged over its exposure (`forces`, N) and its centreline.
 fn frames_from_zero(
-    traces: Vec<Option<Vec<ViewTrace>>>,
+    mut traces: Vec<Option<Vec<ViewTrace>>>,
     times: &[(usize, f64)],
     forces: Vec<Option<f64>>,
     setup: &crate::recording::format::Setup,
     settings: &MeasureSettings,
 ) -> Vec<FrameMeasurement> {
-    let mut traces: Vec<Option<Vec<ViewTrace>>> = traces;
     times
         .iter()
         .zip(forces)

@@ -319,7 +319,7 @@ mod tests {
             .map(|k: i32| (-f64::from(k * k) / 2.0).exp())
             .collect();
         let norm: f64 = kernel.iter().sum();
-        let (mut loose_extra, mut floored_extra, mut floored_one, mut default_extra) = (0, 0, 0, 0);
+        let (mut loose_extra, mut floored_extra, mut floored_one, mut tested_extra) = (0, 0, 0, 0);
         for seed in 0..20 {
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
             let white: Vec<f64> = (0..86)
@@ -333,22 +333,24 @@ mod tests {
                 })
                 .collect();
             // BIC alone (no significance test), without and with the floor;
-            // then the default, with both.
+            // then without the floor but with the significance test.
             let rho = smoothing_correlation(1.0);
             let loose = fit_significant(&points, 60.0, 10, ModeChoice::Bic, 0.0, 0.0).unwrap();
             let floored = fit_significant(&points, 60.0, 10, ModeChoice::Bic, rho, 0.0).unwrap();
-            let default = fit_modes_correlated(&points, 60.0, 10, ModeChoice::Bic, rho).unwrap();
+            let tested =
+                fit_significant(&points, 60.0, 10, ModeChoice::Bic, 0.0, MODE_T_MIN).unwrap();
             loose_extra += loose.modes() - 1;
             floored_extra += floored.modes() - 1;
             floored_one += usize::from(floored.modes() == 1);
-            default_extra += default.modes() - 1;
+            tested_extra += tested.modes() - 1;
         }
         eprintln!(
-            "noise modes over 20 wires by BIC: {loose_extra} without the floor, {floored_extra} with it; {default_extra} with the significance test too"
+            "noise modes over 20 wires by BIC: {loose_extra} without the floor, {floored_extra} with it; {tested_extra} without it but with the significance test"
         );
+        // Each guard alone drops noise modes BIC keeps.
         assert!(
-            default_extra <= floored_extra,
-            "{default_extra} vs {floored_extra}"
+            tested_extra < loose_extra,
+            "{tested_extra} vs {loose_extra}"
         );
         assert!(
             floored_extra < loose_extra,

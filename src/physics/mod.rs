@@ -252,7 +252,7 @@ fn frame_physics_capped(
 /// than the run's typical frame's that they count as fewer than this
 /// fraction of its effective rows (`m (1 - rho) / (1 + rho)`) has not
 /// measured its noise but the shape the modes leave: a wire folded beyond
-/// the basis leaves a smooth residual (rho 0.95 and more), and BIC and the
+/// the basis leaves a smooth residual (rho 0.93 and more), and BIC and the
 /// modes' significance, taking it for noise, kept six modes where ten
 /// follow the shape better (a curved wire at 9.8 l: +16 %). Such a view is
 /// fitted with every mode its rows support. The run's correlation is at

@@ -80,7 +80,7 @@ impl DaqSamples for DaqLog {
 pub struct DaqSummary {
     /// Number of samples.
     pub samples: usize,
-    /// Time of the first and the last sample (s).
+    /// Time of the first sample (s).
     pub first_s: f64,
     /// Time of the last sample (s).
     pub last_s: f64,
