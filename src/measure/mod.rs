@@ -602,6 +602,15 @@ fn decode_chunk(
                 }
                 _ => None,
             };
+            let mut frame = frame;
+            if traced.is_some() || st.ready.is_some() {
+                // Nothing needs its pixels any more (only the frames before
+                // the background is known wait for it): freed here, on the
+                // thread that decodes the next frame into the same memory.
+                // A chunk of frames held until it was sorted cost fresh
+                // pages at every chunk, a fifth of the vision stage.
+                frame.pixels = Vec::new();
+            }
             Ok(Decoded {
                 frame,
                 note,

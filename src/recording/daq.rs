@@ -1,13 +1,16 @@
-//! `daq.csv` read as a stream, as often as a stage needs it, never held
-//! whole: memory stays flat however long the log (a 10-million-line log
-//! held as three `Vec<f64>` took 240 MB, and the sort of the LED's levels
-//! as much again).
+//! `daq.csv` read as a stream, as often as a stage needs it, held whole
+//! only when it is short: memory stays flat however long the log (a
+//! 10-million-line log held as three `Vec<f64>` took 240 MB, and the sort
+//! of the LED's levels as much again).
 //!
 //! The first read checks every line ([`scan_daq`]); the stages after it
 //! (the LED's edge, the tare, each frame's exposure mean, the motor's stop,
 //! the force series) each read it again through [`DaqSamples`], parsing
-//! the same lines the same way. A [`DaqLog`] in memory is a source too,
-//! for tests and small logs.
+//! the same lines the same way. A log of at most [`HOLD_SAMPLES`] samples
+//! (6.3 MB at most) is kept by the first read and the later ones go through
+//! it instead of the file: parsing the same few thousand lines five times
+//! was a twentieth of the vision stage. A [`DaqLog`] in memory is a
+//! source too, for tests.
 
 use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
@@ -93,7 +96,13 @@ impl DaqSummary {
     }
 }
 
-/// `daq.csv` on disk, checked once, read again by every stage.
+/// A log of at most this many samples is held in memory after its first
+/// read (three f64 each: 6.3 MB); a longer one is read from the file again
+/// by each stage.
+pub const HOLD_SAMPLES: usize = 1 << 18;
+
+/// `daq.csv` on disk, checked once, read again by every stage (from memory
+/// when it is short).
 #[derive(Debug, Clone)]
 pub struct DaqFile {
     path: PathBuf,
@@ -102,6 +111,25 @@ pub struct DaqFile {
     max_gap_s: f64,
     /// What the checking read found.
     pub summary: DaqSummary,
+    /// The samples, when there are at most [`HOLD_SAMPLES`].
+    held: Option<Held>,
+}
+
+/// A short log's samples, shared by the clones of its [`DaqFile`].
+#[derive(Clone)]
+struct Held(std::sync::Arc<DaqLog>);
+
+impl std::fmt::Debug for Held {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{} samples held", self.0.time_s.len())
+    }
+}
+
+impl DaqFile {
+    /// Whether the samples are held in memory (the log is short).
+    pub fn is_held(&self) -> bool {
+        self.held.is_some()
+    }
 }
 
 impl DaqSamples for DaqFile {
@@ -109,6 +137,9 @@ impl DaqSamples for DaqFile {
         &self,
         each: &mut dyn FnMut(Sample) -> ControlFlow<()>,
     ) -> Result<(), RecordingError> {
+        if let Some(Held(log)) = &self.held {
+            return log.for_each_sample(each);
+        }
         let file = std::fs::File::open(&self.path).map_err(io(&self.path))?;
         // The same parser and checks as the first read: the lines parse the
         // same way each time.
@@ -133,11 +164,34 @@ pub fn scan_daq(
     bits: u32,
     rate_hz: f64,
     max_gap_s: f64,
+    each: impl FnMut(Sample),
+) -> Result<(DaqFile, Vec<String>), RecordingError> {
+    scan_holding(path, bits, rate_hz, max_gap_s, HOLD_SAMPLES, each)
+}
+
+/// [`scan_daq`], holding the samples of a log of at most `hold`.
+fn scan_holding(
+    path: &Path,
+    bits: u32,
+    rate_hz: f64,
+    max_gap_s: f64,
+    hold: usize,
     mut each: impl FnMut(Sample),
 ) -> Result<(DaqFile, Vec<String>), RecordingError> {
     let file = std::fs::File::open(path).map_err(io(path))?;
+    // Kept while there are at most `hold`, dropped past them.
+    let mut kept = Some(DaqLog::default());
     let (summary, warnings) = stream(file, path, bits, rate_hz, max_gap_s, &mut |s| {
         each(s);
+        if let Some(log) = &mut kept {
+            if log.time_s.len() < hold {
+                log.time_s.push(s.time_s);
+                log.load_count.push(s.load);
+                log.led_count.push(s.led);
+            } else {
+                kept = None;
+            }
+        }
         ControlFlow::Continue(())
     })?;
     let summary = check_length(summary, path)?;
@@ -148,6 +202,7 @@ pub fn scan_daq(
             rate_hz,
             max_gap_s,
             summary,
+            held: kept.map(|log| Held(std::sync::Arc::new(log))),
         },
         warnings,
     ))
@@ -375,6 +430,46 @@ fn parse_number(field: &[u8]) -> Option<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_held_log_gives_the_samples_the_file_gives() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("daq.csv");
+        let mut text = String::from("time_s,load_count,led_count\n");
+        for i in 0..500 {
+            let led = if i > 200 { 900 } else { 3 };
+            text.push_str(&format!("{:.3},{},{led}\n", f64::from(i) * 1e-3, 500 + i % 7));
+        }
+        std::fs::write(&path, text).unwrap();
+        let read = |file: &DaqFile| {
+            let mut all = Vec::new();
+            file.for_each_sample(&mut |s| {
+                all.push(s);
+                ControlFlow::Continue(())
+            })
+            .unwrap();
+            all
+        };
+        let mut scanned = Vec::new();
+        let (held, _) = scan_holding(&path, 10, 1000.0, 0.1, 500, |s| scanned.push(s)).unwrap();
+        let (streamed, _) = scan_holding(&path, 10, 1000.0, 0.1, 499, |_| {}).unwrap();
+        assert!(held.is_held() && !streamed.is_held());
+        assert_eq!(scanned.len(), 500);
+        assert_eq!(read(&held), scanned);
+        assert_eq!(read(&streamed), scanned);
+        // A stage that stops early stops at the same sample.
+        let mut n = 0;
+        held.for_each_sample(&mut |s| {
+            n += 1;
+            if s.index == 41 {
+                ControlFlow::Break(())
+            } else {
+                ControlFlow::Continue(())
+            }
+        })
+        .unwrap();
+        assert_eq!(n, 42);
+    }
 
     #[test]
     fn whole_counts_read_as_the_float_parser_reads_them() {

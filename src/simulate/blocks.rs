@@ -115,6 +115,18 @@ fn eliminate<const C: usize>(
     Ok(())
 }
 
+crate::simd::dispatch! {
+    fn factorize(system: &BlockSystem, lu: &mut BlockLu) -> Result<(), Singular> {
+        system.factorize_portable(lu)
+    }
+}
+
+crate::simd::dispatch! {
+    fn solve(lu: &BlockLu, rhs: &mut [f64]) {
+        lu.solve_portable(rhs)
+    }
+}
+
 impl BlockSystem {
     /// Number of nodes (intervals + 1).
     pub fn nodes(&self) -> usize {
@@ -125,7 +137,7 @@ impl BlockSystem {
     /// reusing `lu`'s storage (on AVX2 when the CPU has it: the same
     /// arithmetic, twice as wide).
     pub fn factorize_into(&self, lu: &mut BlockLu) -> Result<(), Singular> {
-        crate::simd::run(true, || self.factorize_portable(lu))
+        factorize(true, self, lu)
     }
 
     #[inline(always)]
@@ -170,7 +182,7 @@ impl BlockLu {
     /// first conditions, 6 per interval, 3 last conditions) and receives the
     /// solution in unknown order (6 per node).
     pub fn solve(&self, rhs: &mut [f64]) {
-        crate::simd::run(true, || self.solve_portable(rhs))
+        solve(true, self, rhs)
     }
 
     #[inline(always)]

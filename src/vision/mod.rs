@@ -302,21 +302,14 @@ pub fn trace_view(
     };
     let across = gaussian_kernel(settings.smoothing_across_px);
     let along = gaussian_kernel(settings.smoothing_px);
-    let mut smooth = Smoothed::new(wu, hu, &across, &along, |r, out| {
-        let start = (r0 as usize + r) * width + c0 as usize;
-        let row = &frame.pixels[start..start + wu];
-        let span = r * wu..(r + 1) * wu;
-        for (((d, &p), &inv), &skip) in out
-            .iter_mut()
-            .zip(row)
-            .zip(&background.inverse[span.clone()])
-            .zip(&spec.ignore[span])
-        {
-            // Computed for every pixel and then selected, which vectorises.
-            let v = 1.0 - p * inv * inv_gain;
-            *d = if skip { 0.0 } else { v };
-        }
-    });
+    let darkness = Darkness {
+        pixels: &frame.pixels[r0 as usize * width + c0 as usize..],
+        width,
+        inverse: &background.inverse,
+        ignore: &spec.ignore,
+        inv_gain,
+    };
+    let mut smooth = Smoothed::new(wu, hu, &across, &along, darkness);
     let first = (first_row(view) - i64::from(r0)).max(0) as usize;
     let threshold = darkness_threshold(&mut smooth, spec, first, settings.threshold_sigma);
 
@@ -336,8 +329,8 @@ pub fn trace_view(
             ..Default::default()
         };
     }
-    let (wire, bounds) = flood_fill(&mut smooth, threshold, &seeds);
-    let (mut trace, peaks, last_row) = trace_rows(&mut smooth, &wire, &bounds, first, settings);
+    let wire = flood_fill(&mut smooth, threshold, &seeds);
+    let (mut trace, peaks, last_row) = trace_rows(&mut smooth, &wire, first, settings);
     let offset = |[c, r]: [f64; 2]| [c + f64::from(c0), r + f64::from(r0)];
     trace.points = trace.points.into_iter().map(offset).collect();
     trace.tip_px = tip(&mut smooth, &peaks, last_row).map(offset);
@@ -351,6 +344,40 @@ pub fn trace_view(
         trace.raw_points.retain(|p| p[1] <= tip_row);
     }
     trace
+}
+
+/// A view's darkness, the fraction of its background's light a pixel
+/// stops (0 where ignored), row by row.
+struct Darkness<'a> {
+    /// The frame's pixels from the view's first (grey levels).
+    pixels: &'a [f32],
+    /// The frame's width (px).
+    width: usize,
+    /// The background's reciprocal, per pixel of the view.
+    inverse: &'a [f32],
+    /// The pixels to ignore, per pixel of the view.
+    ignore: &'a [bool],
+    /// The frame's gain against its background, inverted.
+    inv_gain: f32,
+}
+
+impl smooth::Rows for Darkness<'_> {
+    #[inline(always)]
+    fn fill(&mut self, r: usize, out: &mut [f32]) {
+        let wu = out.len();
+        let row = &self.pixels[r * self.width..r * self.width + wu];
+        let span = r * wu..(r + 1) * wu;
+        for (((d, &p), &inv), &skip) in out
+            .iter_mut()
+            .zip(row)
+            .zip(&self.inverse[span.clone()])
+            .zip(&self.ignore[span])
+        {
+            // Computed for every pixel and then selected, which vectorises.
+            let v = 1.0 - p * inv * self.inv_gain;
+            *d = if skip { 0.0 } else { v };
+        }
+    }
 }
 
 /// A frame or a view whose grey levels span less than this is flat (all
@@ -404,7 +431,7 @@ fn inverse_gain(frame: &Frame, background: &Background, roi: Roi) -> Option<f32>
 /// the view below row `first` (the wire covers a few % of the view, and the
 /// smoothing of other rows is then left to where the wire is).
 fn darkness_threshold(
-    smooth: &mut Smoothed<impl FnMut(usize, &mut [f32])>,
+    smooth: &mut Smoothed<impl smooth::Rows>,
     spec: &ViewSpec,
     first: usize,
     threshold_sigma: f32,
@@ -426,15 +453,15 @@ fn darkness_threshold(
     centre + threshold_sigma * sigma.max(1e-4)
 }
 
-/// Row by row from `first`, the wire's pixels: a row with two runs of wire
-/// flags an overhang, one wider than `max_run_px` a flat wire, one at the
-/// view's side a wire leaving it; otherwise its darkest pixel, refined to
-/// sub-pixel. Returns the trace with its points in view coordinates (px),
-/// the peaks `(row, darkness, col)` and the last row with wire.
+/// Row by row from `first`, the wire's runs: a row with two runs of wire
+/// (not counting a gap of one pixel) flags an overhang, one wider than
+/// `max_run_px` a flat wire, one at the view's side a wire leaving it;
+/// otherwise its darkest pixel, refined to sub-pixel. Returns the trace
+/// with its points in view coordinates (px), the peaks `(row, darkness,
+/// col)` and the last row with wire.
 fn trace_rows(
-    smooth: &mut Smoothed<impl FnMut(usize, &mut [f32])>,
-    wire: &[bool],
-    bounds: &[Option<(usize, usize)>],
+    smooth: &mut Smoothed<impl smooth::Rows>,
+    wire: &[Run],
     first: usize,
     settings: &TraceSettings,
 ) -> (ViewTrace, Vec<(usize, f32, f64)>, usize) {
@@ -442,23 +469,17 @@ fn trace_rows(
     let mut trace = ViewTrace::default();
     let mut peaks: Vec<(usize, f32, f64)> = Vec::new();
     let mut last_row = first;
-    // Runs of wire pixels in a row.
+    // The row's runs, those a pixel apart merged.
     let mut runs: Vec<(usize, usize)> = Vec::new();
-    for (r, row_bounds) in bounds.iter().enumerate().skip(first) {
+    let start = wire.partition_point(|run| run.0 < first);
+    for row in wire[start..].chunk_by(|x, y| x.0 == y.0) {
+        let r = row[0].0;
         runs.clear();
-        let Some((from, to)) = *row_bounds else {
-            continue;
-        };
-        for c in from..=to {
-            if wire[r * wu + c] {
-                match runs.last_mut() {
-                    Some((_, end)) if *end + 2 >= c => *end = c,
-                    _ => runs.push((c, c)),
-                }
+        for &(_, a, b) in row {
+            match runs.last_mut() {
+                Some((_, end)) if *end + 2 >= a => *end = b,
+                _ => runs.push((a, b)),
             }
-        }
-        if runs.is_empty() {
-            continue;
         }
         last_row = r;
         if runs.iter().any(|&(a, b)| a == 0 || b == wu - 1) {
@@ -497,6 +518,7 @@ fn trace_rows(
 /// only the noise is averaged.
 pub fn local_quadratic(points: &[[f64; 2]], half: usize) -> Vec<[f64; 2]> {
     let mut out = points.to_vec();
+    let mut prefix: Vec<[f64; 3]> = Vec::with_capacity(points.len() + 1);
     // Runs of consecutive rows.
     let mut start = 0;
     while start < points.len() {
@@ -505,7 +527,19 @@ pub fn local_quadratic(points: &[[f64; 2]], half: usize) -> Vec<[f64; 2]> {
             end += 1;
         }
         let run = &points[start..end];
-        for (i, p) in run.iter().enumerate() {
+        // Prefix sums of v, j v and j^2 v over the run's rows, j counted
+        // from its middle and v the column less the first row's, so that
+        // the sums stay small and their differences keep their precision
+        // (1e-9 px on a wire 400 rows long and 370 px wide).
+        let (reference, middle) = (run[0][0], (run.len() / 2) as f64);
+        prefix.clear();
+        prefix.push([0.0; 3]);
+        for (j, q) in run.iter().enumerate() {
+            let (v, j) = (q[0] - reference, j as f64 - middle);
+            let last = prefix[prefix.len() - 1];
+            prefix.push([last[0] + v, last[1] + j * v, last[2] + j * j * v]);
+        }
+        for i in 0..run.len() {
             // Steep wire: col changes fast with row, and a quadratic in row
             // fits it over fewer rows.
             let (l, r) = (i.saturating_sub(2), (i + 2).min(run.len() - 1));
@@ -522,15 +556,31 @@ pub fn local_quadratic(points: &[[f64; 2]], half: usize) -> Vec<[f64; 2]> {
             // Normal equations of a 3-parameter fit on centred rows: at most
             // 2 * half + 1 points a pixel apart, well conditioned. The rows
             // are consecutive, so the sums of powers of x are those of the
-            // integers a - i ..= b - 1 - i, in closed form.
+            // integers a - i ..= b - 1 - i, in closed form; and the moments
+            // of the columns are differences of the prefix sums, expanded
+            // from powers of j to powers of x = j - i.
+            // A short window (a steep wire) is summed directly: there the
+            // value at the centre is ten times more sensitive to the
+            // moments, and the differences' rounding would show (1e-8 px).
             let s = power_sums(a as i64 - i as i64, (b - 1) as i64 - i as i64);
-            let mut m = [0.0f64; 3];
-            for q in &run[a..b] {
-                let x = q[1] - p[1];
-                m[0] += q[0];
-                m[1] += x * q[0];
-                m[2] += x * x * q[0];
-            }
+            let m = if b - a < DIRECT_WINDOW {
+                let mut m = [0.0f64; 3];
+                for q in &run[a..b] {
+                    let (x, v) = (q[1] - run[i][1], q[0] - reference);
+                    m[0] += v;
+                    m[1] += x * v;
+                    m[2] += x * x * v;
+                }
+                m
+            } else {
+                let t: [f64; 3] = std::array::from_fn(|k| prefix[b][k] - prefix[a][k]);
+                let fi = i as f64 - middle;
+                [
+                    t[0],
+                    t[1] - fi * t[0],
+                    t[2] - 2.0 * fi * t[1] + fi * fi * t[0],
+                ]
+            };
             // The value at the centre, a0, by Cramer's rule on the 3 x 3
             // Hankel system (a general LU was a visible share of the time).
             let det = |a: [[f64; 3]; 3]| {
@@ -541,13 +591,17 @@ pub fn local_quadratic(points: &[[f64; 2]], half: usize) -> Vec<[f64; 2]> {
             let full = det([[s[0], s[1], s[2]], [s[1], s[2], s[3]], [s[2], s[3], s[4]]]);
             if full.abs() > 1e-12 {
                 let first = det([[m[0], s[1], s[2]], [m[1], s[2], s[3]], [m[2], s[3], s[4]]]);
-                out[start + i][0] = first / full;
+                out[start + i][0] = reference + first / full;
             }
         }
         start = end;
     }
     out
 }
+
+/// [`local_quadratic`]'s windows of fewer rows than this are summed
+/// directly, longer ones from prefix sums.
+const DIRECT_WINDOW: usize = 13;
 
 /// The sums of x^k over the integers x = lo..=hi (lo <= 0 <= hi), for k = 0
 /// to 4, exactly (Faulhaber's formulas on each side of zero).
@@ -572,75 +626,188 @@ fn power_sums(lo: i64, hi: i64) -> [f64; 5] {
     s
 }
 
-/// Pixels above `threshold` 8-connected to `seeds` (indices into a
-/// row-major `w x h` image), and each row's first and last such column.
-/// Only the wire and its border are visited, where labelling every
-/// component of the view would visit every pixel.
-#[allow(clippy::type_complexity)]
-fn flood_fill(
-    values: &mut Smoothed<impl FnMut(usize, &mut [f32])>,
+/// A maximal run of wire pixels in one row: `(row, first col, last col)`.
+type Run = (usize, usize, usize);
+
+/// Which pixels of a [`Smoothed`] are above a threshold, one bit per pixel
+/// (a piece's `LANES` pixels in one word, computed when first asked), and
+/// which of them the flood fill has reached.
+struct AboveMask<'s, F> {
+    values: &'s mut Smoothed<F>,
     threshold: f32,
-    seeds: &[usize],
-) -> (Vec<bool>, Vec<Option<(usize, usize)>>) {
-    const UNSEEN: u8 = 0;
-    const INSIDE: u8 = 1;
-    const OUTSIDE: u8 = 2;
-    let (w, h) = values.size();
-    // Each pixel is compared with the threshold once, however many of its
-    // neighbours are wire. The states are padded with a border of OUTSIDE,
-    // so that a pixel's eight neighbours are fixed offsets with no bounds
-    // to clamp (the clamped ranges were a third of the tracer's time).
-    let pw = w + 2;
-    let mut state = vec![UNSEEN; pw * (h + 2)];
-    state[..pw].fill(OUTSIDE);
-    state[(h + 1) * pw..].fill(OUTSIDE);
-    for r in 1..=h {
-        state[r * pw] = OUTSIDE;
-        state[r * pw + w + 1] = OUTSIDE;
-    }
-    let at = |r: usize, c: usize| (r + 1) * pw + c + 1;
-    let mut bounds: Vec<Option<(usize, usize)>> = vec![None; h];
-    let mut stack: Vec<(usize, usize)> = Vec::with_capacity(4 * h);
-    for &s in seeds {
-        let (r, c) = (s / w, s % w);
-        if state[at(r, c)] != INSIDE {
-            state[at(r, c)] = INSIDE;
-            stack.push((r, c));
+    w: usize,
+    pieces: usize,
+    /// Per piece (row-major): its bits, or [`NO_BITS`] when not computed.
+    bits: Vec<u64>,
+    /// Per piece: the pixels already in the wire.
+    reached: Vec<u32>,
+}
+
+/// Marks a piece's bits not computed yet (a real mask fits in 32 bits).
+const NO_BITS: u64 = u64::MAX;
+
+// A piece's pixels are the bits of one u32.
+const _: () = assert!(LANES == 32);
+
+impl<'s, F: smooth::Rows> AboveMask<'s, F> {
+    fn new(values: &'s mut Smoothed<F>, threshold: f32) -> Self {
+        let ((w, h), pieces) = (values.size(), values.pieces());
+        Self {
+            values,
+            threshold,
+            w,
+            pieces,
+            bits: vec![NO_BITS; pieces * h],
+            reached: vec![0; pieces * h],
         }
     }
-    // The neighbours in the order rows then columns.
-    const AROUND: [(isize, isize); 8] = [
-        (-1, -1),
-        (-1, 0),
-        (-1, 1),
-        (0, -1),
-        (0, 1),
-        (1, -1),
-        (1, 0),
-        (1, 1),
-    ];
-    while let Some((r, c)) = stack.pop() {
-        bounds[r] = Some(bounds[r].map_or((c, c), |(a, b)| (a.min(c), b.max(c))));
-        let here = at(r, c);
-        for (dr, dc) in AROUND {
-            let j = here.wrapping_add_signed(dr * pw as isize + dc);
-            if state[j] == UNSEEN {
-                // Not on the border: a real pixel.
-                let (rr, cc) = (r.wrapping_add_signed(dr), c.wrapping_add_signed(dc));
-                state[j] = if values.get(rr, cc) > threshold {
-                    stack.push((rr, cc));
-                    INSIDE
-                } else {
-                    OUTSIDE
+
+    /// The above-threshold bits of piece `p` of row `r` (bit `l` is column
+    /// `LANES * p + l`; none past the width).
+    #[inline]
+    fn piece(&mut self, r: usize, p: usize) -> u32 {
+        let slot = r * self.pieces + p;
+        if self.bits[slot] == NO_BITS {
+            let values = self.values.piece(r, p);
+            let mut m = 0u32;
+            for (l, &v) in values.iter().enumerate() {
+                m |= u32::from(v > self.threshold) << l;
+            }
+            let valid = (self.w - p * LANES).min(LANES);
+            if valid < LANES {
+                m &= (1u32 << valid) - 1;
+            }
+            self.bits[slot] = u64::from(m);
+        }
+        self.bits[slot] as u32
+    }
+
+    /// The maximal run of above-threshold pixels of row `r` through column
+    /// `c` (which is above it).
+    fn run_through(&mut self, r: usize, c: usize) -> (usize, usize) {
+        // Down from c: the ones at and below c's bit, piece by piece.
+        let mut a = c;
+        loop {
+            let (p, l) = (a / LANES, a % LANES);
+            // (The shift fills with zeros, counted as ones: hence the cap.)
+            let ones = ((!self.piece(r, p) << (LANES - 1 - l)).leading_zeros() as usize).min(l + 1);
+            a -= ones - 1;
+            if ones <= l || p == 0 {
+                break;
+            }
+            // The run reaches the piece's first pixel: is the one before it above?
+            if self.piece(r, p - 1) >> (LANES - 1) & 1 == 0 {
+                break;
+            }
+            a -= 1;
+        }
+        let mut b = c;
+        loop {
+            let (p, l) = (b / LANES, b % LANES);
+            let ones = ((!self.piece(r, p) >> l).trailing_zeros() as usize).min(LANES - l);
+            b += ones - 1;
+            if l + ones < LANES || p + 1 == self.pieces {
+                break;
+            }
+            if self.piece(r, p + 1) & 1 == 0 {
+                break;
+            }
+            b += 1;
+        }
+        (a, b)
+    }
+
+    /// Mark columns `a..=b` of row `r` reached.
+    fn reach(&mut self, r: usize, a: usize, b: usize) {
+        for p in a / LANES..=b / LANES {
+            let lo = a.max(p * LANES) - p * LANES;
+            let hi = b.min(p * LANES + LANES - 1) - p * LANES;
+            let span = (u32::MAX >> (LANES - 1 - (hi - lo))) << lo;
+            self.reached[r * self.pieces + p] |= span;
+        }
+    }
+
+    /// The first column of `from..=to` in row `r` above the threshold and
+    /// not reached yet.
+    fn first_new(&mut self, r: usize, from: usize, to: usize) -> Option<usize> {
+        for p in from / LANES..=to / LANES {
+            let lo = from.max(p * LANES) - p * LANES;
+            let hi = to.min(p * LANES + LANES - 1) - p * LANES;
+            let span = (u32::MAX >> (LANES - 1 - (hi - lo))) << lo;
+            let new = self.piece(r, p) & !self.reached[r * self.pieces + p] & span;
+            if new != 0 {
+                return Some(p * LANES + new.trailing_zeros() as usize);
+            }
+        }
+        None
+    }
+}
+
+/// The pixels above `threshold` 8-connected to `seeds` (indices into the
+/// row-major image), as maximal runs of each row, sorted by row and column.
+/// The fill moves by runs: a run reaches, in the rows above and below it,
+/// every run that overlaps it or touches its corners. Only the wire and its
+/// border are looked at, where labelling every component of the view would
+/// look at every pixel; and a piece's comparisons with the threshold are
+/// made at once, into a word of bits, where a pixel-by-pixel fill spent a
+/// third of the tracer's time on its eight neighbours' branches.
+fn flood_fill(
+    values: &mut Smoothed<impl smooth::Rows>,
+    threshold: f32,
+    seeds: &[usize],
+) -> Vec<Run> {
+    let (w, h) = values.size();
+    let mut mask = AboveMask::new(values, threshold);
+    let mut stack: Vec<Run> = Vec::with_capacity(64);
+    let mut runs: Vec<Run> = Vec::with_capacity(2 * h);
+    for &s in seeds {
+        let (r, c) = (s / w, s % w);
+        if mask.first_new(r, c, c).is_some() {
+            let (a, b) = mask.run_through(r, c);
+            mask.reach(r, a, b);
+            stack.push((r, a, b));
+        }
+    }
+    while let Some((r, a, b)) = stack.pop() {
+        runs.push((r, a, b));
+        let (lo, hi) = (a.saturating_sub(1), (b + 1).min(w - 1));
+        for rr in [r.wrapping_sub(1), r + 1] {
+            if rr >= h {
+                continue;
+            }
+            let mut from = lo;
+            while from <= hi {
+                let Some(c) = mask.first_new(rr, from, hi) else {
+                    break;
                 };
+                let (ra, rb) = mask.run_through(rr, c);
+                mask.reach(rr, ra, rb);
+                stack.push((rr, ra, rb));
+                from = rb + 2;
             }
         }
     }
-    let mut inside = Vec::with_capacity(w * h);
-    for r in 0..h {
-        inside.extend(state[at(r, 0)..at(r, 0) + w].iter().map(|&v| v == INSIDE));
+    // By row (a counting sort: the rows are few and known), then by column
+    // within each row (most rows hold one run).
+    let mut starts = vec![0usize; h + 1];
+    for run in &runs {
+        starts[run.0 + 1] += 1;
     }
-    (inside, bounds)
+    for r in 0..h {
+        starts[r + 1] += starts[r];
+    }
+    let mut sorted = vec![(0, 0, 0); runs.len()];
+    let mut next = starts.clone();
+    for run in runs {
+        sorted[next[run.0]] = run;
+        next[run.0] += 1;
+    }
+    for r in 0..h {
+        if starts[r + 1] - starts[r] > 1 {
+            sorted[starts[r]..starts[r + 1]].sort_unstable();
+        }
+    }
+    sorted
 }
 
 /// Correlate a row-major `w x h` image with `across` along its rows and
@@ -689,7 +856,7 @@ fn refine(row: &[f32], i: usize, method: Subpixel) -> f64 {
 /// is taken far enough up the wire to be clear of the blur of a tip that
 /// ran along its own axis during the exposure.
 fn tip(
-    smooth: &mut Smoothed<impl FnMut(usize, &mut [f32])>,
+    smooth: &mut Smoothed<impl smooth::Rows>,
     peaks: &[(usize, f32, f64)],
     last_row: usize,
 ) -> Option<[f64; 2]> {
@@ -844,6 +1011,73 @@ mod tests {
     }
 
     #[test]
+    fn the_local_quadratic_is_the_least_squares_quadratic_of_each_window() {
+        // A wire 400 rows long far from column 0 (large sums of powers),
+        // with a gap, noise on every row, a steep stretch (smaller windows).
+        let mut x = 0x1234_5678_u32;
+        let mut noise = || {
+            x ^= x << 13;
+            x ^= x >> 17;
+            x ^= x << 5;
+            (x % 1000) as f64 / 1000.0 - 0.5
+        };
+        let points: Vec<[f64; 2]> = (0..400)
+            .filter(|&r| !(150..153).contains(&r))
+            .map(|r| {
+                let y = f64::from(r) + 700.0;
+                let steep = if r > 300 {
+                    2.5 * f64::from(r - 300)
+                } else {
+                    0.0
+                };
+                [
+                    900.0 + 0.002 * (y - 800.0).powi(2) + steep + 0.3 * noise(),
+                    y,
+                ]
+            })
+            .collect();
+        let ours = local_quadratic(&points, 12);
+        // Each point against the normal equations solved directly (nalgebra)
+        // over the same window, chosen as the function chooses it.
+        let runs: Vec<&[[f64; 2]]> = points
+            .chunk_by(|p, q| (q[1] - p[1] - 1.0).abs() < 1e-9)
+            .collect();
+        let mut k = 0;
+        let mut checked = 0;
+        for run in runs {
+            for i in 0..run.len() {
+                let (l, r) = (i.saturating_sub(2), (i + 2).min(run.len() - 1));
+                let slope = (run[r][0] - run[l][0]) / (r - l) as f64;
+                let half = ((12.0 / (1.0 + slope * slope)).round() as usize).max(2);
+                let (a, b) = (i.saturating_sub(half), (i + half + 1).min(run.len()));
+                let expected = if b - a < 5 {
+                    run[i][0]
+                } else {
+                    let rows = &run[a..b];
+                    let design = nalgebra::DMatrix::from_fn(rows.len(), 3, |j, c| {
+                        (rows[j][1] - run[i][1]).powi(c as i32)
+                    });
+                    let cols =
+                        nalgebra::DVector::from_iterator(rows.len(), rows.iter().map(|q| q[0]));
+                    let coef = design.svd(true, true).solve(&cols, 1e-12).unwrap();
+                    checked += 1;
+                    coef[0]
+                };
+                assert!(
+                    (ours[k][0] - expected).abs() < 1e-9,
+                    "row {}: {} against {expected}",
+                    run[i][1],
+                    ours[k][0]
+                );
+                assert_eq!(ours[k][1], run[i][1]);
+                k += 1;
+            }
+        }
+        assert_eq!(k, points.len());
+        assert!(checked > 380, "{checked}");
+    }
+
+    #[test]
     fn power_sums_are_the_sums() {
         for (lo, hi) in [(0, 0), (-12, 12), (-3, 7), (0, 9), (-25, 0)] {
             let s = power_sums(lo, hi);
@@ -909,11 +1143,75 @@ mod tests {
         }
         // Unsmoothed (one-tap kernels): the values as they are.
         let mut values = smooth::from_image(&v, w, h, &[1.0], &[1.0]);
-        let (inside, bounds) = flood_fill(&mut values, 0.5, &[9]);
-        assert!(inside[26] && inside[18] && !inside[14] && !inside[23]);
-        assert_eq!(bounds[1], Some((1, 2)));
-        assert_eq!(bounds[3], Some((2, 2)));
-        assert_eq!(bounds[0], None);
+        let runs = flood_fill(&mut values, 0.5, &[9]);
+        assert_eq!(runs, vec![(1, 1, 2), (2, 1, 2), (3, 2, 2)]);
+    }
+
+    /// The pixel-by-pixel 8-connected fill the run fill replaced: the
+    /// pixels it reaches, per row.
+    fn pixel_fill(v: &[f32], w: usize, h: usize, t: f32, seeds: &[usize]) -> Vec<Vec<bool>> {
+        let mut inside = vec![vec![false; w]; h];
+        let mut stack: Vec<(usize, usize)> = seeds.iter().map(|&s| (s / w, s % w)).collect();
+        while let Some((r, c)) = stack.pop() {
+            if inside[r][c] || v[r * w + c] <= t {
+                continue;
+            }
+            inside[r][c] = true;
+            for rr in r.saturating_sub(1)..=(r + 1).min(h - 1) {
+                for cc in c.saturating_sub(1)..=(c + 1).min(w - 1) {
+                    stack.push((rr, cc));
+                }
+            }
+        }
+        inside
+    }
+
+    #[test]
+    fn the_run_fill_reaches_the_pixels_an_eight_connected_fill_does() {
+        // Random fields over several pieces' widths (runs across pieces'
+        // borders, a last piece cut short), thresholds leaving from sparse
+        // specks to one big component, seeds anywhere.
+        let mut x = 0x9e37_79b9_u32;
+        let mut next = || {
+            x ^= x << 13;
+            x ^= x >> 17;
+            x ^= x << 5;
+            x
+        };
+        for (w, h) in [
+            (8usize, 5usize),
+            (LANES, 9),
+            (LANES + 1, 7),
+            (3 * LANES - 5, 20),
+            (70, 40),
+        ] {
+            for t in [0.3f32, 0.5, 0.7] {
+                let v: Vec<f32> = (0..w * h)
+                    .map(|_| (next() % 1000) as f32 / 1000.0)
+                    .collect();
+                let seeds: Vec<usize> = (0..4)
+                    .map(|_| next() as usize % (w * h))
+                    .filter(|&s| v[s] > t)
+                    .collect();
+                let truth = pixel_fill(&v, w, h, t, &seeds);
+                let mut values = smooth::from_image(&v, w, h, &[1.0], &[1.0]);
+                let runs = flood_fill(&mut values, t, &seeds);
+                let mut ours = vec![vec![false; w]; h];
+                for &(r, a, b) in &runs {
+                    for (c, pixel) in ours[r].iter_mut().enumerate().take(b + 1).skip(a) {
+                        assert!(!*pixel, "{w}x{h}: pixel ({r}, {c}) in two runs");
+                        *pixel = true;
+                    }
+                    // Maximal: the pixels either side are below.
+                    assert!(a == 0 || v[r * w + a - 1] <= t);
+                    assert!(b == w - 1 || v[r * w + b + 1] <= t);
+                }
+                assert_eq!(ours, truth, "{w}x{h} at {t}");
+                let mut sorted = runs.clone();
+                sorted.sort_unstable();
+                assert_eq!(runs, sorted);
+            }
+        }
     }
 
     #[test]

@@ -4,7 +4,8 @@
 //! spent most of the tracer's time on pixels nobody looked at.
 //!
 //! A piece is `LANES` consecutive outputs of one row, summed tap by tap in
-//! registers (on AVX2 when the CPU has it), and stored only once computed:
+//! registers (on AVX2 when the CPU has it: each kernel is called through a
+//! function compiled for it, see [`crate::simd`]), and stored only once computed:
 //! nothing the size of the view is cleared or filled. Borders are clamped
 //! by padding each row with copies of its end pixels, so that every output
 //! is the same sum of products in the same order as a whole-image filter
@@ -18,13 +19,36 @@ pub const LANES: usize = 32;
 /// Marks a piece not computed yet.
 const NONE: u32 = u32::MAX;
 
-type Piece = [f32; LANES];
+/// `LANES` consecutive values of one row.
+pub type Piece = [f32; LANES];
+
+/// Where a [`Smoothed`]'s image comes from, a row at a time.
+pub trait Rows {
+    /// Write row `r` of the image (`out.len()` pixels, the image's width).
+    /// Called once per row, the first time it is needed. Implementations
+    /// should be `#[inline(always)]`, so that they are compiled into the
+    /// AVX2 path too.
+    fn fill(&mut self, r: usize, out: &mut [f32]);
+}
+
+/// A whole image, row-major.
+pub struct ImageRows<'a> {
+    image: &'a [f32],
+    w: usize,
+}
+
+impl Rows for ImageRows<'_> {
+    #[inline(always)]
+    fn fill(&mut self, r: usize, out: &mut [f32]) {
+        out.copy_from_slice(&self.image[r * self.w..(r + 1) * self.w]);
+    }
+}
 
 /// A row-major image, itself computed row by row on demand by `F`, and
 /// smoothed on demand.
 pub struct Smoothed<F> {
-    /// Writes row `r` of the image (w pixels).
-    fill: F,
+    /// Writes the image's rows.
+    source: F,
     w: usize,
     h: usize,
     across: Vec<f32>,
@@ -51,11 +75,11 @@ pub struct Smoothed<F> {
     avx2: bool,
 }
 
-impl<F: FnMut(usize, &mut [f32])> Smoothed<F> {
-    /// A `w x h` image whose row `r` `fill(r, row)` writes (w pixels), to
-    /// be smoothed by `across` along its rows and by `along` down its
-    /// columns (odd, centred kernels). Rows are written when first needed.
-    pub fn new(w: usize, h: usize, across: &[f32], along: &[f32], fill: F) -> Self {
+impl<F: Rows> Smoothed<F> {
+    /// A `w x h` image whose rows `source` writes, to be smoothed by
+    /// `across` along its rows and by `along` down its columns (odd,
+    /// centred kernels). Rows are written when first needed.
+    pub fn new(w: usize, h: usize, across: &[f32], along: &[f32], source: F) -> Self {
         assert!(across.len() % 2 == 1 && along.len() % 2 == 1, "odd kernels");
         assert!(w > 0 && h > 0, "an empty image");
         // The stores' indices are u32.
@@ -68,7 +92,7 @@ impl<F: FnMut(usize, &mut [f32])> Smoothed<F> {
         let padded_w = pieces * LANES + 2 * ra;
         let avx2 = crate::simd::has_avx2();
         Self {
-            fill,
+            source,
             w,
             h,
             across: across.to_vec(),
@@ -104,6 +128,24 @@ impl<F: FnMut(usize, &mut [f32])> Smoothed<F> {
         self.both_store[i as usize][c % LANES]
     }
 
+    /// Pieces per row: a row's pixels `LANES * p .. LANES * (p + 1)` are
+    /// its piece `p` (the last one padded past the width).
+    pub fn pieces(&self) -> usize {
+        self.pieces
+    }
+
+    /// Piece `p` of row `r`, smoothed: the values of columns
+    /// `LANES * p ..`, those past the width meaningless.
+    #[inline]
+    pub fn piece(&mut self, r: usize, p: usize) -> &Piece {
+        let slot = r * self.pieces + p;
+        let mut i = self.both_index[slot];
+        if i == NONE {
+            i = self.compute_both(r, p);
+        }
+        &self.both_store[i as usize]
+    }
+
     /// The whole smoothed image, row-major.
     pub fn into_image(mut self) -> Vec<f32> {
         let (w, h) = (self.w, self.h);
@@ -130,8 +172,7 @@ impl<F: FnMut(usize, &mut [f32])> Smoothed<F> {
             *source = i;
         }
         let mut out = [0.0f32; LANES];
-        let (store, along) = (&self.row_store, &self.along);
-        crate::simd::run(self.avx2, || down_piece(store, &sources, along, &mut out));
+        down_piece(self.avx2, &self.row_store, &sources, &self.along, &mut out);
         self.sources = sources;
         self.both_store.push(out);
         let i = (self.both_store.len() - 1) as u32;
@@ -146,7 +187,7 @@ impl<F: FnMut(usize, &mut [f32])> Smoothed<F> {
             let start = self.padded.len();
             self.padded.resize(start + self.padded_w, 0.0);
             let row = &mut self.padded[start..];
-            (self.fill)(r, &mut row[ra..ra + w]);
+            fill(self.avx2, &mut self.source, r, &mut row[ra..ra + w]);
             let (first, last) = (row[ra], row[ra + w - 1]);
             row[..ra].fill(first);
             row[ra + w..ra + w + ra].fill(last);
@@ -159,8 +200,7 @@ impl<F: FnMut(usize, &mut [f32])> Smoothed<F> {
         let start = self.padded_row(r) + p * LANES;
         let input = &self.padded[start..start + LANES + self.across.len() - 1];
         let mut out = [0.0f32; LANES];
-        let across = &self.across;
-        crate::simd::run(self.avx2, || along_piece(input, across, &mut out));
+        along_piece(self.avx2, input, &self.across, &mut out);
         self.row_store.push(out);
         let i = (self.row_store.len() - 1) as u32;
         self.row_index[r * self.pieces + p] = i;
@@ -168,40 +208,49 @@ impl<F: FnMut(usize, &mut [f32])> Smoothed<F> {
     }
 }
 
-/// `out[l] = sum over k of across[k] * input[l + k]`, in the order of k.
-#[inline(always)]
-fn along_piece(input: &[f32], across: &[f32], out: &mut Piece) {
-    let mut acc = [0.0f32; LANES];
-    for (k, &wk) in across.iter().enumerate() {
-        let x = &input[k..k + LANES];
-        for l in 0..LANES {
-            acc[l] += wk * x[l];
+crate::simd::dispatch! {
+    /// `out[l] = sum over k of across[k] * input[l + k]`, in the order of k.
+    fn along_piece(input: &[f32], across: &[f32], out: &mut Piece) {
+        let mut acc = [0.0f32; LANES];
+        for (k, &wk) in across.iter().enumerate() {
+            let x = &input[k..k + LANES];
+            for l in 0..LANES {
+                acc[l] += wk * x[l];
+            }
         }
+        *out = acc;
     }
-    *out = acc;
 }
 
-/// `out[l] = sum over k of along[k] * store[sources[k]][l]`, taps in
-/// pairs (`acc += wa * a + wb * b`).
-#[inline(always)]
-fn down_piece(store: &[Piece], sources: &[u32], along: &[f32], out: &mut Piece) {
-    let mut acc = [0.0f32; LANES];
-    let mut k = 0;
-    while k + 1 < along.len() {
-        let (wa, wb) = (along[k], along[k + 1]);
-        let (a, b) = (&store[sources[k] as usize], &store[sources[k + 1] as usize]);
-        for l in 0..LANES {
-            acc[l] += wa * a[l] + wb * b[l];
+crate::simd::dispatch! {
+    /// `out[l] = sum over k of along[k] * store[sources[k]][l]`, taps in
+    /// pairs (`acc += wa * a + wb * b`).
+    fn down_piece(store: &[Piece], sources: &[u32], along: &[f32], out: &mut Piece) {
+        let mut acc = [0.0f32; LANES];
+        let mut k = 0;
+        while k + 1 < along.len() {
+            let (wa, wb) = (along[k], along[k + 1]);
+            let (a, b) = (&store[sources[k] as usize], &store[sources[k + 1] as usize]);
+            for l in 0..LANES {
+                acc[l] += wa * a[l] + wb * b[l];
+            }
+            k += 2;
         }
-        k += 2;
-    }
-    if k < along.len() {
-        let (wk, a) = (along[k], &store[sources[k] as usize]);
-        for l in 0..LANES {
-            acc[l] += wk * a[l];
+        if k < along.len() {
+            let (wk, a) = (along[k], &store[sources[k] as usize]);
+            for l in 0..LANES {
+                acc[l] += wk * a[l];
+            }
         }
+        *out = acc;
     }
-    *out = acc;
+}
+
+crate::simd::dispatch! {
+    /// Row `r` of `source`'s image into `out`.
+    fn fill<S: Rows>(source: &mut S, r: usize, out: &mut [f32]) {
+        source.fill(r, out)
+    }
 }
 
 /// A whole row-major `w x h` image as a [`Smoothed`].
@@ -211,10 +260,8 @@ pub fn from_image<'a>(
     h: usize,
     across: &[f32],
     along: &[f32],
-) -> Smoothed<impl FnMut(usize, &mut [f32]) + 'a> {
-    Smoothed::new(w, h, across, along, move |r, row: &mut [f32]| {
-        row.copy_from_slice(&image[r * w..(r + 1) * w])
-    })
+) -> Smoothed<ImageRows<'a>> {
+    Smoothed::new(w, h, across, along, ImageRows { image, w })
 }
 
 #[cfg(test)]
