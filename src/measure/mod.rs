@@ -607,8 +607,10 @@ fn decode_chunk(
                 // Nothing needs its pixels any more (only the frames before
                 // the background is known wait for it): freed here, on the
                 // thread that decodes the next frame into the same memory.
-                // A chunk of frames held until it was sorted cost fresh
-                // pages at every chunk, a fifth of the vision stage.
+                // A chunk of frames held until it was sorted had glibc
+                // hand their pages back and fault them in again at every
+                // chunk (three times the page faults, and 12 to 20 % of
+                // the vision stage's CPU without tracing).
                 frame.pixels = Vec::new();
             }
             Ok(Decoded {

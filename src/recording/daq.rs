@@ -9,7 +9,7 @@
 //! the same lines the same way. A log of at most [`HOLD_SAMPLES`] samples
 //! (6.3 MB at most) is kept by the first read and the later ones go through
 //! it instead of the file: parsing the same few thousand lines five times
-//! was a twentieth of the vision stage. A [`DaqLog`] in memory is a
+//! was 4 to 5 % of the vision stage. A [`DaqLog`] in memory is a
 //! source too, for tests.
 
 use std::ops::ControlFlow;
@@ -438,7 +438,11 @@ mod tests {
         let mut text = String::from("time_s,load_count,led_count\n");
         for i in 0..500 {
             let led = if i > 200 { 900 } else { 3 };
-            text.push_str(&format!("{:.3},{},{led}\n", f64::from(i) * 1e-3, 500 + i % 7));
+            text.push_str(&format!(
+                "{:.3},{},{led}\n",
+                f64::from(i) * 1e-3,
+                500 + i % 7
+            ));
         }
         std::fs::write(&path, text).unwrap();
         let read = |file: &DaqFile| {

@@ -942,6 +942,17 @@ fn gaussian_kernel(sigma: f32) -> Vec<f32> {
 mod tests {
     use super::*;
 
+    /// Marsaglia's xorshift32 from `seed`: test data, the same on every machine.
+    fn xorshift(seed: u32) -> impl FnMut() -> u32 {
+        let mut x = seed;
+        move || {
+            x ^= x << 13;
+            x ^= x >> 17;
+            x ^= x << 5;
+            x
+        }
+    }
+
     #[test]
     fn the_integer_key_median_is_the_total_order_median() {
         // Negative, positive, zeros of both signs, ties, odd and even counts.
@@ -1014,13 +1025,8 @@ mod tests {
     fn the_local_quadratic_is_the_least_squares_quadratic_of_each_window() {
         // A wire 400 rows long far from column 0 (large sums of powers),
         // with a gap, noise on every row, a steep stretch (smaller windows).
-        let mut x = 0x1234_5678_u32;
-        let mut noise = || {
-            x ^= x << 13;
-            x ^= x >> 17;
-            x ^= x << 5;
-            (x % 1000) as f64 / 1000.0 - 0.5
-        };
+        let mut next = xorshift(0x1234_5678);
+        let mut noise = || (next() % 1000) as f64 / 1000.0 - 0.5;
         let points: Vec<[f64; 2]> = (0..400)
             .filter(|&r| !(150..153).contains(&r))
             .map(|r| {
@@ -1171,13 +1177,7 @@ mod tests {
         // Random fields over several pieces' widths (runs across pieces'
         // borders, a last piece cut short), thresholds leaving from sparse
         // specks to one big component, seeds anywhere.
-        let mut x = 0x9e37_79b9_u32;
-        let mut next = || {
-            x ^= x << 13;
-            x ^= x >> 17;
-            x ^= x << 5;
-            x
-        };
+        let mut next = xorshift(0x9e37_79b9);
         for (w, h) in [
             (8usize, 5usize),
             (LANES, 9),
