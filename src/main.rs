@@ -153,6 +153,7 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    keep_freed_memory();
     match run(Cli::parse()) {
         Ok(code) => code,
         Err(e) => {
@@ -877,4 +878,23 @@ fn bench_robustness(campaigns: u64, out: &Path) -> anyhow::Result<()> {
     )?;
     eprintln!("wrote {}", path.display());
     Ok(())
+}
+
+/// Let glibc keep freed memory (up to 32 MB at the top of a heap, and
+/// blocks up to 32 MB served from the heaps rather than mapped one by one).
+/// By default it hands memory back to the kernel as soon as 128 kB are
+/// free at a heap's top, and maps large blocks afresh: every chunk of 16
+/// frames (248 kB each at 192 x 322 px) and every figure's raster then
+/// faulted its pages in again, zeroed by the kernel. On data-samples:
+/// 22 000 page faults against 5 100, and 7 % more CPU for `spaghetti run`
+/// (1575 against 1461 ms, mean of three, alternating). Peak memory 24.5 MB
+/// against 26.6 MB.
+fn keep_freed_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only sets tunables of glibc's allocator, before any
+    // other thread exists.
+    unsafe {
+        libc::mallopt(libc::M_TRIM_THRESHOLD, 32 << 20);
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 32 << 20);
+    }
 }
