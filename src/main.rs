@@ -886,9 +886,10 @@ fn bench_robustness(campaigns: u64, out: &Path) -> anyhow::Result<()> {
 /// free at a heap's top, and maps large blocks afresh: every chunk of 16
 /// frames (248 kB each at 192 x 322 px) and every figure's raster then
 /// faulted its pages in again, zeroed by the kernel. On data-samples:
-/// 22 000 page faults against 5 100, and 7 % more CPU for `spaghetti run`
-/// (1575 against 1461 ms, mean of three, alternating). Peak memory 24.5 MB
-/// against 26.6 MB.
+/// 22 000 page faults without these settings against 5 100 with them,
+/// and about a tenth more CPU for `spaghetti run` (1641 against 1481 ms,
+/// means of three, alternating); peak memory 24.5 MB without, 26.6 MB
+/// with (24 MB on two runs of 8.5 and 3.6 million DAQ lines).
 fn keep_freed_memory() {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
     // SAFETY: mallopt only sets tunables of glibc's allocator, before any
