@@ -883,9 +883,9 @@ fn bench_robustness(campaigns: u64, out: &Path) -> anyhow::Result<()> {
 /// Let glibc keep freed memory (up to 32 MB at the top of a heap, and
 /// blocks up to 32 MB served from the heaps rather than mapped one by one).
 /// By default it hands memory back to the kernel as soon as 128 kB are
-/// free at a heap's top, and maps large blocks afresh: every chunk of 16
-/// frames (248 kB each at 192 x 322 px) and every figure's raster then
-/// faulted its pages in again, zeroed by the kernel. On data-samples:
+/// free at a heap's top, and maps large blocks afresh (a frame's pixels
+/// are 248 kB at 192 x 322 px, a figure's raster 1.6 MB), so their pages
+/// were faulted in again, zeroed by the kernel. On data-samples:
 /// 22 000 page faults without these settings against 5 100 with them,
 /// and about a tenth more CPU for `spaghetti run` (1641 against 1481 ms,
 /// means of three, alternating); peak memory 24.5 MB without, 26.6 MB

@@ -720,10 +720,7 @@ impl<'s, F: smooth::Rows> AboveMask<'s, F> {
     /// Mark columns `a..=b` of row `r` reached.
     fn reach(&mut self, r: usize, a: usize, b: usize) {
         for p in a / LANES..=b / LANES {
-            let lo = a.max(p * LANES) - p * LANES;
-            let hi = b.min(p * LANES + LANES - 1) - p * LANES;
-            let span = (u32::MAX >> (LANES - 1 - (hi - lo))) << lo;
-            self.reached[r * self.pieces + p] |= span;
+            self.reached[r * self.pieces + p] |= piece_span(p, a, b);
         }
     }
 
@@ -731,9 +728,7 @@ impl<'s, F: smooth::Rows> AboveMask<'s, F> {
     /// not reached yet.
     fn first_new(&mut self, r: usize, from: usize, to: usize) -> Option<usize> {
         for p in from / LANES..=to / LANES {
-            let lo = from.max(p * LANES) - p * LANES;
-            let hi = to.min(p * LANES + LANES - 1) - p * LANES;
-            let span = (u32::MAX >> (LANES - 1 - (hi - lo))) << lo;
+            let span = piece_span(p, from, to);
             let new = self.piece(r, p) & !self.reached[r * self.pieces + p] & span;
             if new != 0 {
                 return Some(p * LANES + new.trailing_zeros() as usize);
@@ -741,6 +736,13 @@ impl<'s, F: smooth::Rows> AboveMask<'s, F> {
         }
         None
     }
+}
+
+/// The bits of piece `p` that are columns `a..=b` (which overlap it).
+fn piece_span(p: usize, a: usize, b: usize) -> u32 {
+    let lo = a.max(p * LANES) - p * LANES;
+    let hi = b.min(p * LANES + LANES - 1) - p * LANES;
+    (u32::MAX >> (LANES - 1 - (hi - lo))) << lo
 }
 
 /// The pixels above `threshold` 8-connected to `seeds` (indices into the

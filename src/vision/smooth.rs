@@ -120,12 +120,7 @@ impl<F: Rows> Smoothed<F> {
     /// The smoothed value at row `r`, column `c`.
     #[inline]
     pub fn get(&mut self, r: usize, c: usize) -> f32 {
-        let slot = r * self.pieces + c / LANES;
-        let mut i = self.both_index[slot];
-        if i == NONE {
-            i = self.compute_both(r, c / LANES);
-        }
-        self.both_store[i as usize][c % LANES]
+        self.piece(r, c / LANES)[c % LANES]
     }
 
     /// Pieces per row: a row's pixels `LANES * p .. LANES * (p + 1)` are
