@@ -60,11 +60,23 @@ pub(super) fn write_overlay(
     let mut left = 0u32;
     for (v, view) in views.iter().enumerate() {
         let roi = view.roi;
-        for r in 0..roi.height * SCALE {
-            for c in 0..roi.width * SCALE {
-                let (fc, fr) = (roi.col + c / SCALE, roi.row + r / SCALE);
-                let g = frame.pixels[(fr * frame.width + fc) as usize].clamp(0.0, 255.0) as u8;
-                img.put_pixel(left + c, r, Rgb([g, g, g]));
+        // Each frame pixel SCALE x SCALE grey pixels, a frame row at a
+        // time into the raster (a put_pixel per pixel, with its bounds
+        // checks, cost 80 instructions a frame pixel).
+        const PX: usize = 3 * SCALE as usize;
+        let stride = width as usize * 3;
+        let raster: &mut [u8] = &mut img;
+        for fr in 0..roi.height {
+            let start = ((roi.row + fr) * frame.width + roi.col) as usize;
+            let pixels = &frame.pixels[start..start + roi.width as usize];
+            let top = (fr * SCALE) as usize * stride + left as usize * 3;
+            let row = top..top + pixels.len() * PX;
+            let (cells, _) = raster[row.clone()].as_chunks_mut::<PX>();
+            for (cell, &p) in cells.iter_mut().zip(pixels) {
+                *cell = [p.clamp(0.0, 255.0) as u8; PX];
+            }
+            for k in 1..SCALE as usize {
+                raster.copy_within(row.clone(), top + k * stride);
             }
         }
         // Frame px to overlay px: pixel coordinates name pixel centres

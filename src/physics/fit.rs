@@ -62,9 +62,11 @@ impl ModeFit {
     /// `[w, dw/dx, d2w/dx2]` (mm, 1, 1/mm) at `x` (mm).
     pub fn eval(&self, x_mm: f64) -> [f64; 3] {
         let xi = x_mm / self.x_tip_mm;
+        let mut values = [[0.0; 3]; MAX_MODES];
+        let values = &mut values[..self.modes.len()];
+        modes::eval_all(&self.modes, xi, values);
         let mut out = [0.0; 3];
-        for (a, mode) in self.amplitudes.iter().zip(&self.modes) {
-            let [p, d, c] = mode.eval(xi);
+        for (a, [p, d, c]) in self.amplitudes.iter().zip(values.iter()) {
             out[0] += a * p;
             out[1] += a * d / self.x_tip_mm;
             out[2] += a * c / self.x_tip_mm.powi(2);
@@ -185,7 +187,14 @@ fn fit_significant(
         return None;
     }
     let all = modes::modes(most);
-    let design = DMatrix::from_fn(m, most, |i, j| all[j].eval(data[i][0] / x_tip_mm)[0]);
+    let mut design = DMatrix::zeros(m, most);
+    let mut values = [[0.0; 3]; MAX_MODES];
+    for (i, p) in data.iter().enumerate() {
+        modes::eval_all(&all, p[0] / x_tip_mm, &mut values[..most]);
+        for (j, v) in values[..most].iter().enumerate() {
+            design[(i, j)] = v[0];
+        }
+    }
     let w = DVector::from_iterator(m, data.iter().map(|p| p[1]));
     let candidates: Vec<usize> = match choice {
         ModeChoice::Gcv | ModeChoice::Bic => (1..=most).collect(),

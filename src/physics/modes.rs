@@ -47,11 +47,15 @@ pub fn betas() -> [f64; MAX_MODES] {
 /// One mode, ready to evaluate.
 #[derive(Debug, Clone, Copy)]
 pub struct Mode {
+    /// Its number n, from 1.
+    pub n: usize,
     /// Its eigenvalue beta_n, the n-th root of 1 + cos b cosh b = 0.
     pub beta: f64,
     sigma: f64,
     /// `(sin b - cos b - e^-b) / (1 - e^-2b + 2 e^-b sin b)`: (1 - sigma) e^b / 2.
     grow: f64,
+    /// `beta_n - (n - 1/2) pi`: -0.0183 at n = 2, then falling as e^-beta.
+    offset: f64,
 }
 
 impl Mode {
@@ -62,25 +66,35 @@ impl Mode {
         let sigma = (b.cosh() + b.cos()) / (b.sinh() + b.sin());
         let grow = (b.sin() - b.cos() - e) / (1.0 - e * e + 2.0 * e * b.sin());
         Self {
+            n,
             beta: b,
             sigma,
             grow,
+            offset: b - (n as f64 - 0.5) * std::f64::consts::PI,
         }
     }
 
-    /// `[phi, dphi/dxi, d2phi/dxi2]` at `xi`, stably.
-    pub fn eval(&self, xi: f64) -> [f64; 3] {
+    /// [`Mode::eval`] from the mode's sine, cosine and two exponentials:
+    /// `sin(b xi)`, `cos(b xi)`, `e^(-b xi)` and `e^(b (xi - 1))`.
+    #[inline]
+    fn combine(&self, sin: f64, cos: f64, decay: f64, growth: f64) -> [f64; 3] {
         let (b, s) = (self.beta, self.sigma);
-        let bx = b * xi;
         // (1 - sigma) e^(b xi) / 2 and (1 + sigma) e^(-b xi) / 2.
-        let up = self.grow * (b * (xi - 1.0)).exp();
-        let down = 0.5 * (1.0 + s) * (-bx).exp();
-        let (sin, cos) = bx.sin_cos();
+        let up = self.grow * growth;
+        let down = 0.5 * (1.0 + s) * decay;
         [
             up + down - cos + s * sin,
             b * (up - down + sin + s * cos),
             b * b * (up + down + cos - s * sin),
         ]
+    }
+
+    /// `[phi, dphi/dxi, d2phi/dxi2]` at `xi`, stably.
+    pub fn eval(&self, xi: f64) -> [f64; 3] {
+        let b = self.beta;
+        let bx = b * xi;
+        let (sin, cos) = bx.sin_cos();
+        self.combine(sin, cos, (-bx).exp(), (b * (xi - 1.0)).exp())
     }
 
     /// The textbook form, for comparison only: loses ~12 digits at n = 10.
@@ -93,6 +107,96 @@ impl Mode {
 /// The first `n` modes.
 pub fn modes(n: usize) -> Vec<Mode> {
     (1..=n).map(Mode::new).collect()
+}
+
+/// `modes[k].eval(xi)` into `out[k]` for every k, sharing the work of
+/// modes 2, 3, ... when they follow each other.
+///
+/// Evaluated one by one, every mode costs a sine, a cosine and two
+/// exponentials, and they were most of a mode fit's time (each fit builds
+/// a design matrix of up to 10 modes on 300 rows). But `beta_n = (n - 1/2)
+/// pi + d_n` with `d_n` small (-0.018 at n = 2, 7.8e-4 at 3, then falling
+/// as `e^-beta_n`): so `sin` and `cos` of `(n - 1/2) pi xi` come from one
+/// rotation by `pi xi` per mode, `e^(-(n - 1/2) pi xi)` from one product
+/// by `e^(-pi xi)` (and the same in `1 - xi` for the growing
+/// exponential), and the small remainder `d_n xi` enters by its Taylor
+/// series, exact to rounding at these sizes. Ten modes take three sines
+/// and cosines and six exponentials instead of ten and twenty; the values
+/// agree with [`Mode::eval`] to a few units in the last place of the
+/// largest term (7e-15 of each mode's scale; the test asks 1e-13).
+pub fn eval_all(modes: &[Mode], xi: f64, out: &mut [[f64; 3]]) {
+    assert_eq!(modes.len(), out.len(), "a value per mode");
+    // The modes from the first one past mode 1 must follow each other
+    // (n, n + 1, ...) to share; mode 1 (beta far from pi / 2) goes alone.
+    let start = modes.iter().position(|m| m.n >= 2);
+    let shared = start.filter(|&k| {
+        modes[k..]
+            .iter()
+            .enumerate()
+            .all(|(i, m)| m.n == modes[k].n + i && m.offset.abs() < 0.02)
+    });
+    let Some(k0) = shared.filter(|&k| modes.len() - k >= 2) else {
+        for (o, m) in out.iter_mut().zip(modes) {
+            *o = m.eval(xi);
+        }
+        return;
+    };
+    for (o, m) in out[..k0].iter_mut().zip(&modes[..k0]) {
+        *o = m.eval(xi);
+    }
+    let pi = std::f64::consts::PI;
+    let eta = 1.0 - xi;
+    let first = (modes[k0].n as f64 - 0.5) * pi;
+    // Mode n's angle (n - 1/2) pi xi, and its exponentials in xi and 1 - xi.
+    let (mut sin_a, mut cos_a) = (first * xi).sin_cos();
+    let (step_sin, step_cos) = (pi * xi).sin_cos();
+    let (mut decay_a, step_decay) = ((-first * xi).exp(), (-pi * xi).exp());
+    let (mut growth_a, step_growth) = ((-first * eta).exp(), (-pi * eta).exp());
+    for (i, (o, m)) in out[k0..].iter_mut().zip(&modes[k0..]).enumerate() {
+        if i > 0 {
+            (sin_a, cos_a) = (
+                sin_a * step_cos + cos_a * step_sin,
+                cos_a * step_cos - sin_a * step_sin,
+            );
+            decay_a *= step_decay;
+            growth_a *= step_growth;
+        }
+        let (d, e) = (m.offset * xi, m.offset * eta);
+        let (sin_d, cos_d) = small_sin_cos(d);
+        let sin = sin_a * cos_d + cos_a * sin_d;
+        let cos = cos_a * cos_d - sin_a * sin_d;
+        *o = m.combine(sin, cos, decay_a * small_exp(-d), growth_a * small_exp(-e));
+    }
+}
+
+/// `sin x` and `cos x` for `|x| < 0.02`, by their Taylor series to the
+/// first term under 1e-20 (Horner, on the coefficients as constants).
+#[inline]
+fn small_sin_cos(x: f64) -> (f64, f64) {
+    const S: [f64; 4] = [1.0, -1.0 / 6.0, 1.0 / 120.0, -1.0 / 5040.0];
+    const C: [f64; 5] = [1.0, -0.5, 1.0 / 24.0, -1.0 / 720.0, 1.0 / 40320.0];
+    let x2 = x * x;
+    let sin = x * (S[0] + x2 * (S[1] + x2 * (S[2] + x2 * S[3])));
+    let cos = C[0] + x2 * (C[1] + x2 * (C[2] + x2 * (C[3] + x2 * C[4])));
+    (sin, cos)
+}
+
+/// `e^x` for `|x| < 0.02`, by its Taylor series to the first term under
+/// 1e-20 (Horner, on the coefficients as constants).
+#[inline]
+fn small_exp(x: f64) -> f64 {
+    const E: [f64; 9] = [
+        1.0,
+        1.0,
+        1.0 / 2.0,
+        1.0 / 6.0,
+        1.0 / 24.0,
+        1.0 / 120.0,
+        1.0 / 720.0,
+        1.0 / 5040.0,
+        1.0 / 40320.0,
+    ];
+    E.iter().rev().fold(0.0, |acc, &e| acc * x + e)
 }
 
 /// Gauss-Legendre nodes and weights on [-1, 1] (Newton on the Legendre
@@ -223,6 +327,55 @@ mod tests {
             let fd4 = (mode.eval(x + 2e-3)[2] - 2.0 * c + mode.eval(x - 2e-3)[2]) / 4e-6;
             assert!((fd4 - mode.beta.powi(4) * p).abs() < 1e-3 * mode.beta.powi(4));
         }
+    }
+
+    #[test]
+    fn modes_evaluated_together_are_the_modes_evaluated_one_by_one() {
+        // Every mode, its slope and its curvature, at 2001 points and the
+        // ends, against the direct form, to 1e-13 of each's scale (1, beta,
+        // beta^2); and lists the shared path does not take (one mode, a
+        // list not from mode 1, a gap, mode 12 beyond the table).
+        let all = modes(MAX_MODES);
+        let mut out = vec![[0.0; 3]; MAX_MODES];
+        let mut worst = [0.0f64; 3];
+        for i in 0..=2000 {
+            let xi = i as f64 / 2000.0;
+            eval_all(&all, xi, &mut out);
+            for (m, got) in all.iter().zip(&out) {
+                let want = m.eval(xi);
+                for d in 0..3 {
+                    let err = (got[d] - want[d]).abs() / m.beta.powi(d as i32);
+                    worst[d] = worst[d].max(err);
+                }
+            }
+        }
+        eprintln!("modes together against one by one: worst {worst:?}");
+        assert!(worst.iter().all(|&e| e < 1e-13), "{worst:?}");
+        for list in [
+            vec![3],
+            vec![1],
+            vec![2, 3, 4],
+            vec![1, 2, 4, 5],
+            vec![1, 12],
+        ] {
+            let ms: Vec<Mode> = list.iter().map(|&n| Mode::new(n)).collect();
+            let mut out = vec![[0.0; 3]; ms.len()];
+            eval_all(&ms, 0.37, &mut out);
+            for (m, got) in ms.iter().zip(&out) {
+                let want = m.eval(0.37);
+                for d in 0..3 {
+                    assert!(
+                        (got[d] - want[d]).abs() < 1e-13 * m.beta.powi(d as i32),
+                        "{list:?}"
+                    );
+                }
+            }
+        }
+        // The remainder's series, by hand at its largest argument.
+        let x = -0.0183;
+        assert!((small_exp(x) - x.exp()).abs() < 1e-16);
+        let (s, c) = small_sin_cos(x);
+        assert!((s - x.sin()).abs() < 1e-17 && (c - x.cos()).abs() < 1e-16);
     }
 
     #[test]

@@ -8,6 +8,8 @@ use std::sync::Once;
 
 use plotters::prelude::*;
 
+mod text;
+
 /// Why a figure could not be made.
 #[derive(Debug, thiserror::Error)]
 pub enum PlotError {
@@ -29,13 +31,9 @@ static FONT: Once = Once::new();
 fn register_font() {
     FONT.call_once(|| {
         // The bytes are a valid font; failure here is a build defect.
-        plotters::style::register_font(
-            "sans-serif",
-            FontStyle::Normal,
-            include_bytes!("DejaVuSans.ttf"),
-        )
-        .map_err(|_| "invalid font")
-        .expect("the built-in font parses");
+        plotters::style::register_font(text::FAMILY, FontStyle::Normal, text::FONT_BYTES)
+            .map_err(|_| "invalid font")
+            .expect("the built-in font parses");
     });
 }
 
@@ -388,7 +386,8 @@ pub fn save_png<F: Figure>(figure: &F, path: &Path) -> Result<(), PlotError> {
     let (w, h) = figure.size();
     let mut buffer = vec![0u8; (w * h * 3) as usize];
     {
-        let root = BitMapBackend::with_buffer(&mut buffer, (w, h)).into_drawing_area();
+        let backend = text::CachedText(BitMapBackend::with_buffer(&mut buffer, (w, h)));
+        let root = backend.into_drawing_area();
         figure.draw(&root).map_err(|m| draw_error(path, m))?;
         root.present()
             .map_err(|e| draw_error(path, e.to_string()))?;
