@@ -120,10 +120,10 @@ pub fn modes(n: usize) -> Vec<Mode> {
 /// rotation by `pi xi` per mode, `e^(-(n - 1/2) pi xi)` from one product
 /// by `e^(-pi xi)` (and the same in `1 - xi` for the growing
 /// exponential), and the small remainder `d_n xi` enters by its Taylor
-/// series, exact to rounding at these sizes. Ten modes take three sines
-/// and cosines and six exponentials instead of ten and twenty; the values
+/// series, exact to rounding at these sizes. Ten modes take two sines
+/// and cosines and three exponentials instead of ten and twenty; the values
 /// agree with [`Mode::eval`] to a few units in the last place of the
-/// largest term (7e-15 of each mode's scale; the test asks 1e-13).
+/// largest term (1e-14 of each mode's scale; the test asks 1e-13).
 pub fn eval_all(modes: &[Mode], xi: f64, out: &mut [[f64; 3]]) {
     assert_eq!(modes.len(), out.len(), "a value per mode");
     // The modes from the first one past mode 1 must follow each other
@@ -146,12 +146,25 @@ pub fn eval_all(modes: &[Mode], xi: f64, out: &mut [[f64; 3]]) {
     }
     let pi = std::f64::consts::PI;
     let eta = 1.0 - xi;
+    // The half angle pi xi / 2 and its exponential give everything else:
+    // the step pi xi by doubling, (n - 1/2) pi xi by rotations from it, and
+    // the exponentials in 1 - xi as e^(-c) / e^(-c xi).
+    let (sin_h, cos_h) = (0.5 * pi * xi).sin_cos();
+    let decay_h = (-0.5 * pi * xi).exp();
+    let (step_sin, step_cos) = (2.0 * sin_h * cos_h, 1.0 - 2.0 * sin_h * sin_h);
+    let step_decay = decay_h * decay_h;
+    let (mut sin_a, mut cos_a) = (sin_h, cos_h);
+    let mut decay_a = decay_h;
+    for _ in 1..modes[k0].n {
+        (sin_a, cos_a) = (
+            sin_a * step_cos + cos_a * step_sin,
+            cos_a * step_cos - sin_a * step_sin,
+        );
+        decay_a *= step_decay;
+    }
     let first = (modes[k0].n as f64 - 0.5) * pi;
-    // Mode n's angle (n - 1/2) pi xi, and its exponentials in xi and 1 - xi.
-    let (mut sin_a, mut cos_a) = (first * xi).sin_cos();
-    let (step_sin, step_cos) = (pi * xi).sin_cos();
-    let (mut decay_a, step_decay) = ((-first * xi).exp(), (-pi * xi).exp());
-    let (mut growth_a, step_growth) = ((-first * eta).exp(), (-pi * eta).exp());
+    let mut growth_a = (-first).exp() / decay_a;
+    let step_growth = (-pi).exp() / step_decay;
     for (i, (o, m)) in out[k0..].iter_mut().zip(&modes[k0..]).enumerate() {
         if i > 0 {
             (sin_a, cos_a) = (
