@@ -7,15 +7,15 @@ use std::path::Path;
 use plotters::style::RGBColor;
 
 use super::plot::{self, Figure, Marker, Panel, Panels, Series, Style};
-use super::OutputError;
+use super::{Dest, OutputError};
 use crate::campaign::master::{self, Curve, Master};
 use crate::campaign::scaling::ScaledRun;
 use crate::model::Model;
 use crate::recording::format::Setup;
 
-/// A figure written as PNG and SVG, with an output error on failure.
-fn save<F: Figure>(fig: &F, stem: &Path) -> Result<(), OutputError> {
-    plot::save(fig, stem).map_err(|e| super::plot_error(stem, e))
+/// A figure written as PNG and SVG to `dest`, with an output error on failure.
+fn save_to<F: Figure>(dest: Dest, fig: &F, stem: &Path) -> Result<(), OutputError> {
+    plot::save_to(dest, fig, stem).map_err(|e| super::plot_error(stem, e))
 }
 
 fn series(label: Option<String>, colour: RGBColor, width: u32, points: Curve) -> Series {
@@ -70,13 +70,15 @@ fn run_markers(p: &ScaledRun, window_s: Option<[f64; 2]>) -> Vec<Marker> {
 /// `runs/<id>/force_energy` and `runs/<id>/shapes`; `window_s` is the
 /// run's friction window (s), if zeta was fitted on it.
 pub(super) fn run_figures(
+    dest: Dest,
     dir: &Path,
     p: &ScaledRun,
     setup: &Setup,
     window_s: Option<[f64; 2]>,
 ) -> Result<(), OutputError> {
     let id = &p.run.measurement.run_id;
-    save(
+    save_to(
+        dest,
         &Panels {
             size: (1200, 460),
             panels: vec![
@@ -156,7 +158,8 @@ pub(super) fn run_figures(
             ..Default::default()
         })
         .collect();
-    save(
+    save_to(
+        dest,
         &Panels {
             size: (1000, 760),
             panels,
@@ -173,6 +176,7 @@ fn speed_colour(runs: &[ScaledRun]) -> impl Fn(f64) -> RGBColor {
 
 /// `figures/master_dimensional` and `figures/master_dimensionless` (with the models).
 pub(super) fn master_figures(
+    dest: Dest,
     dir: &Path,
     runs: &[ScaledRun],
     masters: &[Master; 4],
@@ -240,7 +244,8 @@ pub(super) fn master_figures(
             ));
         }
     }
-    save(
+    save_to(
+        dest,
         &Panels {
             size: (1200, 480),
             panels: vec![
@@ -262,7 +267,8 @@ pub(super) fn master_figures(
         },
         &dir.join("master_dimensional"),
     )?;
-    save(
+    save_to(
+        dest,
         &Panels {
             size: (1200, 480),
             panels: vec![
@@ -395,14 +401,15 @@ impl Figure for SimulationFigure<'_> {
 }
 
 /// `figures/simulation`.
-pub(super) fn simulation_figure(stem: &Path, model: &Model) -> Result<(), OutputError> {
-    save(&SimulationFigure { model }, stem)
+pub(super) fn simulation_figure(dest: Dest, stem: &Path, model: &Model) -> Result<(), OutputError> {
+    save_to(dest, &SimulationFigure { model }, stem)
 }
 
 /// `figures/friction_fit`: the force against U L over each fitted run's
 /// window, each run less its own offset (the fit's), the line zeta U L with
 /// the lines of its 95 % interval, and the residuals.
 pub(super) fn friction_figure(
+    dest: Dest,
     stem: &Path,
     runs: &[ScaledRun],
     f: &crate::campaign::friction::FrictionReport,
@@ -471,7 +478,8 @@ pub(super) fn friction_figure(
         fit_points.push(series(None, GREY, 1, line(hi)));
     }
     residuals.push(series(None, BLACK, 1, vec![(0.0, 0.0), (x_max, 0.0)]));
-    save(
+    save_to(
+        dest,
         &Panels {
             size: (1200, 460),
             panels: vec![
@@ -499,6 +507,7 @@ pub(super) fn friction_figure(
 /// bending lengths against its nominal speed, with its 95 % interval, and
 /// the model's.
 pub(super) fn critical_length_figure(
+    dest: Dest,
     stem: &Path,
     runs: &[ScaledRun],
     model_star: Option<f64>,
@@ -536,7 +545,8 @@ pub(super) fn critical_length_figure(
             vec![(u0 - pad, m), (u1 + pad, m)],
         ));
     }
-    save(
+    save_to(
+        dest,
         &Panels {
             size: (800, 460),
             panels: vec![Panel {

@@ -204,6 +204,114 @@ fn replace_manifest(
     })
 }
 
+/// Where an output file goes: written, made durable and renamed into
+/// place before the call returns ([`Dest::Now`]), or rendered into memory
+/// and handed to the I/O threads of a [`deferred`] scope, which do the
+/// same before the scope ends ([`Dest::Later`]).
+#[derive(Clone, Copy)]
+pub enum Dest<'a> {
+    /// [`write_atomic`] there and then.
+    Now,
+    /// Through the scope's I/O threads.
+    Later(&'a Deferred),
+}
+
+impl Dest<'_> {
+    /// Write `bytes` into `path` as [`write_atomic`] does.
+    pub fn write_bytes(self, path: &Path, bytes: Vec<u8>) -> Result<(), OutputError> {
+        match self {
+            Dest::Now => write_atomic(path, |w| w.write_all(&bytes)),
+            Dest::Later(deferred) => {
+                deferred.put(path.to_path_buf(), bytes);
+                Ok(())
+            }
+        }
+    }
+
+    /// Write `path` as [`write_atomic`] does, now or through the I/O threads.
+    pub fn write(
+        self,
+        path: &Path,
+        fill: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
+    ) -> Result<(), OutputError> {
+        match self {
+            Dest::Now => write_atomic(path, fill),
+            Dest::Later(deferred) => {
+                let mut bytes = Vec::new();
+                fill(&mut bytes).map_err(|source| OutputError::Io {
+                    path: path.to_path_buf(),
+                    source,
+                })?;
+                deferred.put(path.to_path_buf(), bytes);
+                Ok(())
+            }
+        }
+    }
+}
+
+/// Files rendered into memory, waiting for an I/O thread of a [`deferred`]
+/// scope to write them with [`write_atomic`].
+pub struct Deferred {
+    queue: std::sync::mpsc::Sender<(PathBuf, Vec<u8>)>,
+}
+
+impl Deferred {
+    fn put(&self, path: PathBuf, bytes: Vec<u8>) {
+        // The receivers live until every sender is gone: a send cannot fail.
+        let _ = self.queue.send((path, bytes));
+    }
+}
+
+/// I/O threads of a [`deferred`] scope: each mostly waits in `fsync`, so a
+/// few keep several files in flight without taking a core from the work.
+const IO_THREADS: usize = 4;
+
+/// Run `work` with a [`Deferred`] whose files [`IO_THREADS`] threads write,
+/// make durable and rename into place meanwhile; return its result once
+/// every file is in place, with the first failure (by path) if any failed.
+///
+/// Each file's `fsync` waited for the disk (a few ms here): done on the
+/// threads that draw the figures, it left both cores idle for a quarter of
+/// `spaghetti run` on data-samples. The files are as atomic and as durable
+/// as before, and in place when the scope returns.
+pub fn deferred<R>(work: impl FnOnce(&Deferred) -> R) -> (R, Result<(), OutputError>) {
+    let (queue, files) = std::sync::mpsc::channel::<(PathBuf, Vec<u8>)>();
+    let files = std::sync::Mutex::new(files);
+    std::thread::scope(|scope| {
+        let writers: Vec<_> = (0..IO_THREADS)
+            .map(|_| {
+                scope.spawn(|| {
+                    let mut failed = Vec::new();
+                    loop {
+                        // Held only to take the next file, not to write it.
+                        let next = files.lock().map(|f| f.recv());
+                        let Ok(Ok((path, bytes))) = next else {
+                            break;
+                        };
+                        if let Err(e) = write_atomic(&path, |w| w.write_all(&bytes)) {
+                            failed.push((path, e));
+                        }
+                    }
+                    failed
+                })
+            })
+            .collect();
+        // The Deferred, and with it the queue's only sender, is gone once
+        // `work` returns: the writers end when the queue is empty.
+        let result = work(&Deferred { queue });
+        let mut failed: Vec<(PathBuf, OutputError)> = writers
+            .into_iter()
+            .flat_map(|w| w.join().expect("an output writer does not panic"))
+            .collect();
+        failed.sort_by(|a, b| a.0.cmp(&b.0));
+        let status = match failed.into_iter().next() {
+            Some((_, e)) => Err(e),
+            None => Ok(()),
+        };
+        (result, status)
+    })
+}
+
 /// Write `path` atomically: `fill` writes the content into a temporary file
 /// beside it, which then replaces `path` in one rename.
 pub fn write_atomic(
@@ -262,7 +370,22 @@ where
     R: IntoIterator,
     R::Item: AsRef<[u8]>,
 {
-    write_atomic(path, |w| {
+    write_csv_fields_to(Dest::Now, path, header, rows)
+}
+
+/// [`write_csv_fields`] to `dest`.
+pub fn write_csv_fields_to<R, I>(
+    dest: Dest,
+    path: &Path,
+    header: &[&str],
+    rows: I,
+) -> Result<(), OutputError>
+where
+    I: IntoIterator<Item = R>,
+    R: IntoIterator,
+    R::Item: AsRef<[u8]>,
+{
+    dest.write(path, |w| {
         let mut writer = csv::Writer::from_writer(w);
         writer.write_record(header)?;
         for row in rows {
@@ -360,17 +483,23 @@ impl<'a> Writer<'a> {
             Vec::new()
         } else {
             let setup = &campaign.dataset.setup;
-            campaign
-                .scaled_runs()
-                .par_iter()
-                .map(|p| {
-                    let dir = out.join("runs").join(p.id());
-                    tables::timeseries(&dir.join("timeseries.csv"), p)?;
-                    figures::run_figures(&dir, p, setup, window_of(p.id()))?;
-                    overlay::write_overlay(&dir.join("frame_overlay.png"), &campaign.dataset, p)
-                        .map_err(|e| plot_error(&dir, e))
-                })
-                .collect::<Result<Vec<_>, OutputError>>()?
+            let (drawn, written) = deferred(|d| {
+                let dest = Dest::Later(d);
+                campaign
+                    .scaled_runs()
+                    .par_iter()
+                    .map(|p| {
+                        let dir = out.join("runs").join(p.id());
+                        tables::timeseries(dest, &dir.join("timeseries.csv"), p)?;
+                        figures::run_figures(dest, &dir, p, setup, window_of(p.id()))?;
+                        let path = dir.join("frame_overlay.png");
+                        overlay::write_overlay(dest, &path, &campaign.dataset, p)
+                            .map_err(|e| plot_error(&dir, e))
+                    })
+                    .collect::<Result<Vec<_>, OutputError>>()
+            });
+            written?;
+            drawn?
         };
         Ok(RunFilesWritten {
             overlays,
@@ -448,9 +577,11 @@ fn write_campaign_files(campaign: &Campaign, written: RunFilesWritten) -> Result
     let model = campaign.model.as_ref();
     let simulation = model.and_then(|m| m.model.as_ref());
     {
-        let jobs: Vec<Box<dyn Fn() -> Result<(), OutputError> + Sync + '_>> = vec![
-            Box::new(|| {
+        type Job<'j> = Box<dyn Fn(Dest) -> Result<(), OutputError> + Sync + 'j>;
+        let jobs: Vec<Job> = vec![
+            Box::new(|dest| {
                 figures::master_figures(
+                    dest,
                     &figures_dir,
                     &runs,
                     &curves.all,
@@ -458,25 +589,31 @@ fn write_campaign_files(campaign: &Campaign, written: RunFilesWritten) -> Result
                     model.and_then(|m| m.fitted.as_ref()),
                 )
             }),
-            Box::new(|| match &friction {
+            Box::new(|dest| match &friction {
                 Ok(f) if f.fit.is_some() => {
-                    figures::friction_figure(&figures_dir.join("friction_fit"), &runs, f)
+                    figures::friction_figure(dest, &figures_dir.join("friction_fit"), &runs, f)
                 }
                 _ => Ok(()),
             }),
-            Box::new(|| {
+            Box::new(|dest| {
                 figures::critical_length_figure(
+                    dest,
                     &figures_dir.join("critical_length"),
                     &runs,
                     model.and_then(|m| m.comparison.model_critical_length_star),
                 )
             }),
-            Box::new(|| match simulation {
-                Some(m) => figures::simulation_figure(&figures_dir.join("simulation"), m),
+            Box::new(|dest| match simulation {
+                Some(m) => figures::simulation_figure(dest, &figures_dir.join("simulation"), m),
                 None => Ok(()),
             }),
         ];
-        jobs.par_iter().try_for_each(|job| job())?;
+        let (drawn, written) = deferred(|d| {
+            let dest = Dest::Later(d);
+            jobs.par_iter().try_for_each(|job| job(dest))
+        });
+        written?;
+        drawn?;
     }
     tables::write_summary(&summary, &campaign.outcomes, &note)?;
     tables::write_master_csv(&out.join("master_curves.csv"), curves)?;
@@ -512,4 +649,61 @@ fn write_campaign_files(campaign: &Campaign, written: RunFilesWritten) -> Result
     };
     tables::write_json(&out.join("provenance.json"), &provenance)?;
     Ok(outputs_s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn deferred_files_are_in_place_when_the_scope_returns_and_failures_are_named() {
+        let dir = tempfile::tempdir().unwrap();
+        let blocker = dir.path().join("not_a_folder");
+        std::fs::write(&blocker, "a file, not a folder").unwrap();
+        let (answer, status) = deferred(|d| {
+            let dest = Dest::Later(d);
+            for i in 0..40 {
+                let path = dir.path().join(format!("sub/f{i:02}.txt"));
+                dest.write_bytes(&path, vec![b'x'; i]).unwrap();
+            }
+            // Two that cannot be written (their folder is a file): the
+            // first by path is the one reported, whichever thread met it.
+            dest.write_bytes(&blocker.join("b.txt"), vec![1]).unwrap();
+            dest.write_bytes(&blocker.join("a.txt"), vec![1]).unwrap();
+            dest.write(&dir.path().join("g.csv"), |w| w.write_all(b"x,y\n"))
+                .unwrap();
+            42
+        });
+        assert_eq!(answer, 42);
+        for i in 0..40 {
+            let bytes = std::fs::read(dir.path().join(format!("sub/f{i:02}.txt"))).unwrap();
+            assert_eq!(bytes, vec![b'x'; i]);
+        }
+        assert_eq!(std::fs::read(dir.path().join("g.csv")).unwrap(), b"x,y\n");
+        let message = status.unwrap_err().to_string();
+        let first = blocker.join("a.txt");
+        assert!(
+            message.starts_with(&format!("cannot write {}", first.display())),
+            "{message}"
+        );
+        // Nothing half-written left behind.
+        let leftovers = files_under(dir.path())
+            .into_iter()
+            .filter(|p| p.to_string_lossy().contains(TMP_PREFIX))
+            .count();
+        assert_eq!(leftovers, 0);
+    }
+
+    fn files_under(dir: &Path) -> Vec<PathBuf> {
+        let mut out = Vec::new();
+        for entry in std::fs::read_dir(dir).unwrap().flatten() {
+            let path = entry.path();
+            if path.is_dir() {
+                out.extend(files_under(&path));
+            } else {
+                out.push(path);
+            }
+        }
+        out
+    }
 }

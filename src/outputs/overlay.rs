@@ -35,6 +35,7 @@ fn chosen_frame<'a>(p: &'a ScaledRun) -> Option<&'a FrameResult> {
 /// time (s), or `None` (nothing written) when the run has no fitted frame
 /// or its frame cannot be read again.
 pub(super) fn write_overlay(
+    dest: crate::outputs::Dest,
     path: &Path,
     dataset: &Dataset,
     p: &ScaledRun,
@@ -114,6 +115,6 @@ pub(super) fn write_overlay(
         }
         left += roi.width * SCALE + GAP;
     }
-    plot::write_png_image(path, &image::DynamicImage::ImageRgb8(img))?;
+    plot::write_png_image_to(dest, path, &image::DynamicImage::ImageRgb8(img))?;
     Ok(Some((k, f.measurement.time_s)))
 }

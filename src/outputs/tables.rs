@@ -6,7 +6,7 @@ use std::path::Path;
 
 use serde::Serialize;
 
-use super::{num, opt, OutputError};
+use super::{num, opt, Dest, OutputError};
 use crate::campaign::master::{Collapse, MasterCurves, CURVE_NAMES};
 use crate::campaign::scaling::{Scaled, ScaledRun, Scales, SpeedSource};
 use crate::config::PipelineConfig;
@@ -63,7 +63,7 @@ pub const SUMMARY_HEADER: [&str; 24] = [
 
 /// `runs/<id>/timeseries.csv`: one row per frame from time zero to the
 /// stop; the dimensionless columns are empty while zeta is unknown.
-pub(super) fn timeseries(path: &Path, p: &ScaledRun) -> Result<(), OutputError> {
+pub(super) fn timeseries(dest: Dest, path: &Path, p: &ScaledRun) -> Result<(), OutputError> {
     let s = p.scaled.scales;
     let star =
         |x: Option<f64>, scale: fn(&Scales) -> f64| opt(x.zip(s).map(|(x, s)| x / scale(&s)));
@@ -95,7 +95,7 @@ pub(super) fn timeseries(path: &Path, p: &ScaledRun) -> Result<(), OutputError> 
             f.flag_text(),
         ]
     });
-    super::write_csv_fields(path, &TIMESERIES_HEADER, rows)
+    super::write_csv_fields_to(dest, path, &TIMESERIES_HEADER, rows)
 }
 
 /// A JSON file, pretty-printed.

@@ -6,6 +6,8 @@
 use std::path::Path;
 use std::sync::Once;
 
+use crate::outputs::Dest;
+
 use plotters::prelude::*;
 
 mod text;
@@ -360,7 +362,12 @@ impl Figure for Panels {
 
 /// Write `figure` as `<stem>.png` and `<stem>.svg`, atomically.
 pub fn save<F: Figure>(figure: &F, stem: &Path) -> Result<(), PlotError> {
-    save_png(figure, &stem.with_extension("png"))?;
+    save_to(Dest::Now, figure, stem)
+}
+
+/// [`save`] to `dest`.
+pub fn save_to<F: Figure>(dest: Dest, figure: &F, stem: &Path) -> Result<(), PlotError> {
+    save_png_to(dest, figure, &stem.with_extension("png"))?;
     let svg_path = stem.with_extension("svg");
     let mut svg = String::new();
     {
@@ -369,7 +376,7 @@ pub fn save<F: Figure>(figure: &F, stem: &Path) -> Result<(), PlotError> {
         root.present()
             .map_err(|e| draw_error(&svg_path, e.to_string()))?;
     }
-    crate::outputs::write_atomic(&svg_path, |out| out.write_all(svg.as_bytes()))?;
+    dest.write_bytes(&svg_path, svg.into_bytes())?;
     Ok(())
 }
 
@@ -382,6 +389,11 @@ fn draw_error(path: &Path, message: String) -> PlotError {
 
 /// Write `figure` as a PNG at `path`, atomically.
 pub fn save_png<F: Figure>(figure: &F, path: &Path) -> Result<(), PlotError> {
+    save_png_to(Dest::Now, figure, path)
+}
+
+/// [`save_png`] to `dest`.
+pub fn save_png_to<F: Figure>(dest: Dest, figure: &F, path: &Path) -> Result<(), PlotError> {
     register_font();
     let (w, h) = figure.size();
     let mut buffer = vec![0u8; (w * h * 3) as usize];
@@ -394,7 +406,7 @@ pub fn save_png<F: Figure>(figure: &F, path: &Path) -> Result<(), PlotError> {
     }
     let img = image::RgbImage::from_raw(w, h, buffer)
         .ok_or_else(|| draw_error(path, "buffer size".into()))?;
-    write_png_image(path, &image::DynamicImage::ImageRgb8(img))
+    write_png_image_to(dest, path, &image::DynamicImage::ImageRgb8(img))
 }
 
 /// Draw panels side by side into a PNG of `size` (px).
@@ -410,6 +422,15 @@ pub fn panels(path: &Path, size: (u32, u32), panels: Vec<Panel>) -> Result<(), P
 /// five, 1.4 to 2.6 times the time for files 1 to 4 % smaller (this run's
 /// figures); Up and Sub alone made them 1.4 to 3 times larger.
 pub fn write_png_image(path: &Path, img: &image::DynamicImage) -> Result<(), PlotError> {
+    write_png_image_to(Dest::Now, path, img)
+}
+
+/// [`write_png_image`] to `dest`.
+pub fn write_png_image_to(
+    dest: Dest,
+    path: &Path,
+    img: &image::DynamicImage,
+) -> Result<(), PlotError> {
     use image::codecs::png::{CompressionType, FilterType, PngEncoder};
     let mut bytes = Vec::new();
     img.write_with_encoder(PngEncoder::new_with_quality(
@@ -421,6 +442,6 @@ pub fn write_png_image(path: &Path, img: &image::DynamicImage) -> Result<(), Plo
         path: path.display().to_string(),
         message: e.to_string(),
     })?;
-    crate::outputs::write_atomic(path, |w| w.write_all(&bytes))?;
+    dest.write_bytes(path, bytes)?;
     Ok(())
 }
