@@ -227,8 +227,13 @@ pub fn run_and_write(
     );
     campaign.add_model(stage);
     progress.start("writing outputs", 0);
-    let outputs_s = writer.finish(&campaign, runs)?;
-    Ok((campaign, outputs_s))
+    let written = writer.finish(&campaign, runs)?;
+    if let Some(e) = &written.run_file_failed {
+        // Something was made (the exit status says so): the measured
+        // campaign is not lost for one run's file.
+        campaign.problems.push(crate::outputs::run_file_problem(e));
+    }
+    Ok((campaign, written.seconds))
 }
 
 /// What the model stage adds to a campaign.

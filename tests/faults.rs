@@ -286,6 +286,41 @@ fn a_rerun_removes_its_own_stale_files_and_nothing_else() {
 }
 
 #[test]
+fn a_run_file_that_cannot_be_written_leaves_the_campaign_s_files_and_exit_2() {
+    let (dir, data) = copy();
+    let out = dir.path().join("out");
+    // A plain file where the fast run's output folder goes.
+    std::fs::create_dir_all(out.join("runs")).unwrap();
+    std::fs::write(out.join("runs").join("u360_r01"), "in the way").unwrap();
+    let o = run(&data, &out);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    let blocked = out.join("runs").join("u360_r01");
+    assert!(
+        stderr.contains(&format!("cannot write {}", blocked.display())),
+        "{stderr}"
+    );
+    // What was measured is not lost: the campaign's files and the other
+    // run's, and the report says what was not written.
+    for f in [
+        "summary.csv",
+        "friction.json",
+        "master_curves.csv",
+        "report.html",
+    ] {
+        assert!(out.join(f).is_file(), "{f}");
+    }
+    assert!(out
+        .join("runs")
+        .join("u090_r01")
+        .join("timeseries.csv")
+        .is_file());
+    let report = std::fs::read_to_string(out.join("report.html")).unwrap();
+    assert!(report.contains("cannot write"), "the report names it");
+    assert_eq!(rows(&out).len(), 2);
+}
+
+#[test]
 fn outputs_are_created_with_the_umask() {
     let (dir, data) = copy();
     let out = dir.path().join("out");

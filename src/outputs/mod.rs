@@ -436,7 +436,28 @@ fn plot_error(path: &Path, e: plot::PlotError) -> OutputError {
 pub fn write(campaign: &Campaign, folder: &OutFolder) -> Result<f64, OutputError> {
     let writer = Writer::start(folder);
     let runs = writer.runs(campaign);
-    writer.finish(campaign, runs)
+    let written = writer.finish(campaign, runs)?;
+    match written.run_file_failed {
+        Some(e) => Err(e),
+        None => Ok(written.seconds),
+    }
+}
+
+/// What [`Writer::finish`] wrote.
+#[derive(Debug)]
+pub struct Written {
+    /// The outputs' time (s).
+    pub seconds: f64,
+    /// Why a run's file could not be written, when one could not: the
+    /// campaign's files were written all the same, and name it among the
+    /// campaign's problems ([`run_file_problem`]).
+    pub run_file_failed: Option<OutputError>,
+}
+
+/// The problem the campaign's files name when a run's file could not be
+/// written.
+pub fn run_file_problem(e: &OutputError) -> String {
+    format!("{e} (the campaign's own files were written)")
 }
 
 /// [`write`] in two steps, so that the runs' own files (time series,
@@ -510,12 +531,14 @@ impl<'a> Writer<'a> {
     /// The campaign's files (with `runs`, what [`Writer::runs`] wrote),
     /// then the manifest. Returns the outputs' time (s): both steps', not
     /// the model's between them. When a run's file could not be written,
-    /// the campaign's are still written, and then that error returned.
+    /// the campaign's are still written, naming it among their problems,
+    /// and the error comes back in [`Written::run_file_failed`]; an error
+    /// is returned when a campaign's file could not be written.
     pub fn finish(
         self,
         campaign: &Campaign,
         runs: Result<RunFilesWritten, OutputError>,
-    ) -> Result<f64, OutputError> {
+    ) -> Result<Written, OutputError> {
         let (written, failed) = match runs {
             Ok(w) => (w, None),
             Err(e) => {
@@ -526,18 +549,24 @@ impl<'a> Writer<'a> {
                 (none, Some(e))
             }
         };
-        let outputs_s = write_campaign_files(campaign, written)?;
+        let problem = failed.as_ref().map(run_file_problem);
+        let seconds = write_campaign_files(campaign, written, problem)?;
         replace_manifest(self.folder.path(), &self.before)?;
-        match failed {
-            Some(e) => Err(e),
-            None => Ok(outputs_s),
-        }
+        Ok(Written {
+            seconds,
+            run_file_failed: failed,
+        })
     }
 }
 
-/// The campaign's own files of [`write`], the runs' (`written`) done.
-/// Returns the time of both (s).
-fn write_campaign_files(campaign: &Campaign, written: RunFilesWritten) -> Result<f64, OutputError> {
+/// The campaign's own files of [`write`], the runs' (`written`) done, with
+/// `problem` among the campaign's. Returns the time of both (s).
+fn write_campaign_files(
+    campaign: &Campaign,
+    written: RunFilesWritten,
+    problem: Option<String>,
+) -> Result<f64, OutputError> {
+    let problems: Vec<String> = campaign.problems.iter().cloned().chain(problem).collect();
     let t = Instant::now();
     let overlays = written.overlays;
     let out = &campaign.config.out;
@@ -570,7 +599,7 @@ fn write_campaign_files(campaign: &Campaign, written: RunFilesWritten) -> Result
             },
         )?,
     }
-    let note = campaign.problems.join("; ");
+    let note = problems.join("; ");
     // The campaign's figures in parallel. Every file is its own, so the
     // bytes do not depend on the order.
     let figures_dir = out.join("figures");
@@ -627,7 +656,7 @@ fn write_campaign_files(campaign: &Campaign, written: RunFilesWritten) -> Result
             outcomes: &campaign.outcomes,
             collapse: &curves.collapse,
             comparison: model.map(|m| &m.comparison),
-            problems: &campaign.problems,
+            problems: &problems,
             simulation_figure: simulation.is_some(),
             friction_figure,
             overlays: &overlays,
@@ -644,7 +673,7 @@ fn write_campaign_files(campaign: &Campaign, written: RunFilesWritten) -> Result
         stage_times_s,
         collapse: &curves.collapse,
         comparison: model.map(|m| &m.comparison),
-        problems: &campaign.problems,
+        problems: &problems,
         total_s: since(campaign.started),
     };
     tables::write_json(&out.join("provenance.json"), &provenance)?;
