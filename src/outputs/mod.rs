@@ -236,14 +236,13 @@ impl Dest<'_> {
     ) -> Result<(), OutputError> {
         match self {
             Dest::Now => write_atomic(path, fill),
-            Dest::Later(deferred) => {
+            Dest::Later(_) => {
                 let mut bytes = Vec::new();
                 fill(&mut bytes).map_err(|source| OutputError::Io {
                     path: path.to_path_buf(),
                     source,
                 })?;
-                deferred.put(path.to_path_buf(), bytes);
-                Ok(())
+                self.write_bytes(path, bytes)
             }
         }
     }

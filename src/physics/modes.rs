@@ -153,27 +153,27 @@ pub fn eval_all(modes: &[Mode], xi: f64, out: &mut [[f64; 3]]) {
     let decay_h = (-0.5 * pi * xi).exp();
     let (step_sin, step_cos) = (2.0 * sin_h * cos_h, 1.0 - 2.0 * sin_h * sin_h);
     let step_decay = decay_h * decay_h;
-    let (mut sin_a, mut cos_a) = (sin_h, cos_h);
-    let mut decay_a = decay_h;
+    // From mode n's angle and decay to mode n + 1's.
+    let next = |(sin, cos, decay): (f64, f64, f64)| {
+        (
+            sin * step_cos + cos * step_sin,
+            cos * step_cos - sin * step_sin,
+            decay * step_decay,
+        )
+    };
+    let mut angle = (sin_h, cos_h, decay_h);
     for _ in 1..modes[k0].n {
-        (sin_a, cos_a) = (
-            sin_a * step_cos + cos_a * step_sin,
-            cos_a * step_cos - sin_a * step_sin,
-        );
-        decay_a *= step_decay;
+        angle = next(angle);
     }
     let first = (modes[k0].n as f64 - 0.5) * pi;
-    let mut growth_a = (-first).exp() / decay_a;
+    let mut growth_a = (-first).exp() / angle.2;
     let step_growth = (-pi).exp() / step_decay;
     for (i, (o, m)) in out[k0..].iter_mut().zip(&modes[k0..]).enumerate() {
         if i > 0 {
-            (sin_a, cos_a) = (
-                sin_a * step_cos + cos_a * step_sin,
-                cos_a * step_cos - sin_a * step_sin,
-            );
-            decay_a *= step_decay;
+            angle = next(angle);
             growth_a *= step_growth;
         }
+        let (sin_a, cos_a, decay_a) = angle;
         let (d, e) = (m.offset * xi, m.offset * eta);
         let (sin_d, cos_d) = small_sin_cos(d);
         let sin = sin_a * cos_d + cos_a * sin_d;
@@ -346,8 +346,9 @@ mod tests {
     fn modes_evaluated_together_are_the_modes_evaluated_one_by_one() {
         // Every mode, its slope and its curvature, at 2001 points and the
         // ends, against the direct form, to 1e-13 of each's scale (1, beta,
-        // beta^2); and lists the shared path does not take (one mode, a
-        // list not from mode 1, a gap, mode 12 beyond the table).
+        // beta^2); and other lists: one mode alone (3, or 1), modes from 2
+        // without mode 1 (shared), a gap and mode 12 beyond the table (not
+        // shared).
         let all = modes(MAX_MODES);
         let mut out = vec![[0.0; 3]; MAX_MODES];
         let mut worst = [0.0f64; 3];
