@@ -10,10 +10,10 @@ use spaghetti::config::PipelineConfig;
 use spaghetti::physics::{energy, fit, geometry};
 use spaghetti::pipeline::{self, Counts};
 use spaghetti::recording::format::View;
-use spaghetti::recording::Frame;
+use spaghetti::recording::{Frame, Samples};
 use spaghetti::synth::render::{LedLook, Scene, TankEdge, ViewLook};
 use spaghetti::synth::truth::Truth;
-use spaghetti::vision::{self, TraceSettings, ViewSpec};
+use spaghetti::vision::{self, BackgroundMethod, TraceSettings, ViewSpec};
 
 fn data_samples() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("data-samples")
@@ -320,11 +320,7 @@ fn measured_energy(shape: &[[f64; 3]], seed: u64) -> f64 {
         2.5,
     );
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    let to_frame = |pixels: Vec<u8>| Frame {
-        width: 320,
-        height: 322,
-        pixels: pixels.into_iter().map(f32::from).collect(),
-    };
+    let to_frame = |pixels: Vec<u8>| Frame::eight(320, 322, pixels);
     let specs: Vec<ViewSpec> = views
         .iter()
         .map(|v| ViewSpec::new(v, [300, 2, 12, 12].into()))
@@ -392,6 +388,58 @@ fn a_rendered_frame_of_a_known_shape_gives_its_energy() {
             (measured / truth - 1.0).abs() < 0.02,
             "{measured} vs {truth}"
         );
+    }
+}
+
+#[test]
+fn a_sixteen_bit_recording_traces_as_its_eight_bit_twin() {
+    // The same frames at 16 bits (each sample times 257, the same grey
+    // levels) give the same background and the same traces, bit for bit:
+    // the tracer reads either depth through the same grey level; the
+    // backgrounds are summed as integers at 8 bits and as grey levels at 16.
+    let views = views();
+    let scene = Scene::new(
+        320,
+        322,
+        vec![look(views[0].clone(), 1), look(views[1].clone(), 2)],
+        LedLook {
+            roi: [300, 2, 12, 12].into(),
+            peak: 180.0,
+        },
+        2.5,
+    );
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let eight = |pixels: &[u8]| Frame::eight(320, 322, pixels.to_vec());
+    let sixteen = |pixels: &[u8]| Frame {
+        width: 320,
+        height: 322,
+        samples: Samples::Sixteen(pixels.iter().map(|&p| 257 * u16::from(p)).collect()),
+    };
+    let specs: Vec<ViewSpec> = views
+        .iter()
+        .map(|v| ViewSpec::new(v, [300, 2, 12, 12].into()))
+        .collect();
+    let (shape, _) = bent_shape(8.0, 2.5 * std::f64::consts::PI / 190.0, 0.7, 190.0);
+    for method in [BackgroundMethod::Mean, BackgroundMethod::Median] {
+        let (mut bg8, mut bg16) = (
+            vision::BackgroundSum::with_method(&specs, method),
+            vision::BackgroundSum::with_method(&specs, method),
+        );
+        for _ in 0..5 {
+            let pixels = scene.render(&[], 0.0, 1.0, &mut rng);
+            bg8.add(&eight(&pixels), &specs);
+            bg16.add(&sixteen(&pixels), &specs);
+        }
+        let (bg8, bg16) = (bg8.background(), bg16.background());
+        assert_eq!(bg8, bg16);
+        let pixels = scene.render(std::slice::from_ref(&shape), 0.0, 1.0, &mut rng);
+        for (spec, bg) in specs.iter().zip(&bg8) {
+            let settings = TraceSettings::default();
+            let t8 = vision::trace_view(&eight(&pixels), bg, spec, &settings);
+            let t16 = vision::trace_view(&sixteen(&pixels), bg, spec, &settings);
+            assert!(t8.points.len() > 200 && t8.tip_px.is_some(), "{t8:?}");
+            assert_eq!(t8, t16);
+        }
     }
 }
 

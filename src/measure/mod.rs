@@ -12,7 +12,7 @@ use crate::physics::geometry;
 use crate::recording::force;
 use crate::recording::format::{layout, Roi};
 use crate::recording::sync::{self, DaqEdge, SyncError, VideoEdge};
-use crate::recording::{self, Dataset, Frame, FrameNote, RecordingError};
+use crate::recording::{self, Dataset, Frame, FrameNote, Grey, RecordingError, Samples};
 use crate::vision::{self, BackgroundMethod, BackgroundSum, TraceSettings, ViewSpec, ViewTrace};
 
 /// Why a run cannot be measured.
@@ -234,38 +234,55 @@ struct Decoded {
 
 /// Mean brightness of the LED's ROI.
 fn led_mean(frame: &Frame, roi: Roi) -> f64 {
-    let Roi {
-        col: c,
-        row: r,
-        width: w,
-        height: h,
-    } = roi;
-    let mut sum = 0.0;
-    for y in r..r + h {
-        let start = (y * frame.width + c) as usize;
-        sum += frame.pixels[start..start + w as usize]
-            .iter()
-            .map(|&p| f64::from(p))
-            .sum::<f64>();
+    fn sum<T: Grey>(samples: &[T], width: u32, roi: Roi) -> f64 {
+        let Roi {
+            col: c,
+            row: r,
+            width: w,
+            height: h,
+        } = roi;
+        let mut sum = 0.0;
+        for y in r..r + h {
+            let start = (y * width + c) as usize;
+            sum += samples[start..start + w as usize]
+                .iter()
+                .map(|&p| f64::from(p.grey()))
+                .sum::<f64>();
+        }
+        sum / f64::from(w * h)
     }
-    sum / f64::from(w * h)
+    match &frame.samples {
+        Samples::Eight(s) => sum(s, frame.width, roi),
+        Samples::Sixteen(s) => sum(s, frame.width, roi),
+    }
 }
 
-/// Whether the grey levels of `pixels` span less than [`vision::FLAT_SPAN`]. A
+/// Whether the grey levels of a frame span less than [`vision::FLAT_SPAN`]. A
 /// usable frame shows it within its first few hundred pixels, so the scan
 /// stops there instead of visiting the whole frame.
-fn is_flat(pixels: &[f32]) -> bool {
-    let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
-    for block in pixels.chunks(256) {
-        for &p in block {
-            lo = if p < lo { p } else { lo };
-            hi = if p > hi { p } else { hi };
+fn is_flat(frame: &Frame) -> bool {
+    // On the samples: the grey level grows with the sample, so the span's
+    // ends are the extreme samples' grey levels.
+    fn flat<T: Grey + PartialOrd>(samples: &[T]) -> bool {
+        let Some(&first) = samples.first() else {
+            return true;
+        };
+        let (mut lo, mut hi) = (first, first);
+        for block in samples.chunks(256) {
+            for &p in block {
+                lo = if p < lo { p } else { lo };
+                hi = if p > hi { p } else { hi };
+            }
+            if hi.grey() - lo.grey() >= vision::FLAT_SPAN {
+                return false;
+            }
         }
-        if hi - lo >= vision::FLAT_SPAN {
-            return false;
-        }
+        true
     }
-    true
+    match &frame.samples {
+        Samples::Eight(s) => flat(s),
+        Samples::Sixteen(s) => flat(s),
+    }
 }
 
 /// How much brighter than the dark LED a frame must be to count as lit
@@ -585,7 +602,7 @@ fn decode_chunk(
         .into_par_iter()
         .map(|k| {
             let (frame, note, hash) = recording::read_frame_hashed(files, k)?;
-            let flat = is_flat(&frame.pixels);
+            let flat = is_flat(&frame);
             let led = if flat {
                 f64::NAN
             } else {
@@ -611,7 +628,7 @@ fn decode_chunk(
                 // hand their pages back and fault them in again at every
                 // chunk (three times the page faults, and 12 to 20 % of
                 // the vision stage's CPU without tracing).
-                frame.pixels = Vec::new();
+                frame.drop_samples();
             }
             Ok(Decoded {
                 frame,
@@ -1040,13 +1057,25 @@ mod tests {
 
     #[test]
     fn flat_is_a_grey_span_under_two_levels_anywhere_in_the_frame() {
-        let mut pixels = vec![100.0f32; 5000];
-        assert!(is_flat(&pixels));
-        pixels[4999] = 101.9;
-        assert!(is_flat(&pixels));
+        let eight = |p: Vec<u8>| Frame::eight(p.len() as u32, 1, p);
+        let mut pixels = vec![100u8; 5000];
+        assert!(is_flat(&eight(pixels.clone())));
+        pixels[4999] = 101;
+        assert!(is_flat(&eight(pixels.clone())));
         // A single pixel two levels off, past the first blocks, is enough.
-        pixels[4321] = 98.0;
-        assert!(!is_flat(&pixels));
-        assert!(is_flat(&[]));
+        pixels[4321] = 98;
+        assert!(!is_flat(&eight(pixels)));
+        assert!(is_flat(&eight(Vec::new())));
+        // 16-bit: 257 a grey level. 1.9 levels are flat, 2.02 are not.
+        let sixteen = |p: Vec<u16>| Frame {
+            width: p.len() as u32,
+            height: 1,
+            samples: Samples::Sixteen(p),
+        };
+        let mut deep = vec![25_700u16; 5000];
+        deep[4000] = 25_700 + 488;
+        assert!(is_flat(&sixteen(deep.clone())));
+        deep[4001] = 25_700 - 30;
+        assert!(!is_flat(&sixteen(deep)));
     }
 }

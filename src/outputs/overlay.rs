@@ -67,13 +67,15 @@ pub(super) fn write_overlay(
         const PX: usize = 3 * SCALE as usize;
         let stride = width as usize * 3;
         let raster: &mut [u8] = &mut img;
+        let mut pixels = Vec::with_capacity(roi.width as usize);
         for fr in 0..roi.height {
             let start = ((roi.row + fr) * frame.width + roi.col) as usize;
-            let pixels = &frame.pixels[start..start + roi.width as usize];
+            pixels.clear();
+            frame.extend_grey(start, roi.width as usize, &mut pixels);
             let top = (fr * SCALE) as usize * stride + left as usize * 3;
             let row = top..top + pixels.len() * PX;
             let (cells, _) = raster[row.clone()].as_chunks_mut::<PX>();
-            for (cell, &p) in cells.iter_mut().zip(pixels) {
+            for (cell, &p) in cells.iter_mut().zip(&pixels) {
                 *cell = [p.clamp(0.0, 255.0) as u8; PX];
             }
             for k in 1..SCALE as usize {

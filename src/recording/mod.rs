@@ -497,16 +497,72 @@ pub fn open_run(dataset: &Dataset, id: &str) -> Result<RunFiles, RecordingError>
     })
 }
 
-/// One decoded frame in grey levels on the 8-bit scale (0..255, a 16-bit
-/// frame divided by 257), row-major.
+/// One decoded frame, row-major, its samples kept as the file stores them
+/// (a quarter of the memory of grey levels as `f32` for an 8-bit frame,
+/// and so a quarter of the cache the tracer reads them through); read
+/// them as grey levels on the 8-bit scale through [`Grey::grey`].
 #[derive(Debug, Clone)]
 pub struct Frame {
     /// Width (px).
     pub width: u32,
     /// Height (px).
     pub height: u32,
-    /// Grey levels on the 8-bit scale (0 to 255; a 16-bit frame divided by 257), row-major.
-    pub pixels: Vec<f32>,
+    /// The samples, row-major.
+    pub samples: Samples,
+}
+
+/// A frame's samples at the depth of its file.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Samples {
+    /// 8-bit: the grey level itself (0 to 255).
+    Eight(Vec<u8>),
+    /// 16-bit, or a colour frame's 16-bit luma: 257 times the grey level.
+    Sixteen(Vec<u16>),
+}
+
+/// A frame's sample type.
+pub trait Grey: Copy + Send + Sync + 'static {
+    /// Its grey level on the 8-bit scale (0 to 255; a 16-bit sample divided by 257).
+    fn grey(self) -> f32;
+}
+
+impl Grey for u8 {
+    #[inline(always)]
+    fn grey(self) -> f32 {
+        f32::from(self)
+    }
+}
+
+impl Grey for u16 {
+    #[inline(always)]
+    fn grey(self) -> f32 {
+        f32::from(self) / 257.0
+    }
+}
+
+impl Frame {
+    /// An 8-bit frame.
+    pub fn eight(width: u32, height: u32, samples: Vec<u8>) -> Self {
+        Self {
+            width,
+            height,
+            samples: Samples::Eight(samples),
+        }
+    }
+
+    /// Append pixels `start..start + n` (row-major) to `out`, as grey
+    /// levels on the 8-bit scale.
+    pub fn extend_grey(&self, start: usize, n: usize, out: &mut Vec<f32>) {
+        match &self.samples {
+            Samples::Eight(s) => out.extend(s[start..start + n].iter().map(|v| v.grey())),
+            Samples::Sixteen(s) => out.extend(s[start..start + n].iter().map(|v| v.grey())),
+        }
+    }
+
+    /// Free the samples (the frame's size is kept).
+    pub fn drop_samples(&mut self) {
+        self.samples = Samples::Eight(Vec::new());
+    }
 }
 
 /// What decoding a frame found worth saying.
@@ -580,34 +636,19 @@ pub fn decode_frame(
             message: format!("cannot decode the {name}: {e}"),
         })?;
     let (width, height) = (img.width(), img.height());
-    let (pixels, note) = match img {
-        image::DynamicImage::ImageLuma8(g) => (
-            g.into_raw().into_iter().map(f32::from).collect(),
-            FrameNote::Grey,
+    let (samples, note) = match img {
+        image::DynamicImage::ImageLuma8(g) => (Samples::Eight(g.into_raw()), FrameNote::Grey),
+        image::DynamicImage::ImageLuma16(g) => (Samples::Sixteen(g.into_raw()), FrameNote::Grey),
+        other => (
+            Samples::Sixteen(other.to_luma16().into_raw()),
+            FrameNote::Colour,
         ),
-        image::DynamicImage::ImageLuma16(g) => (
-            g.into_raw()
-                .into_iter()
-                .map(|v| f32::from(v) / 257.0)
-                .collect(),
-            FrameNote::Grey,
-        ),
-        other => {
-            let grey = other.to_luma16();
-            (
-                grey.into_raw()
-                    .into_iter()
-                    .map(|v| f32::from(v) / 257.0)
-                    .collect(),
-                FrameNote::Colour,
-            )
-        }
     };
     Ok((
         Frame {
             width,
             height,
-            pixels,
+            samples,
         },
         note,
     ))

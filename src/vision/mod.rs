@@ -13,7 +13,7 @@
 //! row crossed twice by the wire (an overhang) is flagged, not traced.
 
 use crate::recording::format::{Roi, View};
-use crate::recording::Frame;
+use crate::recording::{Frame, Grey, Samples};
 
 mod smooth;
 pub use smooth::{Smoothed, LANES};
@@ -69,8 +69,11 @@ impl Default for TraceSettings {
 pub struct ViewSpec {
     /// The view's geometry.
     pub view: View,
-    /// Pixels of the ROI (row-major) to ignore: the LED and the nozzle's rows.
-    pub ignore: Vec<bool>,
+    /// Per row of the ROI, the columns (of the ROI) to ignore: the LED's
+    /// and, at or above the nozzle's outlet, all (one span a row, as
+    /// spans: a mask of every pixel was as much memory to read as the
+    /// frame's samples).
+    pub ignore: Vec<std::ops::Range<usize>>,
 }
 
 impl ViewSpec {
@@ -90,14 +93,21 @@ impl ViewSpec {
             height: lh,
         } = led_roi;
         let first = first_row(view);
-        let mut ignore = vec![false; (w * h) as usize];
-        for r in 0..h {
-            for c in 0..w {
-                let (fc, fr) = (c0 + c, r0 + r);
-                let in_led = fc + 2 >= lc && fc < lc + lw + 2 && fr + 2 >= lr && fr < lr + lh + 2;
-                ignore[(r * w + c) as usize] = in_led || i64::from(fr) < first;
-            }
-        }
+        let ignore = (r0..r0 + h)
+            .map(|fr| {
+                if i64::from(fr) < first {
+                    return 0..w as usize;
+                }
+                // The LED's ROI and two pixels around it.
+                if fr + 2 >= lr && fr < lr + lh + 2 {
+                    let (a, b) = ((lc.saturating_sub(2)).max(c0), (lc + lw + 2).min(c0 + w));
+                    if a < b {
+                        return (a - c0) as usize..(b - c0) as usize;
+                    }
+                }
+                0..0
+            })
+            .collect();
         Self {
             view: view.clone(),
             ignore,
@@ -110,7 +120,7 @@ pub fn first_row(view: &View) -> i64 {
     view.nozzle_px[1].floor() as i64 + 1
 }
 
-/// Crop a view's ROI out of a frame.
+/// Crop a view's ROI out of a frame, as grey levels on the 8-bit scale.
 pub fn crop(frame: &Frame, view: &View) -> Vec<f32> {
     let Roi {
         col: c0,
@@ -120,8 +130,7 @@ pub fn crop(frame: &Frame, view: &View) -> Vec<f32> {
     } = view.roi;
     let mut out = Vec::with_capacity((w * h) as usize);
     for r in r0..r0 + h {
-        let start = (r * frame.width + c0) as usize;
-        out.extend_from_slice(&frame.pixels[start..start + w as usize]);
+        frame.extend_grey((r * frame.width + c0) as usize, w as usize, &mut out);
     }
     out
 }
@@ -145,10 +154,24 @@ pub const MEDIAN_FRAMES: usize = 31;
 #[derive(Debug, Clone)]
 pub struct BackgroundSum {
     method: BackgroundMethod,
-    sums: Vec<Vec<f64>>,
+    /// Mean only: per view, the sums of each pixel over the frames added.
+    sums: Vec<Sums>,
+    /// Each view's ROI.
+    rois: Vec<Roi>,
     /// Median only: the last frames' crops, per frame per view.
     kept: std::collections::VecDeque<Vec<Vec<f32>>>,
     count: usize,
+}
+
+/// One view's sums of its pixels over the frames added.
+#[derive(Debug, Clone)]
+enum Sums {
+    /// Of 8-bit samples, exact (255 times 16 million frames fit), at a
+    /// quarter of the memory of `f64` sums the frames are added to one
+    /// after the other: they were evicted from the cache between frames.
+    Eight(Vec<u32>),
+    /// Of grey levels (a 16-bit frame has come).
+    Grey(Vec<f64>),
 }
 
 impl BackgroundSum {
@@ -158,9 +181,14 @@ impl BackgroundSum {
     }
     /// An empty sum for `views`, combined by `method`.
     pub fn with_method(views: &[ViewSpec], method: BackgroundMethod) -> Self {
+        let rois: Vec<Roi> = views.iter().map(|v| v.view.roi).collect();
         Self {
             method,
-            sums: views.iter().map(|v| vec![0.0; v.view.roi.area()]).collect(),
+            sums: rois
+                .iter()
+                .map(|r| Sums::Eight(vec![0; r.area()]))
+                .collect(),
+            rois,
             kept: std::collections::VecDeque::new(),
             count: 0,
         }
@@ -170,9 +198,7 @@ impl BackgroundSum {
         match self.method {
             BackgroundMethod::Mean => {
                 for (sum, v) in self.sums.iter_mut().zip(views) {
-                    for (s, p) in sum.iter_mut().zip(crop(frame, &v.view)) {
-                        *s += f64::from(p);
-                    }
+                    sum.add(frame, v.view.roi);
                 }
             }
             BackgroundMethod::Median => {
@@ -196,13 +222,16 @@ impl BackgroundSum {
                 let n = self.count.max(1) as f64;
                 self.sums
                     .iter()
-                    .map(|s| s.iter().map(|v| (v / n) as f32).collect())
+                    .map(|s| match s {
+                        Sums::Eight(s) => s.iter().map(|&v| (f64::from(v) / n) as f32).collect(),
+                        Sums::Grey(s) => s.iter().map(|v| (v / n) as f32).collect(),
+                    })
                     .collect()
             }
-            BackgroundMethod::Median => (0..self.sums.len())
+            BackgroundMethod::Median => (0..self.rois.len())
                 .map(|view| {
                     let mut column = Vec::with_capacity(self.kept.len());
-                    (0..self.sums[view].len())
+                    (0..self.rois[view].area())
                         .map(|i| {
                             column.clear();
                             column.extend(self.kept.iter().map(|f| f[view][i]));
@@ -218,12 +247,56 @@ impl BackgroundSum {
         };
         means
             .into_iter()
-            .map(|m| {
+            .zip(&self.rois)
+            .map(|(m, roi)| {
                 let grey: Vec<f32> = m.into_iter().map(|v| v.max(1.0)).collect();
-                let inverse = grey.iter().map(|g| 1.0 / g).collect();
-                Background { grey, inverse }
+                let inverse: Vec<f32> = grey.iter().map(|g| 1.0 / g).collect();
+                let (w, h) = (roi.width as usize, roi.height as usize);
+                let mut gain_inverse = Vec::new();
+                gain_sample(w, h, |r, c| gain_inverse.push(inverse[r * w + c]));
+                Background {
+                    grey,
+                    inverse,
+                    gain_inverse,
+                }
             })
             .collect()
+    }
+}
+
+impl Sums {
+    /// Add the ROI `roi` of `frame`.
+    fn add(&mut self, frame: &Frame, roi: Roi) {
+        fn rows<T: Grey, S>(
+            samples: &[T],
+            width: u32,
+            roi: Roi,
+            sums: &mut [S],
+            add: impl Fn(&mut S, T),
+        ) {
+            let w = roi.width as usize;
+            for (r, sums) in (roi.row..).zip(sums.chunks_exact_mut(w.max(1))) {
+                let start = (r * width + roi.col) as usize;
+                for (s, &p) in sums.iter_mut().zip(&samples[start..start + w]) {
+                    add(s, p);
+                }
+            }
+        }
+        let width = frame.width;
+        match &frame.samples {
+            Samples::Eight(p) => match self {
+                Sums::Eight(sums) => rows(p, width, roi, sums, |s, p| *s += u32::from(p)),
+                Sums::Grey(sums) => rows(p, width, roi, sums, |s, p| *s += f64::from(p.grey())),
+            },
+            Samples::Sixteen(p) => {
+                if let Sums::Eight(sums) = self {
+                    *self = Sums::Grey(sums.iter().map(|&v| f64::from(v)).collect());
+                }
+                if let Sums::Grey(sums) = self {
+                    rows(p, width, roi, sums, |s, p| *s += f64::from(p.grey()));
+                }
+            }
+        }
     }
 }
 
@@ -235,6 +308,11 @@ pub struct Background {
     /// Its reciprocal (1 / grey level): every frame is divided by the
     /// background, and a multiply costs a fraction of a divide.
     pub inverse: Vec<f32>,
+    /// The reciprocal at the pixels of [`gain_sample`], in its order: the
+    /// frame's gain is measured there before anything else of the view is
+    /// read, and gathering these from `inverse` read a third of its
+    /// memory.
+    pub gain_inverse: Vec<f32>,
 }
 
 /// One view's trace in one frame.
@@ -286,25 +364,42 @@ pub fn trace_view(
     spec: &ViewSpec,
     settings: &TraceSettings,
 ) -> ViewTrace {
+    // Compiled once per sample depth: the loops over the frame's samples
+    // read them as they are.
+    match &frame.samples {
+        Samples::Eight(s) => trace_samples(s, frame.width, background, spec, settings),
+        Samples::Sixteen(s) => trace_samples(s, frame.width, background, spec, settings),
+    }
+}
+
+/// [`trace_view`] on a frame's samples, `width` (px) a row.
+fn trace_samples<T: Grey>(
+    samples: &[T],
+    width: u32,
+    background: &Background,
+    spec: &ViewSpec,
+    settings: &TraceSettings,
+) -> ViewTrace {
     let view = &spec.view;
     let (c0, r0) = (view.roi.col, view.roi.row);
     let (wu, hu) = (view.roi.width as usize, view.roi.height as usize);
-    let width = frame.width as usize;
+    let width = width as usize;
     let unusable = ViewTrace {
         unusable: true,
         ..Default::default()
     };
-    if wu == 0 || hu == 0 || view_is_flat(frame, view.roi) {
+    if wu == 0 || hu == 0 || view_is_flat(samples, width, view.roi) {
         return unusable;
     }
-    let Some(inv_gain) = inverse_gain(frame, background, view.roi) else {
+    let Some(inv_gain) = inverse_gain(samples, width, background, view.roi) else {
         return unusable;
     };
     let across = gaussian_kernel(settings.smoothing_across_px);
     let along = gaussian_kernel(settings.smoothing_px);
     let darkness = Darkness {
-        pixels: &frame.pixels[r0 as usize * width + c0 as usize..],
+        pixels: &samples[r0 as usize * width + c0 as usize..],
         width,
+        wu,
         inverse: &background.inverse,
         ignore: &spec.ignore,
         inv_gain,
@@ -348,34 +443,34 @@ pub fn trace_view(
 
 /// A view's darkness, the fraction of its background's light a pixel
 /// stops (0 where ignored), row by row.
-struct Darkness<'a> {
-    /// The frame's pixels from the view's first (grey levels).
-    pixels: &'a [f32],
+struct Darkness<'a, T> {
+    /// The frame's samples from the view's first.
+    pixels: &'a [T],
     /// The frame's width (px).
     width: usize,
+    /// The view's width (px).
+    wu: usize,
     /// The background's reciprocal, per pixel of the view.
     inverse: &'a [f32],
-    /// The pixels to ignore, per pixel of the view.
-    ignore: &'a [bool],
+    /// The columns to ignore, per row of the view.
+    ignore: &'a [std::ops::Range<usize>],
     /// The frame's gain against its background, inverted.
     inv_gain: f32,
 }
 
-impl smooth::Rows for Darkness<'_> {
+impl<T: Grey> smooth::Rows for Darkness<'_, T> {
     #[inline(always)]
-    fn fill(&mut self, r: usize, out: &mut [f32]) {
-        let wu = out.len();
-        let row = &self.pixels[r * self.width..r * self.width + wu];
-        let span = r * wu..(r + 1) * wu;
-        for (((d, &p), &inv), &skip) in out
-            .iter_mut()
-            .zip(row)
-            .zip(&self.inverse[span.clone()])
-            .zip(&self.ignore[span])
-        {
-            // Computed for every pixel and then selected, which vectorises.
-            let v = 1.0 - p * inv * self.inv_gain;
-            *d = if skip { 0.0 } else { v };
+    fn fill(&mut self, r: usize, c: usize, out: &mut [f32]) {
+        let n = out.len();
+        let row = &self.pixels[r * self.width + c..][..n];
+        let inverse = &self.inverse[r * self.wu + c..][..n];
+        for ((d, &p), &inv) in out.iter_mut().zip(row).zip(inverse) {
+            *d = 1.0 - p.grey() * inv * self.inv_gain;
+        }
+        let ignore = &self.ignore[r];
+        let (a, b) = (ignore.start.max(c), ignore.end.min(c + n));
+        if a < b {
+            out[a - c..b - c].fill(0.0);
         }
     }
 }
@@ -386,12 +481,12 @@ pub const FLAT_SPAN: f32 = 2.0;
 
 /// Whether a view's grey levels span less than [`FLAT_SPAN`]. A usable
 /// view shows it within its first rows, where the scan stops.
-fn view_is_flat(frame: &Frame, roi: Roi) -> bool {
-    let width = frame.width as usize;
+fn view_is_flat<T: Grey>(samples: &[T], width: usize, roi: Roi) -> bool {
     let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
     for r in 0..roi.height as usize {
         let start = (roi.row as usize + r) * width + roi.col as usize;
-        for &p in &frame.pixels[start..start + roi.width as usize] {
+        for &p in &samples[start..start + roi.width as usize] {
+            let p = p.grey();
             lo = if p < lo { p } else { lo };
             hi = if p > hi { p } else { hi };
         }
@@ -406,21 +501,36 @@ fn view_is_flat(frame: &Frame, roi: Roi) -> bool {
 /// dark to trace.
 const MIN_GAIN: f32 = 0.05;
 
-/// The inverse of the frame's overall gain against its background
-/// (flicker): the median ratio of a sample of pixels, every 6th pixel of
-/// every 3rd row, the columns shifted from row to row. `None` when the
-/// frame is too dark ([`MIN_GAIN`]).
-fn inverse_gain(frame: &Frame, background: &Background, roi: Roi) -> Option<f32> {
-    let (wu, hu) = (roi.width as usize, roi.height as usize);
-    let width = frame.width as usize;
-    let mut ratios: Vec<f32> = Vec::with_capacity(wu * hu / 18 + hu);
-    for r in (0..hu).step_by(3) {
-        let row = &frame.pixels[(roi.row as usize + r) * width + roi.col as usize..][..wu];
-        let inverse = &background.inverse[r * wu..(r + 1) * wu];
-        for c in ((r / 3) % 6..wu).step_by(6) {
-            ratios.push(row[c] * inverse[c]);
+/// The pixels `(row, col)` of a `w x h` view the frame's gain is measured
+/// on: every 6th pixel of every 3rd row, the columns shifted from row to
+/// row.
+#[inline(always)]
+fn gain_sample(w: usize, h: usize, mut pixel: impl FnMut(usize, usize)) {
+    for r in (0..h).step_by(3) {
+        for c in ((r / 3) % 6..w).step_by(6) {
+            pixel(r, c);
         }
     }
+}
+
+/// The inverse of the frame's overall gain against its background
+/// (flicker): the median ratio to it of the pixels of [`gain_sample`].
+/// `None` when the frame is too dark ([`MIN_GAIN`]).
+fn inverse_gain<T: Grey>(
+    samples: &[T],
+    width: usize,
+    background: &Background,
+    roi: Roi,
+) -> Option<f32> {
+    let (wu, hu) = (roi.width as usize, roi.height as usize);
+    let (r0, c0) = (roi.row as usize, roi.col as usize);
+    let mut ratios: Vec<f32> = Vec::with_capacity(background.gain_inverse.len());
+    let mut inverse = background.gain_inverse.iter();
+    gain_sample(wu, hu, |r, c| {
+        if let Some(&inv) = inverse.next() {
+            ratios.push(samples[(r0 + r) * width + c0 + c].grey() * inv);
+        }
+    });
     let gain = median_f32(&ratios);
     (gain >= MIN_GAIN).then(|| 1.0 / gain)
 }
@@ -442,7 +552,7 @@ fn darkness_threshold(
         .filter(|r| (r - first + NOISE_BAND_EVERY / 2) % NOISE_BAND_EVERY < NOISE_BAND_ROWS)
     {
         for c in (0..wu).step_by(2) {
-            if !spec.ignore[r * wu + c] {
+            if !spec.ignore[r].contains(&c) {
                 considered.push(smooth.get(r, c));
             }
         }
@@ -956,6 +1066,48 @@ mod tests {
     }
 
     #[test]
+    fn the_ignored_spans_are_the_led_and_the_rows_down_to_the_outlet() {
+        // Against the rule pixel by pixel, on random geometries: ignored
+        // are the LED's ROI with two pixels around it, and every row above
+        // the first one below the nozzle's outlet.
+        let mut next = xorshift(11);
+        let mut n = |m: u32| next() % m;
+        let (mut led_seen, mut top_seen) = (0, 0);
+        for _ in 0..300 {
+            let roi: Roi = [n(50), n(50), 1 + n(40), 1 + n(40)].into();
+            let led: Roi = [n(100), n(100), 1 + n(15), 1 + n(15)].into();
+            let view = View {
+                name: "front".into(),
+                roi,
+                nozzle_px: [f64::from(roi.col) + 3.0, f64::from(roi.row + n(10)) - 2.7],
+                mm_per_px: 1.0,
+                mirrored: false,
+            };
+            let spec = ViewSpec::new(&view, led);
+            let first = first_row(&view);
+            for r in 0..roi.height {
+                for c in 0..roi.width {
+                    let (fc, fr) = (roi.col + c, roi.row + r);
+                    let in_led = fc + 2 >= led.col
+                        && fc < led.col + led.width + 2
+                        && fr + 2 >= led.row
+                        && fr < led.row + led.height + 2;
+                    let above = i64::from(fr) < first;
+                    led_seen += usize::from(in_led && !above);
+                    top_seen += usize::from(above);
+                    assert_eq!(
+                        spec.ignore[r as usize].contains(&(c as usize)),
+                        in_led || above,
+                        "{roi:?} {led:?} row {r} col {c}"
+                    );
+                }
+            }
+        }
+        // Both rules were met, many times.
+        assert!(led_seen > 1000 && top_seen > 1000, "{led_seen} {top_seen}");
+    }
+
+    #[test]
     fn the_integer_key_median_is_the_total_order_median() {
         // Negative, positive, zeros of both signs, ties, odd and even counts.
         let mut x = 0x2545_f491_u32;
@@ -994,18 +1146,14 @@ mod tests {
             mirrored: false,
         };
         let specs = [ViewSpec::new(&view, [100, 100, 2, 2].into())];
-        let frame = |level: f32, blob: bool| Frame {
-            width: 4,
-            height: 3,
-            pixels: (0..12)
-                .map(|i| {
-                    if blob && i == 5 {
-                        20.0
-                    } else {
-                        level + i as f32
-                    }
-                })
-                .collect(),
+        let frame = |level: u8, blob: bool| {
+            Frame::eight(
+                4,
+                3,
+                (0..12)
+                    .map(|i| if blob && i == 5 { 20 } else { level + i })
+                    .collect(),
+            )
         };
         let (mut mean, mut median) = (
             BackgroundSum::new(&specs),
@@ -1013,8 +1161,8 @@ mod tests {
         );
         // Five frames at 100 + i grey levels; a dark blob on pixel 5 in one.
         for blob in [false, false, true, false, false] {
-            mean.add(&frame(100.0, blob), &specs);
-            median.add(&frame(100.0, blob), &specs);
+            mean.add(&frame(100, blob), &specs);
+            median.add(&frame(100, blob), &specs);
         }
         let (mean, median) = (&mean.background()[0], &median.background()[0]);
         assert_eq!(median.grey[5], 105.0);

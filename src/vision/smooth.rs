@@ -6,11 +6,16 @@
 //! A piece is `LANES` consecutive outputs of one row, summed tap by tap in
 //! registers (on AVX2 when the CPU has it: each kernel is called through a
 //! function compiled for it, see [`crate::simd`]), and stored only once computed:
-//! nothing the size of the view is cleared or filled. Borders are clamped
-//! by padding each row with copies of its end pixels, so that every output
-//! is the same sum of products in the same order as a whole-image filter
-//! with clamped borders computes: the results do not depend on which
-//! pieces were asked for, in which order, or on the instruction set.
+//! nothing the size of the view is cleared or filled. A piece smoothed
+//! along its row is computed from the source's pixels it spans and the
+//! kernel's radius on either side, written for it alone: no row of the
+//! image is kept (the rows kept, padded, were the largest part of the
+//! tracer's memory, and what the cache lost to it the decoder of the next
+//! frame paid for). Borders are clamped with copies of the end pixels, so
+//! that every output is the same sum of products in the same order as a
+//! whole-image filter with clamped borders computes: the results do not
+//! depend on which pieces were asked for, in which order, or on the
+//! instruction set.
 
 /// Outputs computed together: four AVX2 vectors (eight SSE ones), four
 /// independent chains of additions, enough to hide their latency.
@@ -22,13 +27,14 @@ const NONE: u32 = u32::MAX;
 /// `LANES` consecutive values of one row.
 pub type Piece = [f32; LANES];
 
-/// Where a [`Smoothed`]'s image comes from, a row at a time.
+/// Where a [`Smoothed`]'s image comes from, a piece of a row at a time.
 pub trait Rows {
-    /// Write row `r` of the image (`out.len()` pixels, the image's width).
-    /// Called once per row, the first time it is needed. Implementations
+    /// Write columns `c..c + out.len()` of row `r` of the image (within
+    /// its width). Called for each piece of a row the first time it is
+    /// needed, with the kernel's radius of its neighbours. Implementations
     /// should be `#[inline(always)]`, so that they are compiled into the
     /// AVX2 path too.
-    fn fill(&mut self, r: usize, out: &mut [f32]);
+    fn fill(&mut self, r: usize, c: usize, out: &mut [f32]);
 }
 
 /// A whole image, row-major.
@@ -39,8 +45,9 @@ pub struct ImageRows<'a> {
 
 impl Rows for ImageRows<'_> {
     #[inline(always)]
-    fn fill(&mut self, r: usize, out: &mut [f32]) {
-        out.copy_from_slice(&self.image[r * self.w..(r + 1) * self.w]);
+    fn fill(&mut self, r: usize, c: usize, out: &mut [f32]) {
+        let start = r * self.w + c;
+        out.copy_from_slice(&self.image[start..start + out.len()]);
     }
 }
 
@@ -55,14 +62,9 @@ pub struct Smoothed<F> {
     along: Vec<f32>,
     /// Pieces per row.
     pieces: usize,
-    /// Row length of `padded`.
-    padded_w: usize,
-    /// The image's rows, once asked for, each padded with
-    /// `across.len() / 2` copies of its first pixel before it and of its
-    /// last pixel after it, then zeros up to whole pieces; and where each
-    /// row starts in it, or NONE.
-    padded: Vec<f32>,
-    padded_index: Vec<u32>,
+    /// Scratch: the source's pixels a piece smoothed along its row reads,
+    /// `across.len() / 2` either side of it, clamped to the row.
+    input: Vec<f32>,
     /// Where each piece (row-major) smoothed along its row is in
     /// `row_store`, or NONE.
     row_index: Vec<u32>,
@@ -88,8 +90,6 @@ impl<F: Rows> Smoothed<F> {
             "an image too large"
         );
         let pieces = w.div_ceil(LANES);
-        let ra = across.len() / 2;
-        let padded_w = pieces * LANES + 2 * ra;
         let avx2 = crate::simd::has_avx2();
         Self {
             source,
@@ -98,15 +98,15 @@ impl<F: Rows> Smoothed<F> {
             across: across.to_vec(),
             along: along.to_vec(),
             pieces,
-            padded_w,
-            // Room for half the image without moving it (reserved, not
-            // written: a wire leaves most of a view alone).
-            padded: Vec::with_capacity(padded_w * h / 2),
-            padded_index: vec![NONE; h],
+            input: vec![0.0; LANES + across.len() - 1],
+            // Room for the whole image, reserved, not written (a wire
+            // leaves most of a view alone): a store that grew moved all
+            // it held (with half reserved, a twentieth of the tracer's
+            // instructions went to reallocations).
             row_index: vec![NONE; pieces * h],
-            row_store: Vec::with_capacity(pieces * h / 2),
+            row_store: Vec::with_capacity(pieces * h),
             both_index: vec![NONE; pieces * h],
-            both_store: Vec::with_capacity(pieces * h / 2),
+            both_store: Vec::with_capacity(pieces * h),
             sources: vec![0; along.len()],
             avx2,
         }
@@ -175,25 +175,28 @@ impl<F: Rows> Smoothed<F> {
         i
     }
 
-    /// Row `r` of the image, padded: where it starts in `padded`.
-    fn padded_row(&mut self, r: usize) -> usize {
-        if self.padded_index[r] == NONE {
-            let (ra, w) = (self.across.len() / 2, self.w);
-            let start = self.padded.len();
-            self.padded.resize(start + self.padded_w, 0.0);
-            let row = &mut self.padded[start..];
-            fill(self.avx2, &mut self.source, r, &mut row[ra..ra + w]);
-            let (first, last) = (row[ra], row[ra + w - 1]);
-            row[..ra].fill(first);
-            row[ra + w..ra + w + ra].fill(last);
-            self.padded_index[r] = start as u32;
-        }
-        self.padded_index[r] as usize
-    }
-
     fn compute_row(&mut self, r: usize, p: usize) -> u32 {
-        let start = self.padded_row(r) + p * LANES;
-        let input = &self.padded[start..start + LANES + self.across.len() - 1];
+        // Columns p * LANES - ra .. p * LANES + LANES + ra of the row, those
+        // outside it clamped to its ends (past the end of the last piece,
+        // the outputs are past the width: meaningless, whatever they read).
+        let ra = (self.across.len() / 2) as isize;
+        let first = (p * LANES) as isize - ra;
+        let end = first + self.input.len() as isize;
+        // The columns inside the row, a..b, are input[lo..hi] (never empty:
+        // the piece starts inside the row).
+        let (a, b) = (first.max(0), end.min(self.w as isize));
+        let (lo, hi) = ((a - first) as usize, (b - first) as usize);
+        let input = &mut self.input;
+        fill(
+            self.avx2,
+            &mut self.source,
+            r,
+            a as usize,
+            &mut input[lo..hi],
+        );
+        let (left, right) = (input[lo], input[hi - 1]);
+        input[..lo].fill(left);
+        input[hi..].fill(right);
         let mut out = [0.0f32; LANES];
         along_piece(self.avx2, input, &self.across, &mut out);
         self.row_store.push(out);
@@ -242,9 +245,9 @@ crate::simd::dispatch! {
 }
 
 crate::simd::dispatch! {
-    /// Row `r` of `source`'s image into `out`.
-    fn fill<S: Rows>(source: &mut S, r: usize, out: &mut [f32]) {
-        source.fill(r, out)
+    /// Columns `c..c + out.len()` of row `r` of `source`'s image into `out`.
+    fn fill<S: Rows>(source: &mut S, r: usize, c: usize, out: &mut [f32]) {
+        source.fill(r, c, out)
     }
 }
 
