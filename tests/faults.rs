@@ -321,6 +321,33 @@ fn a_run_file_that_cannot_be_written_leaves_the_campaign_s_files_and_exit_2() {
 }
 
 #[test]
+fn an_out_folder_that_cannot_be_made_is_named_with_its_cause_once() {
+    let (dir, data) = copy();
+    let file = dir.path().join("plain");
+    std::fs::write(&file, "a file, not a folder").unwrap();
+    let out = file.join("out");
+    let config = dir.path().join("pipeline.toml");
+    std::fs::write(&config, "").unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_spaghetti"))
+        .args(["run", "--config"])
+        .arg(&config)
+        .arg("--data")
+        .arg(&data)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains(&format!("cannot write {}", out.display())),
+        "{stderr}"
+    );
+    // The cause (ENOTDIR) once, not once per level of the error chain.
+    assert_eq!(stderr.matches("(os error").count(), 1, "{stderr}");
+}
+
+#[test]
 fn outputs_are_created_with_the_umask() {
     let (dir, data) = copy();
     let out = dir.path().join("out");
