@@ -108,24 +108,79 @@ pub const KAPPA0_RANGE: [f64; 2] = [1e-6, 1.0];
 /// gives (longer than the straightest wire's, or shorter than the most
 /// curved one's).
 pub fn fit_kappa0(target: f64, settings: &ModelSettings) -> Option<f64> {
-    let t_end = target + 1.5;
-    let trial = ModelSettings {
+    fit_from(target, &[], target + TRIAL_BEYOND, settings).0
+}
+
+/// A trial's simulation runs this far past the critical length it is
+/// tried for (l).
+const TRIAL_BEYOND: f64 = 1.5;
+
+/// One trial of the kappa0 fit: log10 of kappa0 (1/l) and its simulated
+/// records (empty when the simulation failed).
+struct Trial {
+    log_k: f64,
+    records: Vec<StepRecord>,
+}
+
+impl Trial {
+    /// The critical length (l) over the records up to `t_end`: what a
+    /// simulation to `t_end` finds, to the simulator's tolerance (adaptive
+    /// steps are spread evenly to a simulation's end, so the two take
+    /// slightly different steps: 3e-5 l apart in the test, against the
+    /// fit's 1e-3 l).
+    fn critical_length(&self, t_end: f64) -> Option<f64> {
+        let n = self.records.partition_point(|r| r.time <= t_end + 1e-9);
+        crate::physics::buckling::critical_length(&self.records[..n]).0
+    }
+}
+
+/// [`fit_kappa0`]'s root-finding for `target`, starting from the tightest
+/// bracket the `known` trials give (simulated to at least `target +
+/// TRIAL_BEYOND`: a trial is judged on its records up to there, whatever
+/// its own horizon), the range's ends simulated only where they give none.
+/// New trials are simulated to `horizon`. Returns the root and the trials
+/// made.
+fn fit_from(
+    target: f64,
+    known: &[Trial],
+    horizon: f64,
+    settings: &ModelSettings,
+) -> (Option<f64>, Vec<Trial>) {
+    let t_end = target + TRIAL_BEYOND;
+    let trial_settings = ModelSettings {
         tol: settings.tol.map(|t| t.max(FIT_TOL)),
         ..*settings
     };
-    // Critical length minus the target at log10 kappa0; infinite when not
-    // buckled by t_end.
-    let g = |log_k: f64| -> f64 {
-        model(10f64.powf(log_k), t_end, &trial)
-            .ok()
-            .and_then(|m| m.critical_length_star)
-            .map_or(f64::INFINITY, |lc| lc - target)
+    let mut made: Vec<Trial> = Vec::new();
+    let mut simulate = |log_k: f64| -> f64 {
+        let records = model(10f64.powf(log_k), horizon, &trial_settings)
+            .map(|m| m.records)
+            .unwrap_or_default();
+        let trial = Trial { log_k, records };
+        let g = gap(&trial, target, t_end);
+        made.push(trial);
+        g
     };
     // Larger kappa0, earlier buckling: g falls from lo to hi.
-    let (mut lo, mut hi) = (KAPPA0_RANGE[0].log10(), KAPPA0_RANGE[1].log10());
-    let (mut g_lo, mut g_hi) = (g(lo), g(hi));
+    let (range_lo, range_hi) = (KAPPA0_RANGE[0].log10(), KAPPA0_RANGE[1].log10());
+    let mut lo: Option<(f64, f64)> = None;
+    let mut hi: Option<(f64, f64)> = None;
+    for t in known {
+        let g = gap(t, target, t_end);
+        if g > 0.0 && lo.is_none_or(|(x, _)| t.log_k > x) {
+            lo = Some((t.log_k, g));
+        } else if g <= 0.0 && hi.is_none_or(|(x, _)| t.log_k < x) {
+            hi = Some((t.log_k, g));
+        }
+    }
+    if matches!((lo, hi), (Some((a, _)), Some((b, _))) if a >= b) {
+        // Not monotone where it was tried: from the range's ends again.
+        (lo, hi) = (None, None);
+    }
+    let (mut lo, mut g_lo) = lo.unwrap_or_else(|| (range_lo, simulate(range_lo)));
+    let (mut hi, mut g_hi) = hi.unwrap_or_else(|| (range_hi, simulate(range_hi)));
     if !(g_hi <= 0.0 && 0.0 <= g_lo) {
-        return None;
+        return (None, made);
     }
     let mut last_side = 0i8;
     let mut best = 0.5 * (lo + hi);
@@ -143,7 +198,7 @@ pub fn fit_kappa0(target: f64, settings: &ModelSettings) -> Option<f64> {
         } else {
             0.5 * (lo + hi)
         };
-        let gx = g(x);
+        let gx = simulate(x);
         best = x;
         if gx.abs() <= FIT_LENGTH_TOL {
             break;
@@ -164,7 +219,15 @@ pub fn fit_kappa0(target: f64, settings: &ModelSettings) -> Option<f64> {
             last_side = -1;
         }
     }
-    Some(10f64.powf(best))
+    (Some(10f64.powf(best)), made)
+}
+
+/// A trial's critical length minus `target` (l), judged on its records up
+/// to `t_end`; infinite when it has not buckled by then.
+fn gap(trial: &Trial, target: f64, t_end: f64) -> f64 {
+    trial
+        .critical_length(t_end)
+        .map_or(f64::INFINITY, |lc| lc - target)
 }
 
 /// The kappa0 fit stops when a trial's critical length is this close to
@@ -176,20 +239,31 @@ pub const FIT_LENGTH_TOL: f64 = 1e-3;
 /// peak's time), below [`FIT_LENGTH_TOL`].
 pub const FIT_TOL: f64 = 1e-4;
 
-/// How well the critical lengths pin kappa0: the fits at the mean critical
-/// length plus and minus its standard error (1/l); an end is `None` where
-/// that bound lies outside what [`KAPPA0_RANGE`] gives.
-pub fn kappa0_interval(
+/// The fit at `mean` (l), and how well the critical lengths pin kappa0:
+/// the fits at `mean` plus and minus its `standard_error` (1/l; an end is
+/// `None` where that bound lies outside what [`KAPPA0_RANGE`] gives), the
+/// last two from the first's trials: every trial is simulated to the
+/// longest critical length tried plus [`TRIAL_BEYOND`] and judged, for each
+/// target, on its records up to that target's own horizon (what a trial
+/// simulated for it alone finds, to the simulator's tolerance), so that the interval's fits start from
+/// the tightest bracket the main fit's trials give instead of the whole
+/// range (the range's ends alone were four of their simulations).
+fn fit_with_interval(
     mean: f64,
     standard_error: f64,
     settings: &ModelSettings,
-) -> [Option<f64>; 2] {
+) -> (Option<f64>, [Option<f64>; 2]) {
+    let horizon = mean + standard_error.abs() + TRIAL_BEYOND;
+    let (k, trials) = fit_from(mean, &[], horizon, settings);
+    if k.is_none() {
+        return (None, [None, None]);
+    }
     // A longer critical length is a smaller kappa0.
     let (a, b) = rayon::join(
-        || fit_kappa0(mean + standard_error, settings),
-        || fit_kappa0(mean - standard_error, settings),
+        || fit_from(mean + standard_error, &trials, horizon, settings).0,
+        || fit_from(mean - standard_error, &trials, horizon, settings).0,
     );
-    [a, b]
+    (k, [a, b])
 }
 
 /// The kappa0 fitted to the mean critical length (l), its interval from
@@ -207,19 +281,22 @@ fn kappa0_from(
             Some("no run buckles: nothing to fit kappa0 to".into()),
         );
     };
-    let Some(k) = fit_kappa0(lc, settings) else {
+    let se = lc_std.map(|sd| sd / (criticals.len() as f64).sqrt());
+    let (k, interval) = match se {
+        Some(se) => fit_with_interval(lc, se, settings),
+        None => (fit_kappa0(lc, settings), [None, None]),
+    };
+    let Some(k) = k else {
         let note = format!(
             "no kappa0 in {:e}..{:e} /l buckles at the measured {lc:.3} l",
             KAPPA0_RANGE[0], KAPPA0_RANGE[1]
         );
         return (None, [None, None], Some(note));
     };
-    let Some(sd) = lc_std else {
+    let Some(se) = se else {
         let note = "one buckling run: no standard error, kappa0 not pinned".to_string();
         return (Some(k), [None, None], Some(note));
     };
-    let se = sd / (criticals.len() as f64).sqrt();
-    let interval = kappa0_interval(lc, se, settings);
     let pinned = matches!(interval, [Some(a), Some(b)] if b / a < 10.0);
     let note = (!pinned).then(|| {
         format!(
@@ -380,5 +457,65 @@ mod tests {
         }
         // Longer than the straightest wire's: no kappa0 gives it.
         assert_eq!(fit_kappa0(12.0, &settings), None);
+    }
+
+    #[test]
+    fn the_interval_from_the_main_fit_s_trials_is_the_interval_and_costs_less() {
+        let settings = ModelSettings {
+            dt: 0.04,
+            tol: Some(crate::simulate::DEFAULT_TOL),
+            resolution: 3.0,
+            space: Space::HermiteSimpson,
+            drag_ratio: 2.0,
+        };
+        let lc = model(0.05, 14.0, &settings)
+            .unwrap()
+            .critical_length_star
+            .unwrap();
+        let se = 0.15;
+        let horizon = lc + se + TRIAL_BEYOND;
+        let (k, trials) = fit_from(lc, &[], horizon, &settings);
+        assert!((k.unwrap().log10() - 0.05f64.log10()).abs() < 0.05, "{k:?}");
+        for target in [lc + se, lc - se] {
+            let (seeded, made) = fit_from(target, &trials, horizon, &settings);
+            let (alone, alone_made) = fit_from(target, &[], horizon, &settings);
+            // The same root to the fit's tolerance (a bracket of 1e-3 in
+            // log10 kappa0, or the critical length within 1e-3 l), in fewer
+            // simulations: not the range's two ends again.
+            let (seeded, alone) = (seeded.unwrap().log10(), alone.unwrap().log10());
+            eprintln!(
+                "target {target:.3} l: log10 kappa0 {seeded:.4} in {} trials, alone {alone:.4} in {}",
+                made.len(),
+                alone_made.len()
+            );
+            assert!(
+                (seeded - alone).abs() < 2e-3,
+                "{target}: {seeded} vs {alone}"
+            );
+            assert!(
+                made.len() + 2 <= alone_made.len(),
+                "{target}: {} trials seeded, {} alone",
+                made.len(),
+                alone_made.len()
+            );
+            // The critical length brackets move the right way.
+            assert_eq!(seeded < k.unwrap().log10(), target > lc);
+        }
+        // A trial simulated further is judged on its records up to the
+        // target's own horizon: what a simulation to there finds, to well
+        // within the fit's tolerance (the steps differ: they are spread
+        // evenly to each simulation's end).
+        let short = model(
+            10f64.powf(trials[2].log_k),
+            lc + TRIAL_BEYOND,
+            &ModelSettings {
+                tol: settings.tol.map(|t| t.max(FIT_TOL)),
+                ..settings
+            },
+        )
+        .unwrap();
+        let judged = trials[2].critical_length(lc + TRIAL_BEYOND);
+        let (a, b) = (judged.unwrap(), short.critical_length_star.unwrap());
+        assert!((a - b).abs() < 0.1 * FIT_LENGTH_TOL, "{a} vs {b}");
     }
 }
