@@ -19,10 +19,14 @@ fn copy() -> (tempfile::TempDir, PathBuf) {
 }
 
 fn command(data: &Path, out: &Path) -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_spaghetti"));
     // An empty pipeline.toml: the defaults, whatever the working folder holds.
     let config = out.with_extension("toml");
     std::fs::write(&config, "").unwrap();
+    command_with(&config, data, out)
+}
+
+fn command_with(config: &Path, data: &Path, out: &Path) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_spaghetti"));
     c.arg("run")
         .arg("--config")
         .arg(config)
@@ -326,17 +330,10 @@ fn an_out_folder_that_cannot_be_made_is_named_with_its_cause_once() {
     let file = dir.path().join("plain");
     std::fs::write(&file, "a file, not a folder").unwrap();
     let out = file.join("out");
+    // The empty pipeline.toml beside the plain file, not beside the out folder.
     let config = dir.path().join("pipeline.toml");
     std::fs::write(&config, "").unwrap();
-    let o = Command::new(env!("CARGO_BIN_EXE_spaghetti"))
-        .args(["run", "--config"])
-        .arg(&config)
-        .arg("--data")
-        .arg(&data)
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
+    let o = command_with(&config, &data, &out).output().unwrap();
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{stderr}");
     assert!(

@@ -306,10 +306,9 @@ fn views() -> Vec<View> {
     v
 }
 
-/// Render a static 3-D shape (mm) and measure its energy as the pipeline does.
-fn measured_energy(shape: &[[f64; 3]], seed: u64) -> f64 {
-    let views = views();
-    let scene = Scene::new(
+/// The two views of `views` on a 320 x 322 px frame, the LED at its right.
+fn scene(views: &[View]) -> Scene {
+    Scene::new(
         320,
         322,
         vec![look(views[0].clone(), 1), look(views[1].clone(), 2)],
@@ -318,7 +317,13 @@ fn measured_energy(shape: &[[f64; 3]], seed: u64) -> f64 {
             peak: 180.0,
         },
         2.5,
-    );
+    )
+}
+
+/// Render a static 3-D shape (mm) and measure its energy as the pipeline does.
+fn measured_energy(shape: &[[f64; 3]], seed: u64) -> f64 {
+    let views = views();
+    let scene = scene(&views);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let to_frame = |pixels: Vec<u8>| Frame::eight(320, 322, pixels);
     let specs: Vec<ViewSpec> = views
@@ -398,16 +403,7 @@ fn a_sixteen_bit_recording_traces_as_its_eight_bit_twin() {
     // the tracer reads either depth through the same grey level; the
     // backgrounds are summed as integers at 8 bits and as grey levels at 16.
     let views = views();
-    let scene = Scene::new(
-        320,
-        322,
-        vec![look(views[0].clone(), 1), look(views[1].clone(), 2)],
-        LedLook {
-            roi: [300, 2, 12, 12].into(),
-            peak: 180.0,
-        },
-        2.5,
-    );
+    let scene = scene(&views);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
     let eight = |pixels: &[u8]| Frame::eight(320, 322, pixels.to_vec());
     let sixteen = |pixels: &[u8]| Frame {

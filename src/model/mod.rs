@@ -436,15 +436,20 @@ mod tests {
         assert!((critical_length_for(b, 17.5e-12, 7.0) - 40.0).abs() < 1e-9);
     }
 
-    #[test]
-    fn kappa0_fit_recovers_a_simulated_critical_length() {
-        let settings = ModelSettings {
+    /// Coarse and quick, adaptive: the fits' tests.
+    fn coarse() -> ModelSettings {
+        ModelSettings {
             dt: 0.04,
             tol: Some(crate::simulate::DEFAULT_TOL),
             resolution: 3.0,
             space: Space::HermiteSimpson,
             drag_ratio: 2.0,
-        };
+        }
+    }
+
+    #[test]
+    fn kappa0_fit_recovers_a_simulated_critical_length() {
+        let settings = coarse();
         // Straight to strongly curved wires, whatever extent the campaign has.
         for kappa0 in [1e-5, 0.01, 0.15, 0.4, 0.9] {
             let truth = model(kappa0, 14.0, &settings).unwrap();
@@ -461,13 +466,7 @@ mod tests {
 
     #[test]
     fn the_interval_from_the_main_fit_s_trials_is_the_interval_and_costs_less() {
-        let settings = ModelSettings {
-            dt: 0.04,
-            tol: Some(crate::simulate::DEFAULT_TOL),
-            resolution: 3.0,
-            space: Space::HermiteSimpson,
-            drag_ratio: 2.0,
-        };
+        let settings = coarse();
         let lc = model(0.05, 14.0, &settings)
             .unwrap()
             .critical_length_star
