@@ -234,27 +234,20 @@ struct Decoded {
 
 /// Mean brightness of the LED's ROI.
 fn led_mean(frame: &Frame, roi: Roi) -> f64 {
-    fn sum<T: Grey>(samples: &[T], width: u32, roi: Roi) -> f64 {
-        let Roi {
-            col: c,
-            row: r,
-            width: w,
-            height: h,
-        } = roi;
-        let mut sum = 0.0;
-        for y in r..r + h {
-            let start = (y * width + c) as usize;
-            sum += samples[start..start + w as usize]
-                .iter()
-                .map(|&p| f64::from(p.grey()))
-                .sum::<f64>();
-        }
-        sum / f64::from(w * h)
+    let Roi {
+        col: c,
+        row: r,
+        width: w,
+        height: h,
+    } = roi;
+    let mut row = Vec::with_capacity(w as usize);
+    let mut sum = 0.0;
+    for y in r..r + h {
+        row.clear();
+        frame.extend_grey((y * frame.width + c) as usize, w as usize, &mut row);
+        sum += row.iter().map(|&p| f64::from(p)).sum::<f64>();
     }
-    match &frame.samples {
-        Samples::Eight(s) => sum(s, frame.width, roi),
-        Samples::Sixteen(s) => sum(s, frame.width, roi),
-    }
+    sum / f64::from(w * h)
 }
 
 /// Whether the grey levels of a frame span less than [`vision::FLAT_SPAN`]. A

@@ -245,9 +245,10 @@ pub const FIT_TOL: f64 = 1e-4;
 /// last two from the first's trials: every trial is simulated to the
 /// longest critical length tried plus [`TRIAL_BEYOND`] and judged, for each
 /// target, on its records up to that target's own horizon (what a trial
-/// simulated for it alone finds, to the simulator's tolerance), so that the interval's fits start from
-/// the tightest bracket the main fit's trials give instead of the whole
-/// range (the range's ends alone were four of their simulations).
+/// simulated for it alone finds, to the simulator's tolerance), so that
+/// the interval's fits start from the tightest bracket the main fit's
+/// trials give instead of the whole range (the range's ends alone were
+/// four of their simulations).
 fn fit_with_interval(
     mean: f64,
     standard_error: f64,

@@ -166,9 +166,9 @@ pub struct BackgroundSum {
 /// One view's sums of its pixels over the frames added.
 #[derive(Debug, Clone)]
 enum Sums {
-    /// Of 8-bit samples, exact (255 times 16 million frames fit), at a
-    /// quarter of the memory of `f64` sums the frames are added to one
-    /// after the other: they were evicted from the cache between frames.
+    /// Of 8-bit samples, exact (255 times 16 million frames fit): half
+    /// the memory of `f64` sums, which every frame is added to in turn and
+    /// which were evicted from the cache between frames.
     Eight(Vec<u32>),
     /// Of grey levels (a 16-bit frame has come).
     Grey(Vec<f64>),
