@@ -212,8 +212,10 @@ pub fn run(cfg: &PipelineConfig, progress: &dyn Progress) -> Result<Campaign, Pi
 /// [`run`], then [`outputs::write`](crate::outputs::write) into `folder`,
 /// the model made while the runs' own files (which need no model) are
 /// written: the kappa0 fit is one sequence of simulations, which left a
-/// core idle for a tenth of the run. Returns the campaign and the outputs'
-/// wall time (s).
+/// core idle for a tenth of the run. The campaign's figures are drawn as
+/// soon as the model is made, beside the runs' files still to write: after
+/// them, their four jobs of unequal size left a core idle. Returns the
+/// campaign and the outputs' wall time (s).
 pub fn run_and_write(
     cfg: &PipelineConfig,
     progress: &dyn Progress,
@@ -221,13 +223,17 @@ pub fn run_and_write(
 ) -> Result<(Campaign, f64), PipelineError> {
     let mut campaign = measure_and_scale(cfg, progress)?;
     let writer = crate::outputs::Writer::start(folder);
-    let (stage, runs) = rayon::join(
-        || model_stage(&campaign, progress),
+    let ((stage, figures), runs) = rayon::join(
+        || {
+            let stage = model_stage(&campaign, progress);
+            let figures = writer.campaign_figures(&campaign, stage.model.as_ref());
+            (stage, figures)
+        },
         || writer.runs(&campaign),
     );
     campaign.add_model(stage);
     progress.start("writing outputs", 0);
-    let written = writer.finish(&campaign, runs)?;
+    let written = writer.finish(&campaign, runs, figures)?;
     if let Some(e) = &written.run_file_failed {
         // Something was made (the exit status says so): the measured
         // campaign is not lost for one run's file.

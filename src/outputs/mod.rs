@@ -20,6 +20,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use crate::campaign::friction::FrictionReport;
+use crate::model::ModelComparison;
 use crate::pipeline::{since, Campaign};
 
 /// Why an output could not be written.
@@ -435,11 +436,18 @@ fn plot_error(path: &Path, e: plot::PlotError) -> OutputError {
 pub fn write(campaign: &Campaign, folder: &OutFolder) -> Result<f64, OutputError> {
     let writer = Writer::start(folder);
     let runs = writer.runs(campaign);
-    let written = writer.finish(campaign, runs)?;
+    let figures = writer.campaign_figures(campaign, campaign.model.as_ref());
+    let written = writer.finish(campaign, runs, figures)?;
     match written.run_file_failed {
         Some(e) => Err(e),
         None => Ok(written.seconds),
     }
+}
+
+/// What [`Writer::campaign_figures`] did: the time it took (s).
+#[derive(Debug)]
+pub struct CampaignFigures {
+    seconds: f64,
 }
 
 /// What [`Writer::finish`] wrote.
@@ -459,9 +467,11 @@ pub fn run_file_problem(e: &OutputError) -> String {
     format!("{e} (the campaign's own files were written)")
 }
 
-/// [`write`] in two steps, so that the runs' own files (time series,
-/// figures, overlays: they need zeta but not the model) can be written
-/// while the model is made: [`Writer::runs`], then [`Writer::finish`].
+/// [`write`] in steps, so that the runs' own files (time series, figures,
+/// overlays: they need zeta but not the model) can be written while the
+/// model is made, and the campaign's figures while the runs' files still
+/// are: [`Writer::runs`] and [`Writer::campaign_figures`], then
+/// [`Writer::finish`].
 #[derive(Debug)]
 pub struct Writer<'a> {
     folder: &'a OutFolder,
@@ -527,9 +537,71 @@ impl<'a> Writer<'a> {
         })
     }
 
-    /// The campaign's files (with `runs`, what [`Writer::runs`] wrote),
-    /// then the manifest. Returns the outputs' time (s): both steps', not
-    /// the model's between them. When a run's file could not be written,
+    /// The campaign's figures (master curves, friction fit, critical
+    /// lengths, simulation), in parallel, with `model` the model stage's
+    /// comparison (not yet in `campaign` when drawn beside [`Writer::runs`]).
+    /// Nothing to draw without master curves.
+    pub fn campaign_figures(
+        &self,
+        campaign: &Campaign,
+        model: Option<&ModelComparison>,
+    ) -> Result<CampaignFigures, OutputError> {
+        let t = Instant::now();
+        let Some(curves) = &campaign.curves else {
+            return Ok(CampaignFigures { seconds: 0.0 });
+        };
+        let runs = campaign.scaled_runs();
+        let friction = match &campaign.friction {
+            Some(Ok(f)) => Some(f),
+            _ => None,
+        };
+        // Every file is its own, so the bytes do not depend on the order.
+        let figures_dir = campaign.config.out.join("figures");
+        let simulation = model.and_then(|m| m.model.as_ref());
+        type Job<'j> = Box<dyn Fn(Dest) -> Result<(), OutputError> + Sync + 'j>;
+        let jobs: Vec<Job> = vec![
+            Box::new(|dest| {
+                figures::master_figures(
+                    dest,
+                    &figures_dir,
+                    &runs,
+                    &curves.all,
+                    model.and_then(|m| m.model.as_ref()),
+                    model.and_then(|m| m.fitted.as_ref()),
+                )
+            }),
+            Box::new(|dest| match friction {
+                Some(f) if f.fit.is_some() => {
+                    figures::friction_figure(dest, &figures_dir.join("friction_fit"), &runs, f)
+                }
+                _ => Ok(()),
+            }),
+            Box::new(|dest| {
+                figures::critical_length_figure(
+                    dest,
+                    &figures_dir.join("critical_length"),
+                    &runs,
+                    model.and_then(|m| m.comparison.model_critical_length_star),
+                )
+            }),
+            Box::new(|dest| match simulation {
+                Some(m) => figures::simulation_figure(dest, &figures_dir.join("simulation"), m),
+                None => Ok(()),
+            }),
+        ];
+        let (drawn, written) = deferred(|d| {
+            let dest = Dest::Later(d);
+            jobs.par_iter().try_for_each(|job| job(dest))
+        });
+        written?;
+        drawn?;
+        Ok(CampaignFigures { seconds: since(t) })
+    }
+
+    /// The campaign's files (with `runs`, what [`Writer::runs`] wrote, and
+    /// `figures`, what [`Writer::campaign_figures`] did), then the
+    /// manifest. Returns the outputs' time (s): every step's, not the
+    /// model's beside them. When a run's file could not be written,
     /// the campaign's are still written, naming it among their problems,
     /// and the error comes back in [`Written::run_file_failed`]; an error
     /// is returned when a campaign's file could not be written.
@@ -537,6 +609,7 @@ impl<'a> Writer<'a> {
         self,
         campaign: &Campaign,
         runs: Result<RunFilesWritten, OutputError>,
+        figures: Result<CampaignFigures, OutputError>,
     ) -> Result<Written, OutputError> {
         let (written, failed) = match runs {
             Ok(w) => (w, None),
@@ -549,7 +622,7 @@ impl<'a> Writer<'a> {
             }
         };
         let problem = failed.as_ref().map(run_file_problem);
-        let seconds = write_campaign_files(campaign, written, problem)?;
+        let seconds = write_campaign_files(campaign, written, figures, problem)?;
         replace_manifest(self.folder.path(), &self.before)?;
         Ok(Written {
             seconds,
@@ -563,6 +636,7 @@ impl<'a> Writer<'a> {
 fn write_campaign_files(
     campaign: &Campaign,
     written: RunFilesWritten,
+    figures: Result<CampaignFigures, OutputError>,
     problem: Option<String>,
 ) -> Result<f64, OutputError> {
     let problems: Vec<String> = campaign.problems.iter().cloned().chain(problem).collect();
@@ -599,53 +673,12 @@ fn write_campaign_files(
         )?,
     }
     let note = problems.join("; ");
-    // The campaign's figures in parallel. Every file is its own, so the
-    // bytes do not depend on the order.
-    let figures_dir = out.join("figures");
+    let figures_s = figures?.seconds;
     let model = campaign.model.as_ref();
     let simulation = model.and_then(|m| m.model.as_ref());
-    {
-        type Job<'j> = Box<dyn Fn(Dest) -> Result<(), OutputError> + Sync + 'j>;
-        let jobs: Vec<Job> = vec![
-            Box::new(|dest| {
-                figures::master_figures(
-                    dest,
-                    &figures_dir,
-                    &runs,
-                    &curves.all,
-                    model.and_then(|m| m.model.as_ref()),
-                    model.and_then(|m| m.fitted.as_ref()),
-                )
-            }),
-            Box::new(|dest| match &friction {
-                Ok(f) if f.fit.is_some() => {
-                    figures::friction_figure(dest, &figures_dir.join("friction_fit"), &runs, f)
-                }
-                _ => Ok(()),
-            }),
-            Box::new(|dest| {
-                figures::critical_length_figure(
-                    dest,
-                    &figures_dir.join("critical_length"),
-                    &runs,
-                    model.and_then(|m| m.comparison.model_critical_length_star),
-                )
-            }),
-            Box::new(|dest| match simulation {
-                Some(m) => figures::simulation_figure(dest, &figures_dir.join("simulation"), m),
-                None => Ok(()),
-            }),
-        ];
-        let (drawn, written) = deferred(|d| {
-            let dest = Dest::Later(d);
-            jobs.par_iter().try_for_each(|job| job(dest))
-        });
-        written?;
-        drawn?;
-    }
     tables::write_summary(&summary, &campaign.outcomes, &note)?;
     tables::write_master_csv(&out.join("master_curves.csv"), curves)?;
-    let outputs_s = written.seconds + since(t);
+    let outputs_s = written.seconds + figures_s + since(t);
     let friction_figure = friction.as_ref().is_ok_and(|f| f.fit.is_some());
     html::write_html(
         &out.join("report.html"),

@@ -186,7 +186,7 @@ fn fit_significant(
     if most == 0 || x_tip_mm.is_nan() || x_tip_mm <= 0.0 {
         return None;
     }
-    let all = modes::modes(most);
+    let all = &modes::first_modes()[..most];
     let mut design = DMatrix::zeros(m, most);
     let mut values = [[0.0; 3]; MAX_MODES];
     for (i, p) in data.iter().enumerate() {

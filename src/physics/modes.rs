@@ -56,7 +56,14 @@ pub struct Mode {
     grow: f64,
     /// `beta_n - (n - 1/2) pi`: -0.0183 at n = 2, then falling as e^-beta.
     offset: f64,
+    /// `e^(-(n - 1/2) pi)`, where [`eval_all`] starts the growing
+    /// exponentials of the modes from this one on.
+    growth_base: f64,
 }
+
+/// `e^-pi`, the step of [`eval_all`]'s growing exponentials from mode to
+/// mode (`(-PI).exp()` to the last bit: a test checks).
+const E_MINUS_PI: f64 = 0.043_213_918_263_772_26;
 
 impl Mode {
     /// Mode `n` (1-based).
@@ -71,6 +78,7 @@ impl Mode {
             sigma,
             grow,
             offset: b - (n as f64 - 0.5) * std::f64::consts::PI,
+            growth_base: (-((n as f64 - 0.5) * std::f64::consts::PI)).exp(),
         }
     }
 
@@ -107,6 +115,14 @@ impl Mode {
 /// The first `n` modes.
 pub fn modes(n: usize) -> Vec<Mode> {
     (1..=n).map(Mode::new).collect()
+}
+
+/// The first [`MAX_MODES`] modes, made once: every mode fit takes its
+/// modes from here (each [`Mode::new`] finds its eigenvalue by Newton's
+/// method, and a run's fits made them thousands of times).
+pub fn first_modes() -> &'static [Mode; MAX_MODES] {
+    static MODES: std::sync::OnceLock<[Mode; MAX_MODES]> = std::sync::OnceLock::new();
+    MODES.get_or_init(|| std::array::from_fn(|i| Mode::new(i + 1)))
 }
 
 /// `modes[k].eval(xi)` into `out[k]` for every k, sharing the work of
@@ -165,9 +181,8 @@ pub fn eval_all(modes: &[Mode], xi: f64, out: &mut [[f64; 3]]) {
     for _ in 1..modes[k0].n {
         angle = next(angle);
     }
-    let first = (modes[k0].n as f64 - 0.5) * pi;
-    let mut growth_a = (-first).exp() / angle.2;
-    let step_growth = (-pi).exp() / step_decay;
+    let mut growth_a = modes[k0].growth_base / angle.2;
+    let step_growth = E_MINUS_PI / step_decay;
     for (i, (o, m)) in out[k0..].iter_mut().zip(&modes[k0..]).enumerate() {
         if i > 0 {
             angle = next(angle);
@@ -390,6 +405,20 @@ mod tests {
         assert!((small_exp(x) - x.exp()).abs() < 1e-16);
         let (s, c) = small_sin_cos(x);
         assert!((s - x.sin()).abs() < 1e-17 && (c - x.cos()).abs() < 1e-16);
+    }
+
+    #[test]
+    fn the_shared_constants_are_what_they_stand_for() {
+        // eval_all's e^-pi and each mode's e^(-(n - 1/2) pi), to the bit.
+        let pi = std::f64::consts::PI;
+        assert_eq!(E_MINUS_PI.to_bits(), (-pi).exp().to_bits());
+        for (i, m) in first_modes().iter().enumerate() {
+            let n = i + 1;
+            assert_eq!(m.n, n);
+            assert_eq!(m.beta.to_bits(), beta(n).to_bits());
+            let first = (n as f64 - 0.5) * pi;
+            assert_eq!(m.growth_base.to_bits(), (-first).exp().to_bits());
+        }
     }
 
     #[test]
