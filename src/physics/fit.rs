@@ -190,7 +190,7 @@ fn fit_significant(
     let mut design = DMatrix::zeros(m, most);
     let mut values = [[0.0; 3]; MAX_MODES];
     for (i, p) in data.iter().enumerate() {
-        modes::eval_all(&all, p[0] / x_tip_mm, &mut values[..most]);
+        modes::eval_all(all, p[0] / x_tip_mm, &mut values[..most]);
         for (j, v) in values[..most].iter().enumerate() {
             design[(i, j)] = v[0];
         }
