@@ -17,7 +17,7 @@
 //! -0.2 %.
 
 use crate::physics::fit::ModeFit;
-use crate::physics::modes::composite_gauss;
+use crate::physics::modes::{composite_gauss, MAX_MODES};
 
 /// Curvature (1/mm) of `r = (x, y, z)` from the derivatives of y and z.
 pub fn curvature(dy: f64, ddy: f64, dz: f64, ddz: f64) -> f64 {
@@ -40,10 +40,26 @@ pub struct Energies {
     pub base_curvature_per_mm: f64,
 }
 
-/// Quadrature panels per fit (8-point Gauss rules): 10 modes have at most
-/// 10 half-waves, so 16 panels of 8 points resolve kappa^2 to ~1e-8.
+/// Quadrature panels per fit of ten modes (8-point Gauss rules): 10 modes
+/// have at most 10 half-waves, so 16 panels of 8 points resolve kappa^2 to
+/// ~1e-8.
 const PANELS: usize = 16;
 const ORDER: usize = 8;
+/// Fewest panels, whatever the modes.
+const MIN_PANELS: usize = 8;
+
+/// Panels for fits of at most `modes` modes: the integrand's shortest wave
+/// is set by the highest mode's `beta_n`, so the panels scale with it, at
+/// twice the density of [`PANELS`] at ten modes, between [`MIN_PANELS`]
+/// and [`PANELS`] (at the same density, the error on steep shapes of five
+/// modes rose from 1e-9 to 1e-6). Most frames hold one to three modes:
+/// 8 or 9 panels.
+fn panels_for(modes: usize) -> usize {
+    let betas = crate::physics::modes::first_modes();
+    let highest = betas[modes.clamp(1, MAX_MODES) - 1].beta;
+    let panels = (2.0 * PANELS as f64 * highest / betas[MAX_MODES - 1].beta).ceil() as usize;
+    panels.clamp(MIN_PANELS, PANELS)
+}
 
 /// A view's residual from its mode fit, smoothed along the wire: at each
 /// fitted row, the slope (1) and curvature (1/mm) of the least-squares
@@ -134,10 +150,21 @@ pub fn energies_with_residuals(
     residuals: [Option<&ResidualCurvature>; 2],
     b_n_mm2: f64,
 ) -> Energies {
-    let x_t = front.x_tip_mm.min(mirror.x_tip_mm);
     // A residual's curvature is linear between rows: a panel per two rows.
     let rows = residuals.iter().flatten().map(|r| r.rows()).max();
-    let panels = PANELS.max(rows.unwrap_or(0).div_ceil(2));
+    let panels = panels_for(front.modes().max(mirror.modes())).max(rows.unwrap_or(0).div_ceil(2));
+    energies_on(front, mirror, residuals, b_n_mm2, panels)
+}
+
+/// [`energies_with_residuals`] on `panels` panels.
+fn energies_on(
+    front: &ModeFit,
+    mirror: &ModeFit,
+    residuals: [Option<&ResidualCurvature>; 2],
+    b_n_mm2: f64,
+    panels: usize,
+) -> Energies {
+    let x_t = front.x_tip_mm.min(mirror.x_tip_mm);
     let eval = |fit: &ModeFit, residual: Option<&ResidualCurvature>, x: f64| {
         let [_, d, dd] = fit.eval(x);
         let [rd, rdd] = residual.map_or([0.0, 0.0], |r| r.at(x));
@@ -239,6 +266,78 @@ mod tests {
         let none = ResidualCurvature::new(&flat, &mirror, 12);
         let same = energies_with_residuals(&front, &mirror, [None, Some(&none)], b);
         assert!((same.energy_paper_n_mm / plain - 1.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn the_panels_scaled_to_the_modes_integrate_as_a_fine_quadrature_does() {
+        // Random shapes of 1 to 10 modes in both views, up to slopes of 2.7
+        // (a buckled wire): the energies and arc length on the panels the
+        // modes ask for against 256 panels, within 2e-8.
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let (l, b) = (120.0, 22.0);
+        let (mut worst, mut steepest): (f64, f64) = (0.0, 0.0);
+        for n in 1..=MAX_MODES {
+            for _ in 0..6 {
+                let modes = &crate::physics::modes::first_modes()[..n];
+                let view = |rng: &mut rand_chacha::ChaCha8Rng| {
+                    let amps: Vec<f64> = (1..=n)
+                        .map(|k| 0.8 * l * (rng.random::<f64>() - 0.5) / (k * k) as f64)
+                        .collect();
+                    let pts: Vec<[f64; 2]> = (1..=400)
+                        .map(|i| i as f64 * l / 400.0)
+                        .map(|x| {
+                            let w = amps.iter().zip(modes).map(|(a, m)| a * m.eval(x / l)[0]);
+                            [x, w.sum()]
+                        })
+                        .collect();
+                    crate::physics::fit::fit_modes(
+                        &pts,
+                        l,
+                        n,
+                        crate::physics::fit::ModeChoice::Fixed,
+                    )
+                    .unwrap()
+                };
+                let (front, mirror) = (view(&mut rng), view(&mut rng));
+                assert_eq!(front.modes().max(mirror.modes()), n);
+                let slope = (0..=100)
+                    .map(|i| front.eval(i as f64 * l / 100.0)[1].abs())
+                    .fold(0.0, f64::max);
+                assert!(slope < 8.0, "{slope}");
+                steepest = steepest.max(slope);
+                let fine = energies_on(&front, &mirror, [None, None], b, 256);
+                let e = energies(&front, &mirror, b);
+                let sixteen = energies_on(&front, &mirror, [None, None], b, PANELS);
+                let error = |x: &Energies| {
+                    [
+                        (x.energy_n_mm, fine.energy_n_mm),
+                        (x.energy_paper_n_mm, fine.energy_paper_n_mm),
+                        (x.arc_length_mm, fine.arc_length_mm),
+                    ]
+                    .iter()
+                    .map(|(got, want)| (got / want - 1.0).abs())
+                    .fold(0.0, f64::max)
+                };
+                // No worse than sixteen panels (the quadrature for any
+                // count before), or than 1e-9.
+                let (scaled, before) = (error(&e), error(&sixteen));
+                assert!(
+                    scaled <= before.max(1e-9),
+                    "{n} modes: {scaled:.1e} vs {before:.1e}"
+                );
+                worst = worst.max(scaled);
+            }
+        }
+        eprintln!(
+            "worst relative difference from 256 panels: {worst:.1e}, slopes to {steepest:.2}"
+        );
+        assert!(steepest > 2.0, "the shapes are steep: {steepest}");
+        assert!(worst < 2e-8, "{worst}");
+        // The panels grow with the highest mode, to 16 at ten.
+        assert_eq!(panels_for(10), PANELS);
+        assert_eq!(panels_for(1), MIN_PANELS);
+        assert!((1..MAX_MODES).all(|n| panels_for(n) <= panels_for(n + 1)));
     }
 
     #[test]
