@@ -188,11 +188,11 @@ fn fit_significant(
     }
     let all = &modes::first_modes()[..most];
     let mut design = DMatrix::zeros(m, most);
-    let mut values = [[0.0; 3]; MAX_MODES];
+    let mut values = [0.0; MAX_MODES];
     for (i, p) in data.iter().enumerate() {
-        modes::eval_all(all, p[0] / x_tip_mm, &mut values[..most]);
-        for (j, v) in values[..most].iter().enumerate() {
-            design[(i, j)] = v[0];
+        modes::values_all(p[0] / x_tip_mm, &mut values[..most]);
+        for (j, &v) in values[..most].iter().enumerate() {
+            design[(i, j)] = v;
         }
     }
     let w = DVector::from_iterator(m, data.iter().map(|p| p[1]));

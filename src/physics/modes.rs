@@ -197,6 +197,61 @@ pub fn eval_all(modes: &[Mode], xi: f64, out: &mut [[f64; 3]]) {
     }
 }
 
+/// Intervals of [`values_all`]'s table on [0, 1].
+const TABLE_INTERVALS: usize = 1024;
+
+/// Per node `xi = i / TABLE_INTERVALS` of [0, 1], per mode, `[phi, h
+/// dphi/dxi, h^2 d2phi/dxi2]` with `h` the node spacing: the data of a
+/// quintic Hermite interpolant (246 kB).
+fn value_table() -> &'static [[[f64; 3]; MAX_MODES]] {
+    static TABLE: std::sync::OnceLock<Vec<[[f64; 3]; MAX_MODES]>> = std::sync::OnceLock::new();
+    TABLE.get_or_init(|| {
+        let h = 1.0 / TABLE_INTERVALS as f64;
+        (0..=TABLE_INTERVALS)
+            .map(|i| {
+                let mut node = [[0.0; 3]; MAX_MODES];
+                for (v, m) in node.iter_mut().zip(first_modes()) {
+                    let [p, d, c] = m.eval(i as f64 * h);
+                    *v = [p, h * d, h * h * c];
+                }
+                node
+            })
+            .collect()
+    })
+}
+
+/// `phi_n(xi)` of the first `out.len()` modes (at most [`MAX_MODES`]), for
+/// `xi` in [0, 1] (a little beyond extrapolates), by quintic Hermite
+/// interpolation between the nodes of a table of the modes' values, slopes
+/// and curvatures: within 1e-13 of [`Mode::eval`] (the error goes as `(h
+/// beta)^6 / 46080`, 1e-14 at mode 10; a test checks every mode).
+///
+/// A mode fit's design matrix wants only values, of ten modes at each of
+/// up to 300 rows, and [`eval_all`]'s sines, cosines and exponentials were
+/// three quarters of a fit's time; this is a sixth of their cost. Curvatures
+/// (the energies) come from [`eval_all`]: an interpolant's second
+/// derivative is only good to `(h beta)^4`.
+pub fn values_all(xi: f64, out: &mut [f64]) {
+    let table = value_table();
+    let t = xi.max(0.0) * TABLE_INTERVALS as f64;
+    let i = (t as usize).min(TABLE_INTERVALS - 1);
+    let u = t - i as f64;
+    let (u2, u3) = (u * u, u * u * u);
+    let (u4, u5) = (u3 * u, u3 * u2);
+    let h = [
+        1.0 - 10.0 * u3 + 15.0 * u4 - 6.0 * u5,
+        u - 6.0 * u3 + 8.0 * u4 - 3.0 * u5,
+        0.5 * (u2 - 3.0 * u3 + 3.0 * u4 - u5),
+        10.0 * u3 - 15.0 * u4 + 6.0 * u5,
+        -4.0 * u3 + 7.0 * u4 - 3.0 * u5,
+        0.5 * (u3 - 2.0 * u4 + u5),
+    ];
+    let (a, b) = (&table[i], &table[i + 1]);
+    for ((o, a), b) in out.iter_mut().zip(a).zip(b) {
+        *o = h[0] * a[0] + h[1] * a[1] + h[2] * a[2] + h[3] * b[0] + h[4] * b[1] + h[5] * b[2];
+    }
+}
+
 /// `sin x` and `cos x` for `|x| < 0.02`, by their Taylor series to the
 /// first term under 1e-20 (Horner, on the coefficients as constants).
 #[inline]
@@ -405,6 +460,36 @@ mod tests {
         assert!((small_exp(x) - x.exp()).abs() < 1e-16);
         let (s, c) = small_sin_cos(x);
         assert!((s - x.sin()).abs() < 1e-17 && (c - x.cos()).abs() < 1e-16);
+    }
+
+    #[test]
+    fn the_table_s_values_are_the_modes_within_1e_13() {
+        // Every mode at 20 000 points of [0, 1] (nodes, midpoints, random),
+        // and a little beyond the tip, against the direct evaluation.
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let n = TABLE_INTERVALS as f64;
+        let points: Vec<f64> = (0..=TABLE_INTERVALS)
+            .map(|i| i as f64 / n)
+            .chain((0..TABLE_INTERVALS).map(|i| (i as f64 + 0.5) / n))
+            .chain((0..18_000).map(|_| rng.random::<f64>()))
+            .chain([1.0 + 1e-9, 1.0 - 1e-12, 1e-12])
+            .collect();
+        let mut worst = [0.0f64; MAX_MODES];
+        let mut out = [0.0; MAX_MODES];
+        for &xi in &points {
+            values_all(xi, &mut out);
+            for (k, m) in first_modes().iter().enumerate() {
+                worst[k] = worst[k].max((out[k] - m.eval(xi)[0]).abs());
+            }
+        }
+        eprintln!("worst |table - eval| per mode: {worst:?}");
+        assert!(worst.iter().all(|&w| w < 1e-13), "{worst:?}");
+        // Fewer modes: the same values.
+        let mut three = [0.0; 3];
+        values_all(0.37, &mut three);
+        values_all(0.37, &mut out);
+        assert_eq!(three, out[..3]);
     }
 
     #[test]
