@@ -278,12 +278,13 @@ fn model_stage(campaign: &Campaign, progress: &dyn Progress) -> ModelStage {
             _ => None,
         },
         || {
-            // The frames were hashed as they were decoded.
+            // The frames were hashed as they were decoded, daq.csv as it
+            // was checked.
             let known = campaign
                 .outcomes
                 .iter()
                 .filter_map(|o| match o {
-                    RunOutcome::Ok { run, .. } => Some(&run.measurement.frame_hashes),
+                    RunOutcome::Ok { run, .. } => Some(&run.measurement.file_hashes),
                     RunOutcome::Failed { .. } => None,
                 })
                 .flatten()

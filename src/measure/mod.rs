@@ -202,9 +202,9 @@ pub struct RunMeasurement {
     pub frames: Vec<FrameMeasurement>,
     /// Frames decoded.
     pub frames_decoded: usize,
-    /// Each frame file read, with its size and hash from the bytes decoded
-    /// (provenance reads no frame again).
-    pub frame_hashes: Vec<(std::path::PathBuf, recording::FileHash)>,
+    /// Each file read, the frames and `daq.csv`, with its size and hash
+    /// from the bytes decoded or parsed (provenance reads none again).
+    pub file_hashes: Vec<(std::path::PathBuf, recording::FileHash)>,
     /// The load-cell force `(run time (s), force (N))` from time zero to
     /// the stop: every sample, or for a log of more than
     /// [`FORCE_SERIES_POINTS`] samples the means of consecutive bins of
@@ -369,7 +369,11 @@ pub fn measure_run(
         speed_se_mm_s: speed_fit.map(|f| f.1),
         frames,
         frames_decoded: files.frame_count,
-        frame_hashes: streamed.hashes,
+        file_hashes: streamed
+            .hashes
+            .into_iter()
+            .chain([(layout::daq(&files.dir), daq.file.hash.clone())])
+            .collect(),
         force_series,
         daq_end_s: daq.file.summary.last_s - daq.edge.time_s,
         implausible,

@@ -113,6 +113,25 @@ pub struct DaqFile {
     pub summary: DaqSummary,
     /// The samples, when there are at most [`HOLD_SAMPLES`].
     held: Option<Held>,
+    /// The file's size and hash, from the bytes the checking read parsed
+    /// (provenance reads it not again).
+    pub hash: crate::recording::FileHash,
+}
+
+/// A reader that hashes what it reads, and counts it.
+struct Hashing<R> {
+    inner: R,
+    hasher: blake3::Hasher,
+    bytes: u64,
+}
+
+impl<R: std::io::Read> std::io::Read for Hashing<R> {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        let n = self.inner.read(buf)?;
+        self.hasher.update(&buf[..n]);
+        self.bytes += n as u64;
+        Ok(n)
+    }
 }
 
 /// A short log's samples, shared by the clones of its [`DaqFile`].
@@ -178,10 +197,14 @@ fn scan_holding(
     hold: usize,
     mut each: impl FnMut(Sample),
 ) -> Result<(DaqFile, Vec<String>), RecordingError> {
-    let file = std::fs::File::open(path).map_err(io(path))?;
+    let mut file = Hashing {
+        inner: std::fs::File::open(path).map_err(io(path))?,
+        hasher: blake3::Hasher::new(),
+        bytes: 0,
+    };
     // Kept while there are at most `hold`, dropped past them.
     let mut kept = Some(DaqLog::default());
-    let (summary, warnings) = stream(file, path, bits, rate_hz, max_gap_s, &mut |s| {
+    let (summary, warnings) = stream(&mut file, path, bits, rate_hz, max_gap_s, &mut |s| {
         each(s);
         if let Some(log) = &mut kept {
             if log.time_s.len() < hold {
@@ -195,6 +218,8 @@ fn scan_holding(
         ControlFlow::Continue(())
     })?;
     let summary = check_length(summary, path)?;
+    // The parser has read to the end; whatever it left is hashed too.
+    std::io::copy(&mut file, &mut std::io::sink()).map_err(io(path))?;
     Ok((
         DaqFile {
             path: path.to_path_buf(),
@@ -203,6 +228,10 @@ fn scan_holding(
             max_gap_s,
             summary,
             held: kept.map(|log| Held(std::sync::Arc::new(log))),
+            hash: crate::recording::FileHash {
+                bytes: file.bytes,
+                blake3: file.hasher.finalize().to_hex().to_string(),
+            },
         },
         warnings,
     ))
@@ -473,6 +502,37 @@ mod tests {
         })
         .unwrap();
         assert_eq!(n, 42);
+    }
+
+    #[test]
+    fn the_checking_read_hashes_every_byte_of_the_file() {
+        // A log of 300 000 lines (past the held size and many of the
+        // parser's buffers) ending in a truncated line, which the parser
+        // drops: the hash is still the whole file's.
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("daq.csv");
+        let mut text = String::from("time_s,load_count,led_count\n");
+        for i in 0..300_000 {
+            let led = if i > 2000 { 900 } else { 3 };
+            text.push_str(&format!(
+                "{:.4},{},{led}\n",
+                f64::from(i) * 1e-4,
+                500 + i % 7
+            ));
+        }
+        text.push_str("30.0001,5");
+        std::fs::write(&path, &text).unwrap();
+        let (file, warnings) = scan_daq(&path, 10, 10_000.0, 0.1, |_| {}).unwrap();
+        assert!(!file.is_held());
+        assert!(
+            warnings.iter().any(|w| w.contains("truncated")),
+            "{warnings:?}"
+        );
+        assert_eq!(file.hash.bytes, text.len() as u64);
+        assert_eq!(
+            file.hash.blake3,
+            blake3::hash(text.as_bytes()).to_hex().as_str()
+        );
     }
 
     #[test]

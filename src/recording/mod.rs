@@ -339,8 +339,8 @@ pub struct FileHash {
 /// cannot hang the run); a file that cannot be hashed keeps its entry with
 /// a note.
 ///
-/// `known` holds the hashes taken as files were read (the frames, as they
-/// were decoded): those files are not read again.
+/// `known` holds the hashes taken as files were read (the frames as they
+/// were decoded, daq.csv as it was checked): those are not read again.
 pub fn input_files(
     dataset: &Dataset,
     known: &std::collections::BTreeMap<PathBuf, FileHash>,
