@@ -10,7 +10,7 @@ use crate::outputs::Dest;
 
 use plotters::prelude::*;
 
-mod text;
+mod raster;
 
 /// Why a figure could not be made.
 #[derive(Debug, thiserror::Error)]
@@ -33,7 +33,7 @@ static FONT: Once = Once::new();
 fn register_font() {
     FONT.call_once(|| {
         // The bytes are a valid font; failure here is a build defect.
-        plotters::style::register_font(text::FAMILY, FontStyle::Normal, text::FONT_BYTES)
+        plotters::style::register_font(raster::FAMILY, FontStyle::Normal, raster::FONT_BYTES)
             .map_err(|_| "invalid font")
             .expect("the built-in font parses");
     });
@@ -398,7 +398,7 @@ pub fn save_png_to<F: Figure>(dest: Dest, figure: &F, path: &Path) -> Result<(),
     let (w, h) = figure.size();
     let mut buffer = vec![0u8; (w * h * 3) as usize];
     {
-        let backend = text::CachedText(BitMapBackend::with_buffer(&mut buffer, (w, h)));
+        let backend = raster::Raster(BitMapBackend::with_buffer(&mut buffer, (w, h)));
         let root = backend.into_drawing_area();
         figure.draw(&root).map_err(|m| draw_error(path, m))?;
         root.present()

@@ -1,12 +1,20 @@
-//! Text on the figures' rasters, each glyph rasterised once per thread.
+//! The figures' raster backend: plotters' bitmap with its text and thick
+//! lines drawn faster, in the same places.
 //!
-//! plotters rasterises every glyph of every label from its outline each
-//! time it is drawn (ab_glyph), which was most of the time spent drawing a
-//! figure: a campaign draws the same digits and letters thousands of
-//! times. [`CachedText`] wraps a backend and draws text as plotters'
-//! default `draw_text` does, pixel for pixel, but takes each glyph's
-//! coverage from a per-thread cache keyed by character and size. Any other
-//! font family goes through the wrapped backend unchanged.
+//! Text: plotters rasterises every glyph of every label from its outline
+//! each time it is drawn (ab_glyph), which was most of the time spent
+//! drawing a figure: a campaign draws the same digits and letters
+//! thousands of times. [`Raster`] draws text as plotters' default
+//! `draw_text` does, pixel for pixel, but takes each glyph's coverage from
+//! a per-thread cache keyed by character and size. Any other font family
+//! goes through the wrapped backend unchanged.
+//!
+//! Thick lines: plotters strokes a path wider than a pixel as one polygon
+//! around the whole path, filled by scanning it row by row against all its
+//! edges (its `fill_polygon` was 2.8 % of the instructions of `spaghetti
+//! run` on data-samples). A curve is drawn here by scanning each segment
+//! on its own instead: pixel by pixel along it, a run of pixels across it,
+//! and a disc on each vertex.
 
 use std::cell::RefCell;
 use std::collections::HashMap;
@@ -64,11 +72,12 @@ fn glyph(size: f32, c: char) -> Option<Rc<Glyph>> {
     })
 }
 
-/// A backend whose text goes through the glyph cache.
-pub struct CachedText<B>(pub B);
+/// A bitmap whose text goes through the glyph cache and whose opaque thick
+/// lines are drawn with a brush.
+pub struct Raster<'a>(pub BitMapBackend<'a>);
 
-impl<B: DrawingBackend> DrawingBackend for CachedText<B> {
-    type ErrorType = B::ErrorType;
+impl DrawingBackend for Raster<'_> {
+    type ErrorType = <BitMapBackend<'static> as DrawingBackend>::ErrorType;
 
     fn get_size(&self) -> (u32, u32) {
         self.0.get_size()
@@ -103,12 +112,68 @@ impl<B: DrawingBackend> DrawingBackend for CachedText<B> {
     ) -> Result<(), DrawingErrorKind<Self::ErrorType>> {
         self.0.draw_rect(upper_left, bottom_right, style, fill)
     }
+    /// A path of width `w` > 1 in an opaque colour: the pixels within half
+    /// of `w + 1` of it (plotters' polygon is as wide across a line mostly
+    /// across the figure, a pixel less across a steep one), scanned
+    /// segment by segment where plotters strokes the whole path as one
+    /// polygon: pixel by pixel along the segment's major axis, the run of
+    /// pixels along the minor one whose centres lie within `(w + 1) / 2 /
+    /// cos` of it (its angle to the major axis), one edge included and not
+    /// the other, and on each vertex the disc of pixels as near, to round
+    /// the joints. Translucent paths go through plotters (the overlaps
+    /// would blend twice).
     fn draw_path<S: BackendStyle, I: IntoIterator<Item = BackendCoord>>(
         &mut self,
         path: I,
         style: &S,
     ) -> Result<(), DrawingErrorKind<Self::ErrorType>> {
-        self.0.draw_path(path, style)
+        let w = style.stroke_width();
+        let c = style.color();
+        if w <= 1 || c.alpha < 1.0 {
+            return self.0.draw_path(path, style);
+        }
+        // plotters' polygon reaches w / 2 either side of the centre pixel
+        // and fills both of its edges: the figures' lines are w + 1 pixels
+        // across, and keep their weight.
+        let half = f64::from(w + 1) / 2.0;
+        let square = half as i32;
+        let mut previous: Option<BackendCoord> = None;
+        for p in path {
+            for dy in -square..=square {
+                for dx in -square..=square {
+                    if f64::from(dx * dx + dy * dy) < half * half {
+                        self.0.draw_pixel((p.0 + dx, p.1 + dy), c)?;
+                    }
+                }
+            }
+            let Some(a) = previous.replace(p) else {
+                continue;
+            };
+            let (ix, iy) = (p.0 - a.0, p.1 - a.1);
+            let steps = ix.abs().max(iy.abs());
+            if steps == 0 {
+                continue;
+            }
+            let x_major = ix.abs() >= iy.abs();
+            let (from, d) = if x_major { (a.1, iy) } else { (a.0, ix) };
+            // The run's half length along the minor axis (px).
+            let reach = half * f64::from(ix).hypot(f64::from(iy)) / f64::from(steps);
+            for t in 0..=steps {
+                let at = f64::from(from) + f64::from(t * d) / f64::from(steps);
+                let major = if x_major {
+                    a.0 + t * ix.signum()
+                } else {
+                    a.1 + t * iy.signum()
+                };
+                // Half open: a run of `2 reach` pixels on average, not one
+                // more where `at +- reach` falls on a pixel.
+                for j in (at - reach).ceil() as i32..(at + reach).ceil() as i32 {
+                    let q = if x_major { (major, j) } else { (j, major) };
+                    self.0.draw_pixel(q, c)?;
+                }
+            }
+        }
+        Ok(())
     }
     fn draw_circle<S: BackendStyle>(
         &mut self,
@@ -251,10 +316,93 @@ mod tests {
         labels(BitMapBackend::with_buffer(&mut plain, (w, h)));
         // Twice: the second draws every glyph from the cache.
         for _ in 0..2 {
-            labels(CachedText(BitMapBackend::with_buffer(&mut cached, (w, h))));
+            labels(Raster(BitMapBackend::with_buffer(&mut cached, (w, h))));
             assert!(plain == cached, "the rasters differ");
         }
         let inked = plain.chunks(3).filter(|p| p != &[255, 255, 255]).count();
         assert!(inked > 2000, "{inked} pixels of text");
+    }
+
+    #[test]
+    fn a_thick_line_paints_the_pixels_within_its_half_width() {
+        // Random smooth curves of widths 2 to 4, drawn w + 1 pixels across
+        // as plotters does: every pixel whose centre is nearer the path
+        // than (w + 1) / 2 is painted, none farther by more than half a
+        // pixel of rounding, and as many as the band's area within 15 %
+        // (short paths, whose joints and ends count).
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let (w, h) = (240u32, 180u32);
+        let mut worst: f64 = 0.0;
+        for trial in 0..30 {
+            let width = 2 + trial % 3;
+            // Inside the raster, away from its edges (where the backend
+            // clips lines onto them).
+            let inside =
+                |p: &(i32, i32)| p.0 >= 6 && p.1 >= 6 && p.0 < w as i32 - 6 && p.1 < h as i32 - 6;
+            let path = loop {
+                // Any direction: mostly across, mostly down, and between.
+                let mut angle = std::f64::consts::TAU * rng.random::<f64>();
+                let (mut x, mut y) = (120.0f64, 90.0f64);
+                let mut path = vec![(x as i32, y as i32)];
+                for _ in 0..16 {
+                    angle += 0.5 * (rng.random::<f64>() - 0.5);
+                    let step = 3.0 + 6.0 * rng.random::<f64>();
+                    x += step * angle.cos();
+                    y += step * angle.sin();
+                    path.push((x.round() as i32, y.round() as i32));
+                }
+                if path.iter().all(inside) {
+                    break path;
+                }
+            };
+            let mut raster = vec![255u8; (w * h * 3) as usize];
+            Raster(BitMapBackend::with_buffer(&mut raster, (w, h)))
+                .draw_path(path.iter().copied(), &Color::stroke_width(&BLUE, width))
+                .unwrap();
+            let ours: Vec<bool> = raster.chunks(3).map(|p| p != [255, 255, 255]).collect();
+            // Distance (px) from a pixel's centre to the path.
+            let distance = |k: usize| {
+                let (px, py) = ((k % w as usize) as f64, (k / w as usize) as f64);
+                path.windows(2)
+                    .map(|s| {
+                        let (ax, ay) = (f64::from(s[0].0), f64::from(s[0].1));
+                        let (bx, by) = (f64::from(s[1].0), f64::from(s[1].1));
+                        let (dx, dy) = (bx - ax, by - ay);
+                        let t = (((px - ax) * dx + (py - ay) * dy)
+                            / (dx * dx + dy * dy).max(1e-12))
+                        .clamp(0.0, 1.0);
+                        (px - ax - t * dx).hypot(py - ay - t * dy)
+                    })
+                    .fold(f64::INFINITY, f64::min)
+            };
+            let across = f64::from(width + 1);
+            let reach = across / 2.0 + 0.5;
+            for (k, &inked) in ours.iter().enumerate() {
+                let d = distance(k);
+                assert!(
+                    !inked || d <= reach,
+                    "trial {trial}: pixel {k} painted {d:.2} px from the path"
+                );
+                assert!(
+                    inked || d >= across / 2.0 - 1e-9,
+                    "trial {trial}: pixel {k} unpainted {d:.2} px from the path"
+                );
+            }
+            // The band's area: its width times the path's length, and the
+            // round ends (px^2).
+            let length: f64 = path
+                .windows(2)
+                .map(|s| f64::from(s[1].0 - s[0].0).hypot(f64::from(s[1].1 - s[0].1)))
+                .sum();
+            let area = across * length + std::f64::consts::PI * across * across / 4.0;
+            let inked = ours.iter().filter(|&&p| p).count() as f64;
+            worst = worst.max((inked / area - 1.0).abs());
+        }
+        eprintln!(
+            "pixels painted against the band's area: within {:.1} %",
+            100.0 * worst
+        );
+        assert!(worst < 0.15, "{worst}");
     }
 }
