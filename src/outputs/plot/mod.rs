@@ -245,11 +245,16 @@ pub fn draw_panel<DB: DrawingBackend>(
     // The grid in the opaque greys that plotters' default translucent
     // black (0.2 and 0.1) makes on white: an opaque line is a fill, a
     // translucent one a blend of every pixel, which was a sixth of a
-    // figure's drawing.
+    // figure's drawing. One light line between bold ones, not plotters'
+    // up to ten (a line every 8 px on the run figures): the grid was
+    // clutter, and its lines most of what the PNG encoder had to pack
+    // (the out folder on data-samples 12 MB -> 6.4 MB, the run's
+    // instructions -4.8 %).
     chart
         .configure_mesh()
         .bold_line_style(RGBColor(204, 204, 204))
         .light_line_style(RGBColor(230, 230, 230))
+        .max_light_lines(1)
         .x_desc(panel.x_label.as_str())
         .y_desc(panel.y_label.as_str())
         .label_style(("sans-serif", 14))
