@@ -224,13 +224,13 @@ fn value_table() -> &'static [[[f64; 3]; MAX_MODES]] {
 /// `xi` in [0, 1] (a little beyond extrapolates), by quintic Hermite
 /// interpolation between the nodes of a table of the modes' values, slopes
 /// and curvatures: within 1e-13 of [`Mode::eval`] (the error goes as `(h
-/// beta)^6 / 46080`, 1e-14 at mode 10; a test checks every mode).
+/// beta)^6`: 2.6e-14 at mode 10; a test checks every mode).
 ///
 /// A mode fit's design matrix wants only values, of ten modes at each of
 /// up to 300 rows, and [`eval_all`]'s sines, cosines and exponentials were
-/// three quarters of a fit's time; this is a sixth of their cost. Curvatures
-/// (the energies) come from [`eval_all`]: an interpolant's second
-/// derivative is only good to `(h beta)^4`.
+/// half of a fit's instructions (the fits of data-samples: 527 M -> 281 M
+/// with this). Curvatures (the energies) come from [`eval_all`]: an
+/// interpolant's second derivative is only good to `(h beta)^4`.
 pub fn values_all(xi: f64, out: &mut [f64]) {
     let table = value_table();
     let t = xi.max(0.0) * TABLE_INTERVALS as f64;

@@ -114,7 +114,7 @@ pub struct DaqFile {
     /// The samples, when there are at most [`HOLD_SAMPLES`].
     held: Option<Held>,
     /// The file's size and hash, from the bytes the checking read parsed
-    /// (provenance reads it not again).
+    /// (provenance does not read the file again).
     pub hash: crate::recording::FileHash,
 }
 
