@@ -566,7 +566,7 @@ impl<'a> Writer<'a> {
                     &figures_dir,
                     &runs,
                     &curves.all,
-                    model.and_then(|m| m.model.as_ref()),
+                    simulation,
                     model.and_then(|m| m.fitted.as_ref()),
                 )
             }),

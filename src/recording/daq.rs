@@ -460,20 +460,28 @@ fn parse_number(field: &[u8]) -> Option<f64> {
 mod tests {
     use super::*;
 
+    /// A log of `lines` samples every `10^-decimals` s, the LED lit after
+    /// sample `lit_after`, the load cycling over 7 counts.
+    fn log_text(lines: u32, decimals: usize, lit_after: u32) -> String {
+        let dt = 10f64.powi(-(decimals as i32));
+        let mut text = String::from("time_s,load_count,led_count\n");
+        for i in 0..lines {
+            let led = if i > lit_after { 900 } else { 3 };
+            text.push_str(&format!(
+                "{:.*},{},{led}\n",
+                decimals,
+                f64::from(i) * dt,
+                500 + i % 7
+            ));
+        }
+        text
+    }
+
     #[test]
     fn a_held_log_gives_the_samples_the_file_gives() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("daq.csv");
-        let mut text = String::from("time_s,load_count,led_count\n");
-        for i in 0..500 {
-            let led = if i > 200 { 900 } else { 3 };
-            text.push_str(&format!(
-                "{:.3},{},{led}\n",
-                f64::from(i) * 1e-3,
-                500 + i % 7
-            ));
-        }
-        std::fs::write(&path, text).unwrap();
+        std::fs::write(&path, log_text(500, 3, 200)).unwrap();
         let read = |file: &DaqFile| {
             let mut all = Vec::new();
             file.for_each_sample(&mut |s| {
@@ -511,15 +519,7 @@ mod tests {
         // drops: the hash is still the whole file's.
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("daq.csv");
-        let mut text = String::from("time_s,load_count,led_count\n");
-        for i in 0..300_000 {
-            let led = if i > 2000 { 900 } else { 3 };
-            text.push_str(&format!(
-                "{:.4},{},{led}\n",
-                f64::from(i) * 1e-4,
-                500 + i % 7
-            ));
-        }
+        let mut text = log_text(300_000, 4, 2000);
         text.push_str("30.0001,5");
         std::fs::write(&path, &text).unwrap();
         let (file, warnings) = scan_daq(&path, 10, 10_000.0, 0.1, |_| {}).unwrap();

@@ -136,15 +136,16 @@ impl DrawingBackend for Raster<'_> {
         // and fills both of its edges: the figures' lines are w + 1 pixels
         // across, and keep their weight.
         let half = f64::from(w + 1) / 2.0;
-        let square = half as i32;
+        // The disc's pixels about a vertex, found once for the path.
+        let r = half as i32;
+        let disc: Vec<(i32, i32)> = (-r..=r)
+            .flat_map(|dy| (-r..=r).map(move |dx| (dx, dy)))
+            .filter(|&(dx, dy)| f64::from(dx * dx + dy * dy) < half * half)
+            .collect();
         let mut previous: Option<BackendCoord> = None;
         for p in path {
-            for dy in -square..=square {
-                for dx in -square..=square {
-                    if f64::from(dx * dx + dy * dy) < half * half {
-                        self.0.draw_pixel((p.0 + dx, p.1 + dy), c)?;
-                    }
-                }
+            for &(dx, dy) in &disc {
+                self.0.draw_pixel((p.0 + dx, p.1 + dy), c)?;
             }
             let Some(a) = previous.replace(p) else {
                 continue;
