@@ -551,9 +551,16 @@ fn darkness_threshold(
     for r in (first..hu)
         .filter(|r| (r - first + NOISE_BAND_EVERY / 2) % NOISE_BAND_EVERY < NOISE_BAND_ROWS)
     {
-        for c in (0..wu).step_by(2) {
-            if !spec.ignore[r].contains(&c) {
-                considered.push(smooth.get(r, c));
+        // The even columns, a piece at a time (LANES is even: a piece's
+        // even lanes are even columns), but those ignored.
+        let ignore = &spec.ignore[r];
+        for p in 0..smooth.pieces() {
+            let (c0, c1) = (p * LANES, ((p + 1) * LANES).min(wu));
+            let piece = smooth.piece(r, p);
+            for c in (c0..c1).step_by(2) {
+                if !ignore.contains(&c) {
+                    considered.push(piece[c - c0]);
+                }
             }
         }
     }
@@ -604,10 +611,18 @@ fn trace_rows(
             trace.flat = true;
             continue;
         }
-        let (best, peak) = (a..=b)
-            .map(|c| (c, smooth.get(r, c)))
-            .max_by(|x, y| x.1.total_cmp(&y.1))
-            .expect("a run is not empty");
+        // The darkest pixel (the last of equals, as `max_by`), read a
+        // piece at a time.
+        let (mut best, mut peak) = (a, smooth.get(r, a));
+        for p in a / LANES..=b / LANES {
+            let piece = smooth.piece(r, p);
+            for c in a.max(p * LANES)..=b.min(p * LANES + LANES - 1) {
+                let v = piece[c - p * LANES];
+                if v.total_cmp(&peak).is_ge() {
+                    (best, peak) = (c, v);
+                }
+            }
+        }
         // The darkest pixel and its neighbours (fewer at the ROI's border).
         let (lo, hi) = (best.saturating_sub(1), (best + 1).min(wu - 1));
         let mut around = [0.0f32; 3];

@@ -166,11 +166,19 @@ impl<F: Rows> Smoothed<F> {
             }
             *source = i;
         }
-        let mut out = [0.0f32; LANES];
-        down_piece(self.avx2, &self.row_store, &sources, &self.along, &mut out);
+        // Summed in place, in the store's next slot (a piece summed on the
+        // stack and pushed was copied twice).
+        self.both_store.push([0.0; LANES]);
+        let i = self.both_store.len() - 1;
+        down_piece(
+            self.avx2,
+            &self.row_store,
+            &sources,
+            &self.along,
+            &mut self.both_store[i],
+        );
         self.sources = sources;
-        self.both_store.push(out);
-        let i = (self.both_store.len() - 1) as u32;
+        let i = i as u32;
         self.both_index[r * self.pieces + p] = i;
         i
     }
@@ -197,10 +205,10 @@ impl<F: Rows> Smoothed<F> {
         let (left, right) = (input[lo], input[hi - 1]);
         input[..lo].fill(left);
         input[hi..].fill(right);
-        let mut out = [0.0f32; LANES];
-        along_piece(self.avx2, input, &self.across, &mut out);
-        self.row_store.push(out);
-        let i = (self.row_store.len() - 1) as u32;
+        self.row_store.push([0.0; LANES]);
+        let i = self.row_store.len() - 1;
+        along_piece(self.avx2, input, &self.across, &mut self.row_store[i]);
+        let i = i as u32;
         self.row_index[r * self.pieces + p] = i;
         i
     }
