@@ -88,13 +88,17 @@ struct NestedFits {
 
 impl NestedFits {
     fn new(design: DMatrix<f64>, w: &DVector<f64>) -> Self {
+        let n = design.ncols();
         let qr = design.qr();
-        let q = qr.q();
-        let qtw = q.transpose() * w;
-        let outside = (w - &q * &qtw).norm_squared();
+        // Q^T w by the Householder reflections themselves (forming Q cost
+        // as much as the factorisation): its first n entries are the
+        // columns' part, the others the part of w outside their span.
+        let mut qtw = w.clone();
+        qr.q_tr_mul(&mut qtw);
+        let outside = qtw.rows(n, qtw.len() - n).norm_squared();
         Self {
             r: qr.r(),
-            qtw,
+            qtw: qtw.rows(0, n).into_owned(),
             outside,
         }
     }
