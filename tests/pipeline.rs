@@ -196,6 +196,56 @@ fn timeseries_columns_and_one_row_by_hand() {
 }
 
 #[test]
+fn the_overlay_shows_its_frame_and_the_trace_on_it() {
+    // The frame the report names for u360_r01, and the overlay drawn from it.
+    let html = std::fs::read_to_string(out_dir().join("report.html")).unwrap();
+    let link = "runs/u360_r01/frame_overlay.png\" style=\"vertical-align:top;margin-left:12px\" alt=\"frame ";
+    let at = html
+        .find(link)
+        .expect("the report shows u360_r01's overlay")
+        + link.len();
+    let k: usize = html[at..].split('"').next().unwrap().parse().unwrap();
+    let overlay = image::open(out_dir().join("runs/u360_r01/frame_overlay.png"))
+        .unwrap()
+        .to_rgb8();
+    let frame = image::open(
+        data_samples()
+            .join("runs/u360_r01/frames")
+            .join(format!("frame_{k:06}.png")),
+    )
+    .unwrap()
+    .to_luma8();
+    // Two views of 96 x 322 px side by side at twice their size, 8 px apart.
+    assert_eq!(overlay.dimensions(), (2 * 96 * 2 + 8, 2 * 322));
+    let (mut grey, mut red, mut green) = (0, 0, 0);
+    for (x, y, p) in overlay.enumerate_pixels() {
+        let [r, g, b] = p.0;
+        match (r, g, b) {
+            (220, 0, 0) => red += 1,
+            (0, 170, 0) => green += 1,
+            _ if x < 2 * 96 => {
+                // The front view (ROI at the frame's origin): each frame pixel
+                // as 2 x 2 grey pixels, within one grey level of it.
+                assert!(r == g && g == b, "({x}, {y}) {:?}", p.0);
+                let level = i32::from(frame.get_pixel(x / 2, y / 2).0[0]);
+                assert!(
+                    (i32::from(r) - level).abs() <= 1,
+                    "({x}, {y}): {r} for {level}"
+                );
+                grey += 1;
+            }
+            _ => assert!(r == g && g == b, "({x}, {y}) {:?}", p.0),
+        }
+    }
+    // A wire a few hundred rows long in each view: a red point a traced row,
+    // a green line along the fit.
+    assert!(
+        grey > 100_000 && red > 200 && green > 200,
+        "{grey} {red} {green}"
+    );
+}
+
+#[test]
 fn energies_follow_the_truth_on_bent_frames() {
     let t = truth();
     let mut errors = Vec::new();

@@ -5,7 +5,7 @@
 
 use std::path::Path;
 
-use image::{Rgb, RgbImage};
+use image::{GrayImage, Luma};
 
 use super::plot::{self, PlotError};
 use crate::campaign::scaling::ScaledRun;
@@ -16,6 +16,32 @@ use crate::recording::{self, Dataset};
 const SCALE: u32 = 2;
 /// Pixels between the two views.
 const GAP: u32 = 8;
+
+/// The overlay is drawn in palette indices (an indexed PNG, a byte a
+/// pixel: a third of the RGB image's bytes to filter and pack, three times
+/// faster to write and three times smaller): [`GREYS`] levels of grey, then
+/// the two marks.
+const GREYS: u32 = 254;
+/// The traced points' index (red).
+const TRACE: u8 = GREYS as u8;
+/// The mode fit's index (green).
+const FIT: u8 = GREYS as u8 + 1;
+
+/// The palette index of a grey level (0 to 255): the nearest of the
+/// [`GREYS`] levels, within half a level of it.
+fn grey_index(level: f32) -> u8 {
+    let g = level.clamp(0.0, 255.0) as u32;
+    ((g * (GREYS - 1) + 127) / 255) as u8
+}
+
+/// The palette, RGB triples: the greys evenly from 0 to 255, red, green.
+fn palette() -> Vec<u8> {
+    let mut rgb: Vec<u8> = (0..GREYS)
+        .flat_map(|i| [((i * 255 + (GREYS - 1) / 2) / (GREYS - 1)) as u8; 3])
+        .collect();
+    rgb.extend([220, 0, 0, 0, 170, 0]);
+    rgb
+}
 
 /// The frame shown: the measured frame nearest the force peak, else the
 /// last measured frame before the stop.
@@ -57,26 +83,27 @@ pub(super) fn write_overlay(
         .map(|v| v.roi.height * SCALE)
         .max()
         .unwrap_or(1);
-    let mut img = RgbImage::from_pixel(width, height, Rgb([255, 255, 255]));
+    // Palette indices: the frame's greys and the two marks.
+    let mut img = GrayImage::from_pixel(width, height, Luma([grey_index(255.0)]));
     let mut left = 0u32;
     for (v, view) in views.iter().enumerate() {
         let roi = view.roi;
-        // Each frame pixel SCALE x SCALE grey pixels, a frame row at a
-        // time into the raster (a put_pixel per pixel, with its bounds
-        // checks, cost 80 instructions a frame pixel).
-        const PX: usize = 3 * SCALE as usize;
-        let stride = width as usize * 3;
+        // Each frame pixel SCALE x SCALE pixels, a frame row at a time
+        // into the raster (a put_pixel per pixel, with its bounds checks,
+        // cost 80 instructions a frame pixel).
+        const PX: usize = SCALE as usize;
+        let stride = width as usize;
         let raster: &mut [u8] = &mut img;
         let mut pixels = Vec::with_capacity(roi.width as usize);
         for fr in 0..roi.height {
             let start = ((roi.row + fr) * frame.width + roi.col) as usize;
             pixels.clear();
             frame.extend_grey(start, roi.width as usize, &mut pixels);
-            let top = (fr * SCALE) as usize * stride + left as usize * 3;
+            let top = (fr * SCALE) as usize * stride + left as usize;
             let row = top..top + pixels.len() * PX;
             let (cells, _) = raster[row.clone()].as_chunks_mut::<PX>();
             for (cell, &p) in cells.iter_mut().zip(&pixels) {
-                *cell = [p.clamp(0.0, 255.0) as u8; PX];
+                *cell = [grey_index(p); PX];
             }
             for k in 1..SCALE as usize {
                 raster.copy_within(row.clone(), top + k * stride);
@@ -103,7 +130,7 @@ pub(super) fn write_overlay(
             for w in pts.windows(2) {
                 let a = to_img(view.col(w[0][1]), view.row(w[0][0]));
                 let b = to_img(view.col(w[1][1]), view.row(w[1][0]));
-                imageproc::drawing::draw_line_segment_mut(&mut img, a, b, Rgb([0, 170, 0]));
+                imageproc::drawing::draw_line_segment_mut(&mut img, a, b, Luma([FIT]));
             }
         }
         if let Some(trace) = f.measurement.traces.get(v) {
@@ -111,12 +138,41 @@ pub(super) fn write_overlay(
                 let (x, y) = to_img(col, row);
                 let (x, y) = (x.round() as i32, y.round() as i32);
                 if x >= 0 && y >= 0 && (x as u32) < width && (y as u32) < height {
-                    img.put_pixel(x as u32, y as u32, Rgb([220, 0, 0]));
+                    img.put_pixel(x as u32, y as u32, Luma([TRACE]));
                 }
             }
         }
         left += roi.width * SCALE + GAP;
     }
-    plot::write_png_image_to(dest, path, &image::DynamicImage::ImageRgb8(img))?;
+    plot::write_indexed_png_to(dest, path, &img, &palette())?;
     Ok(Some((k, f.measurement.time_s)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_grey_level_is_drawn_within_one_level_and_the_marks_in_colour() {
+        let rgb = palette();
+        assert_eq!(rgb.len(), 3 * 256);
+        for level in 0..=255u8 {
+            let i = usize::from(grey_index(f32::from(level)));
+            assert!(i < GREYS as usize);
+            let shown = &rgb[3 * i..3 * i + 3];
+            assert!(shown[0] == shown[1] && shown[1] == shown[2]);
+            assert!(
+                shown[0].abs_diff(level) <= 1,
+                "{level} shown as {}",
+                shown[0]
+            );
+        }
+        // Black and white exactly; out-of-range levels clamped.
+        assert_eq!(rgb[3 * usize::from(grey_index(0.0))], 0);
+        assert_eq!(rgb[3 * usize::from(grey_index(255.0))], 255);
+        assert_eq!(grey_index(300.0), grey_index(255.0));
+        assert_eq!(grey_index(-4.0), grey_index(0.0));
+        assert_eq!(&rgb[3 * usize::from(TRACE)..][..3], &[220, 0, 0]);
+        assert_eq!(&rgb[3 * usize::from(FIT)..][..3], &[0, 170, 0]);
+    }
 }

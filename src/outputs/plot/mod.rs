@@ -419,6 +419,34 @@ pub fn panels(path: &Path, size: (u32, u32), panels: Vec<Panel>) -> Result<(), P
     save_png(&Panels { size, panels }, path)
 }
 
+/// Write an image of palette indices (one byte a pixel) with its palette
+/// (RGB triples) as an indexed PNG, atomically; the same filter and level
+/// as [`write_png_image`] (the palette ordered so that neighbouring indices
+/// are neighbouring colours, as Paeth's prediction assumes).
+pub fn write_indexed_png_to(
+    dest: Dest,
+    path: &Path,
+    indices: &image::GrayImage,
+    palette: &[u8],
+) -> Result<(), PlotError> {
+    let failed = |e: png::EncodingError| PlotError::Draw {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    };
+    let mut bytes = Vec::new();
+    let mut encoder = png::Encoder::new(&mut bytes, indices.width(), indices.height());
+    encoder.set_color(png::ColorType::Indexed);
+    encoder.set_depth(png::BitDepth::Eight);
+    encoder.set_palette(palette);
+    encoder.set_compression(png::Compression::Fast);
+    encoder.set_filter(png::Filter::Paeth);
+    let mut writer = encoder.write_header().map_err(failed)?;
+    writer.write_image_data(indices.as_raw()).map_err(failed)?;
+    writer.finish().map_err(failed)?;
+    dest.write_bytes(path, bytes)?;
+    Ok(())
+}
+
 /// Write any image as PNG, atomically.
 ///
 /// Fast deflate: a figure is mostly flat colour, which any level packs
