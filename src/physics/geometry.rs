@@ -10,7 +10,8 @@ use crate::recording::format::View;
 /// nozzle, lateral = y in the front view and z in the mirror), x increasing,
 /// starting at the nozzle `[0, 0]`.
 pub fn to_mm(view: &View, points_px: &[[f64; 2]]) -> Vec<[f64; 2]> {
-    let mut out = vec![[0.0, 0.0]];
+    let mut out = Vec::with_capacity(points_px.len() + 1);
+    out.push([0.0, 0.0]);
     out.extend(
         points_px
             .iter()

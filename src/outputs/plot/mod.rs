@@ -401,9 +401,9 @@ pub fn save_png<F: Figure>(figure: &F, path: &Path) -> Result<(), PlotError> {
 pub fn save_png_to<F: Figure>(dest: Dest, figure: &F, path: &Path) -> Result<(), PlotError> {
     register_font();
     let (w, h) = figure.size();
-    let mut buffer = vec![0u8; (w * h * 3) as usize];
+    let mut buffer = vec![255u8; (w * h * 3) as usize];
     {
-        let backend = raster::Raster(BitMapBackend::with_buffer(&mut buffer, (w, h)));
+        let backend = raster::Raster::on_white(BitMapBackend::with_buffer(&mut buffer, (w, h)));
         let root = backend.into_drawing_area();
         figure.draw(&root).map_err(|m| draw_error(path, m))?;
         root.present()

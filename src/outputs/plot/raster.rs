@@ -74,26 +74,53 @@ fn glyph(size: f32, c: char) -> Option<Rc<Glyph>> {
 
 /// A bitmap whose text goes through the glyph cache and whose opaque thick
 /// lines are drawn with a brush.
-pub struct Raster<'a>(pub BitMapBackend<'a>);
+pub struct Raster<'a> {
+    bitmap: BitMapBackend<'a>,
+    /// Every pixel is still white: a white fill of the whole bitmap (every
+    /// figure's first step) has nothing to do.
+    white: bool,
+}
+
+impl<'a> Raster<'a> {
+    /// Drawing on `bitmap`, whatever it holds.
+    #[cfg(test)]
+    pub fn new(bitmap: BitMapBackend<'a>) -> Self {
+        Self {
+            bitmap,
+            white: false,
+        }
+    }
+
+    /// Drawing on `bitmap`, whose every pixel the caller made white (a
+    /// buffer allocated white is one pass over it; allocated black and
+    /// filled white, two).
+    pub fn on_white(bitmap: BitMapBackend<'a>) -> Self {
+        Self {
+            bitmap,
+            white: true,
+        }
+    }
+}
 
 impl DrawingBackend for Raster<'_> {
     type ErrorType = <BitMapBackend<'static> as DrawingBackend>::ErrorType;
 
     fn get_size(&self) -> (u32, u32) {
-        self.0.get_size()
+        self.bitmap.get_size()
     }
     fn ensure_prepared(&mut self) -> Result<(), DrawingErrorKind<Self::ErrorType>> {
-        self.0.ensure_prepared()
+        self.bitmap.ensure_prepared()
     }
     fn present(&mut self) -> Result<(), DrawingErrorKind<Self::ErrorType>> {
-        self.0.present()
+        self.bitmap.present()
     }
     fn draw_pixel(
         &mut self,
         point: BackendCoord,
         color: BackendColor,
     ) -> Result<(), DrawingErrorKind<Self::ErrorType>> {
-        self.0.draw_pixel(point, color)
+        self.white = false;
+        self.bitmap.draw_pixel(point, color)
     }
     fn draw_line<S: BackendStyle>(
         &mut self,
@@ -101,7 +128,8 @@ impl DrawingBackend for Raster<'_> {
         to: BackendCoord,
         style: &S,
     ) -> Result<(), DrawingErrorKind<Self::ErrorType>> {
-        self.0.draw_line(from, to, style)
+        self.white = false;
+        self.bitmap.draw_line(from, to, style)
     }
     fn draw_rect<S: BackendStyle>(
         &mut self,
@@ -110,7 +138,17 @@ impl DrawingBackend for Raster<'_> {
         style: &S,
         fill: bool,
     ) -> Result<(), DrawingErrorKind<Self::ErrorType>> {
-        self.0.draw_rect(upper_left, bottom_right, style, fill)
+        let (w, h) = self.bitmap.get_size();
+        let covers = upper_left.0 <= 0
+            && upper_left.1 <= 0
+            && bottom_right.0 >= w as i32 - 1
+            && bottom_right.1 >= h as i32 - 1;
+        let c = style.color();
+        if self.white && fill && covers && c.rgb == (255, 255, 255) && c.alpha >= 1.0 {
+            return Ok(());
+        }
+        self.white = false;
+        self.bitmap.draw_rect(upper_left, bottom_right, style, fill)
     }
     /// A path of width `w` > 1 in an opaque colour: the pixels within half
     /// of `w + 1` of it (plotters' polygon is as wide across a line mostly
@@ -127,10 +165,11 @@ impl DrawingBackend for Raster<'_> {
         path: I,
         style: &S,
     ) -> Result<(), DrawingErrorKind<Self::ErrorType>> {
+        self.white = false;
         let w = style.stroke_width();
         let c = style.color();
         if w <= 1 || c.alpha < 1.0 {
-            return self.0.draw_path(path, style);
+            return self.bitmap.draw_path(path, style);
         }
         // plotters' polygon reaches w / 2 either side of the centre pixel
         // and fills both of its edges: the figures' lines are w + 1 pixels
@@ -145,7 +184,7 @@ impl DrawingBackend for Raster<'_> {
         let mut previous: Option<BackendCoord> = None;
         for p in path {
             for &(dx, dy) in &disc {
-                self.0.draw_pixel((p.0 + dx, p.1 + dy), c)?;
+                self.bitmap.draw_pixel((p.0 + dx, p.1 + dy), c)?;
             }
             let Some(a) = previous.replace(p) else {
                 continue;
@@ -170,7 +209,7 @@ impl DrawingBackend for Raster<'_> {
                 // more where `at +- reach` falls on a pixel.
                 for j in (at - reach).ceil() as i32..(at + reach).ceil() as i32 {
                     let q = if x_major { (major, j) } else { (j, major) };
-                    self.0.draw_pixel(q, c)?;
+                    self.bitmap.draw_pixel(q, c)?;
                 }
             }
         }
@@ -183,21 +222,23 @@ impl DrawingBackend for Raster<'_> {
         style: &S,
         fill: bool,
     ) -> Result<(), DrawingErrorKind<Self::ErrorType>> {
-        self.0.draw_circle(center, radius, style, fill)
+        self.white = false;
+        self.bitmap.draw_circle(center, radius, style, fill)
     }
     fn fill_polygon<S: BackendStyle, I: IntoIterator<Item = BackendCoord>>(
         &mut self,
         vert: I,
         style: &S,
     ) -> Result<(), DrawingErrorKind<Self::ErrorType>> {
-        self.0.fill_polygon(vert, style)
+        self.white = false;
+        self.bitmap.fill_polygon(vert, style)
     }
     fn estimate_text_size<T: BackendTextStyle>(
         &self,
         text: &str,
         style: &T,
     ) -> Result<(u32, u32), DrawingErrorKind<Self::ErrorType>> {
-        self.0.estimate_text_size(text, style)
+        self.bitmap.estimate_text_size(text, style)
     }
     fn blit_bitmap(
         &mut self,
@@ -205,7 +246,8 @@ impl DrawingBackend for Raster<'_> {
         size: (u32, u32),
         src: &[u8],
     ) -> Result<(), DrawingErrorKind<Self::ErrorType>> {
-        self.0.blit_bitmap(pos, size, src)
+        self.white = false;
+        self.bitmap.blit_bitmap(pos, size, src)
     }
 
     /// plotters-backend's default `draw_text` with plotters' ab_glyph
@@ -216,8 +258,9 @@ impl DrawingBackend for Raster<'_> {
         style: &T,
         pos: BackendCoord,
     ) -> Result<(), DrawingErrorKind<Self::ErrorType>> {
+        self.white = false;
         if style.family().as_str() != FAMILY {
-            return self.0.draw_text(text, style, pos);
+            return self.bitmap.draw_text(text, style, pos);
         }
         let color = style.color();
         if color.alpha == 0.0 {
@@ -256,7 +299,7 @@ impl DrawingBackend for Raster<'_> {
                         trans.transform(x + x_shift + dx - min_x, y + g.y_shift + dy - min_y);
                     let (x, y) = (pos.0 + x, pos.1 + y);
                     if x >= 0 && x < w as i32 && y >= 0 && y < h as i32 {
-                        self.0.draw_pixel((x, y), color.mix(f64::from(v)))?;
+                        self.bitmap.draw_pixel((x, y), color.mix(f64::from(v)))?;
                     }
                 }
             }
@@ -317,11 +360,53 @@ mod tests {
         labels(BitMapBackend::with_buffer(&mut plain, (w, h)));
         // Twice: the second draws every glyph from the cache.
         for _ in 0..2 {
-            labels(Raster(BitMapBackend::with_buffer(&mut cached, (w, h))));
+            labels(Raster::new(BitMapBackend::with_buffer(&mut cached, (w, h))));
             assert!(plain == cached, "the rasters differ");
         }
         let inked = plain.chunks(3).filter(|p| p != &[255, 255, 255]).count();
         assert!(inked > 2000, "{inked} pixels of text");
+    }
+
+    #[test]
+    fn a_raster_made_white_skips_only_the_white_fill_it_does_not_need() {
+        // The same drawing on a black buffer and on one made white: the
+        // same pixels, so the whole white fill was skipped only where it
+        // had nothing to do. Then fills that must happen (a partial one, a
+        // coloured one, one after something was drawn) do.
+        let (w, h) = (120u32, 80u32);
+        let draw = |raster: Raster, then: &dyn Fn(&DrawingArea<Raster, _>)| {
+            let root = raster.into_drawing_area();
+            root.fill(&WHITE).unwrap();
+            root.draw(&Rectangle::new([(10, 10), (40, 30)], RED.filled()))
+                .unwrap();
+            then(&root);
+            root.present().unwrap();
+        };
+        let cases: [&dyn Fn(&DrawingArea<Raster, _>); 3] =
+            [&|_| {}, &|root| root.fill(&WHITE).unwrap(), &|root| {
+                root.draw(&Rectangle::new([(0, 0), (60, 79)], WHITE.filled()))
+                    .unwrap()
+            }];
+        for then in cases {
+            let mut black = vec![0u8; (w * h * 3) as usize];
+            let mut white = vec![255u8; (w * h * 3) as usize];
+            draw(
+                Raster::new(BitMapBackend::with_buffer(&mut black, (w, h))),
+                then,
+            );
+            draw(
+                Raster::on_white(BitMapBackend::with_buffer(&mut white, (w, h))),
+                then,
+            );
+            assert!(black == white, "the rasters differ");
+        }
+        // A coloured fill of a white raster is drawn.
+        let mut white = vec![255u8; (w * h * 3) as usize];
+        Raster::on_white(BitMapBackend::with_buffer(&mut white, (w, h)))
+            .into_drawing_area()
+            .fill(&BLUE)
+            .unwrap();
+        assert!(white.chunks(3).all(|p| p == [0, 0, 255]));
     }
 
     #[test]
@@ -358,7 +443,7 @@ mod tests {
                 }
             };
             let mut raster = vec![255u8; (w * h * 3) as usize];
-            Raster(BitMapBackend::with_buffer(&mut raster, (w, h)))
+            Raster::new(BitMapBackend::with_buffer(&mut raster, (w, h)))
                 .draw_path(path.iter().copied(), &Color::stroke_width(&BLUE, width))
                 .unwrap();
             let ours: Vec<bool> = raster.chunks(3).map(|p| p != [255, 255, 255]).collect();
