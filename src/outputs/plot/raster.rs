@@ -373,8 +373,9 @@ mod tests {
         // same pixels, so the whole white fill was skipped only where it
         // had nothing to do. Then fills that must happen (a partial one, a
         // coloured one, one after something was drawn) do.
+        type Then<'a> = &'a dyn Fn(&DrawingArea<Raster, plotters::coord::Shift>);
         let (w, h) = (120u32, 80u32);
-        let draw = |raster: Raster, then: &dyn Fn(&DrawingArea<Raster, _>)| {
+        let draw = |raster: Raster, then: Then| {
             let root = raster.into_drawing_area();
             root.fill(&WHITE).unwrap();
             root.draw(&Rectangle::new([(10, 10), (40, 30)], RED.filled()))
@@ -382,11 +383,10 @@ mod tests {
             then(&root);
             root.present().unwrap();
         };
-        let cases: [&dyn Fn(&DrawingArea<Raster, _>); 3] =
-            [&|_| {}, &|root| root.fill(&WHITE).unwrap(), &|root| {
-                root.draw(&Rectangle::new([(0, 0), (60, 79)], WHITE.filled()))
-                    .unwrap()
-            }];
+        let cases: [Then; 3] = [&|_| {}, &|root| root.fill(&WHITE).unwrap(), &|root| {
+            root.draw(&Rectangle::new([(0, 0), (60, 79)], WHITE.filled()))
+                .unwrap()
+        }];
         for then in cases {
             let mut black = vec![0u8; (w * h * 3) as usize];
             let mut white = vec![255u8; (w * h * 3) as usize];
