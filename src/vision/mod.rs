@@ -547,7 +547,10 @@ fn darkness_threshold(
     threshold_sigma: f32,
 ) -> f32 {
     let (wu, hu) = smooth.size();
-    let mut considered: Vec<f32> = Vec::new();
+    // Room for every band's every other pixel (grown from empty, it was
+    // reallocated a dozen times a view).
+    let bands = (hu - first.min(hu)).div_ceil(NOISE_BAND_EVERY) + 1;
+    let mut considered: Vec<f32> = Vec::with_capacity(bands * NOISE_BAND_ROWS * wu.div_ceil(2));
     for r in (first..hu)
         .filter(|r| (r - first + NOISE_BAND_EVERY / 2) % NOISE_BAND_EVERY < NOISE_BAND_ROWS)
     {
@@ -583,8 +586,13 @@ fn trace_rows(
     settings: &TraceSettings,
 ) -> (ViewTrace, Vec<(usize, f32, f64)>, usize) {
     let (wu, _) = smooth.size();
-    let mut trace = ViewTrace::default();
-    let mut peaks: Vec<(usize, f32, f64)> = Vec::new();
+    // At most a point a row of wire.
+    let rows = wire.last().map_or(0, |run| run.0 + 1).saturating_sub(first);
+    let mut trace = ViewTrace {
+        points: Vec::with_capacity(rows),
+        ..Default::default()
+    };
+    let mut peaks: Vec<(usize, f32, f64)> = Vec::with_capacity(rows);
     let mut last_row = first;
     // The row's runs, those a pixel apart merged.
     let mut runs: Vec<(usize, usize)> = Vec::new();
