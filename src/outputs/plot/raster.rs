@@ -15,6 +15,9 @@
 //! run` on data-samples). A curve is drawn here by scanning each segment
 //! on its own instead: pixel by pixel along it, a run of pixels across it,
 //! and a disc on each vertex.
+//!
+//! A raster made white ([`Raster::on_white`]) skips the white fill of the
+//! whole of it that every figure starts with, until anything is drawn.
 
 use std::cell::RefCell;
 use std::collections::HashMap;
