@@ -262,9 +262,14 @@ impl Deferred {
     }
 }
 
-/// I/O threads of a [`deferred`] scope: each mostly waits in `fsync`, so a
-/// few keep several files in flight without taking a core from the work.
-const IO_THREADS: usize = 4;
+/// I/O threads of a [`deferred`] scope: each mostly waits in `fsync`, so
+/// many keep many files in flight without taking a core from the work, and
+/// the file system commits their flushes together. Measured on
+/// data-samples (`spaghetti run`, 2 threads, eight alternations, medians)
+/// while an `fsync` took 2 ms here: 4 threads 0.425 s, 16 threads 0.360 s,
+/// no `fsync` at all 0.355 s; while it took 0.6 ms, 4, 8, 16 and 32
+/// threads all within 0.28 to 0.29 s (no `fsync`: 0.27 s).
+const IO_THREADS: usize = 16;
 
 /// Run `work` with a [`Deferred`] whose files [`IO_THREADS`] threads write,
 /// make durable and rename into place meanwhile; return its result once
