@@ -2,7 +2,7 @@
 
 use std::path::Path;
 
-use super::OutputError;
+use super::{Dest, OutputError};
 use crate::campaign::friction::FrictionReport;
 use crate::campaign::master::Collapse;
 use crate::campaign::scaling::ScaledRun;
@@ -112,7 +112,7 @@ fn flag_counts(p: &ScaledRun) -> String {
 }
 
 /// `report.html`.
-pub(super) fn write_html(path: &Path, page: &Page) -> Result<(), OutputError> {
+pub(super) fn write_html(dest: Dest, path: &Path, page: &Page) -> Result<(), OutputError> {
     let mut h = String::new();
     let o = |x: Option<f64>| x.map_or("&ndash;".to_string(), |v| format!("{v:.3}"));
     h.push_str("<!doctype html><meta charset=\"utf-8\"><title>spaghetti report</title>\n<style>body{font-family:sans-serif;max-width:1250px;margin:auto}table{border-collapse:collapse}td,th{border:1px solid #bbb;padding:3px 8px;text-align:right}img{max-width:100%}.problem{background:#fdd;padding:6px;border:1px solid #c00}.stamp{color:#555}</style>\n<h1>Extruded-wire campaign</h1>\n");
@@ -265,7 +265,7 @@ pub(super) fn write_html(path: &Path, page: &Page) -> Result<(), OutputError> {
         }
         h.push_str("</p>\n");
     }
-    super::write_atomic(path, |w| w.write_all(h.as_bytes()))
+    dest.write_bytes(path, h.into_bytes())
 }
 
 /// `path` made absolute against the working folder, as text.

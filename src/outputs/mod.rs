@@ -655,65 +655,75 @@ fn write_campaign_files(
     let summary = out.join("summary.csv");
     let Some(curves) = &campaign.curves else {
         // No run was measured: the summary says why each failed.
-        tables::write_summary(&summary, &campaign.outcomes, "")?;
+        tables::write_summary(Dest::Now, &summary, &campaign.outcomes, "")?;
         return Ok(written.seconds + since(t));
     };
     let runs = campaign.scaled_runs();
     let setup = &campaign.dataset.setup;
     std::fs::create_dir_all(out).map_err(io(out))?;
-    let friction: Result<&FrictionReport, String> = match &campaign.friction {
-        Some(Ok(f)) => Ok(f),
-        Some(Err(e)) => Err(e.to_string()),
-        None => Err("no run was measured".into()),
-    };
-    match &friction {
-        Ok(f) => tables::write_json(&out.join("friction.json"), f)?,
-        Err(why) => tables::write_json(
-            &out.join("friction.json"),
-            &tables::NoFriction {
-                zeta_pa_s: None,
-                error: why,
-                how_to_go_on: "give zeta as friction.zeta_pa_s in pipeline.toml (Pa s), or name the runs to fit it from in friction.runs",
+    // The campaign's files through I/O threads, their fsyncs together (one
+    // after the other, they were a few ms each at the end of the run).
+    let (made, files) = deferred(|d| -> Result<f64, OutputError> {
+        let dest = Dest::Later(d);
+        let friction: Result<&FrictionReport, String> = match &campaign.friction {
+            Some(Ok(f)) => Ok(f),
+            Some(Err(e)) => Err(e.to_string()),
+            None => Err("no run was measured".into()),
+        };
+        match &friction {
+            Ok(f) => tables::write_json(dest, &out.join("friction.json"), f)?,
+            Err(why) => tables::write_json(
+                dest,
+                &out.join("friction.json"),
+                &tables::NoFriction {
+                    zeta_pa_s: None,
+                    error: why,
+                    how_to_go_on: "give zeta as friction.zeta_pa_s in pipeline.toml (Pa s), or name the runs to fit it from in friction.runs",
+                },
+            )?,
+        }
+        let note = problems.join("; ");
+        let figures_s = figures?.seconds;
+        let model = campaign.model.as_ref();
+        let simulation = model.and_then(|m| m.model.as_ref());
+        tables::write_summary(dest, &summary, &campaign.outcomes, &note)?;
+        tables::write_master_csv(dest, &out.join("master_curves.csv"), curves)?;
+        let outputs_s = written.seconds + figures_s + since(t);
+        let friction_figure = friction.as_ref().is_ok_and(|f| f.fit.is_some());
+        html::write_html(
+            dest,
+            &out.join("report.html"),
+            &html::Page {
+                friction,
+                runs: &runs,
+                outcomes: &campaign.outcomes,
+                collapse: &curves.collapse,
+                comparison: model.map(|m| &m.comparison),
+                problems: &problems,
+                simulation_figure: simulation.is_some(),
+                friction_figure,
+                overlays: &overlays,
+                setup,
+                config: &campaign.config,
             },
-        )?,
-    }
-    let note = problems.join("; ");
-    let figures_s = figures?.seconds;
-    let model = campaign.model.as_ref();
-    let simulation = model.and_then(|m| m.model.as_ref());
-    tables::write_summary(&summary, &campaign.outcomes, &note)?;
-    tables::write_master_csv(&out.join("master_curves.csv"), curves)?;
-    let outputs_s = written.seconds + figures_s + since(t);
-    let friction_figure = friction.as_ref().is_ok_and(|f| f.fit.is_some());
-    html::write_html(
-        &out.join("report.html"),
-        &html::Page {
-            friction,
-            runs: &runs,
-            outcomes: &campaign.outcomes,
+        )?;
+        let mut stage_times_s = campaign.times.clone();
+        stage_times_s.outputs_s = outputs_s;
+        let provenance = tables::Provenance {
+            crate_version: env!("CARGO_PKG_VERSION"),
+            config: &campaign.config,
+            inputs: &campaign.inputs,
+            stage_times_s,
             collapse: &curves.collapse,
             comparison: model.map(|m| &m.comparison),
             problems: &problems,
-            simulation_figure: simulation.is_some(),
-            friction_figure,
-            overlays: &overlays,
-            setup,
-            config: &campaign.config,
-        },
-    )?;
-    let mut stage_times_s = campaign.times.clone();
-    stage_times_s.outputs_s = outputs_s;
-    let provenance = tables::Provenance {
-        crate_version: env!("CARGO_PKG_VERSION"),
-        config: &campaign.config,
-        inputs: &campaign.inputs,
-        stage_times_s,
-        collapse: &curves.collapse,
-        comparison: model.map(|m| &m.comparison),
-        problems: &problems,
-        total_s: since(campaign.started),
-    };
-    tables::write_json(&out.join("provenance.json"), &provenance)?;
+            total_s: since(campaign.started),
+        };
+        tables::write_json(dest, &out.join("provenance.json"), &provenance)?;
+        Ok(outputs_s)
+    });
+    let outputs_s = made?;
+    files?;
     Ok(outputs_s)
 }
 

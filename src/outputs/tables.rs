@@ -99,8 +99,12 @@ pub(super) fn timeseries(dest: Dest, path: &Path, p: &ScaledRun) -> Result<(), O
 }
 
 /// A JSON file, pretty-printed.
-pub(super) fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), OutputError> {
-    super::write_atomic(path, |w| {
+pub(super) fn write_json<T: Serialize>(
+    dest: Dest,
+    path: &Path,
+    value: &T,
+) -> Result<(), OutputError> {
+    dest.write(path, |w| {
         serde_json::to_writer_pretty(&mut *w, value).map_err(std::io::Error::other)?;
         writeln!(w)
     })
@@ -110,6 +114,7 @@ pub(super) fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), Out
 /// columns whatever else failed; its dimensionless ones are empty while
 /// zeta is unknown, and `campaign_note` (why) joins its message.
 pub(super) fn write_summary(
+    dest: Dest,
     path: &Path,
     outcomes: &[RunOutcome],
     campaign_note: &str,
@@ -169,13 +174,17 @@ pub(super) fn write_summary(
             ]
         }
     });
-    super::write_csv_fields(path, &SUMMARY_HEADER, rows)
+    super::write_csv_fields_to(dest, path, &SUMMARY_HEADER, rows)
 }
 
 /// `master_curves.csv`: `curve,x,mean,std,runs`, the mean and spread
 /// across all runs (dimensional: x in s, force in N, energy in N mm;
 /// dimensionless: `_star`), then across the repeats at each speed.
-pub(super) fn write_master_csv(path: &Path, curves: &MasterCurves) -> Result<(), OutputError> {
+pub(super) fn write_master_csv(
+    dest: Dest,
+    path: &Path,
+    curves: &MasterCurves,
+) -> Result<(), OutputError> {
     let all = curves
         .all
         .iter()
@@ -192,7 +201,7 @@ pub(super) fn write_master_csv(path: &Path, curves: &MasterCurves) -> Result<(),
             ]
         })
     });
-    super::write_csv_fields(path, &["curve", "x", "mean", "std", "runs"], rows)
+    super::write_csv_fields_to(dest, path, &["curve", "x", "mean", "std", "runs"], rows)
 }
 
 /// `provenance.json`: what produced these outputs.
