@@ -263,8 +263,8 @@ impl Deferred {
 }
 
 /// I/O threads of a [`deferred`] scope: each mostly waits in `fsync`, so
-/// many keep many files in flight without taking a core from the work, and
-/// the file system commits their flushes together. Measured on
+/// many keep many files in flight without taking a core from the work
+/// (while one flush waits for the disk, the others need not). Measured on
 /// data-samples (`spaghetti run`, 2 threads, eight alternations, medians)
 /// while an `fsync` took 2 ms here: 4 threads 0.425 s, 16 threads 0.360 s,
 /// no `fsync` at all 0.355 s; while it took 0.6 ms, 4, 8, 16 and 32

@@ -11,11 +11,11 @@
 //! kernel's radius on either side, written for it alone: no row of the
 //! image is kept (the rows kept, padded, were the largest part of the
 //! tracer's memory, which had outgrown a core's L2 cache and evicted the
-//! decoder's buffers between frames). Borders are clamped with copies of the end pixels, so
-//! that every output is the same sum of products in the same order as a
-//! whole-image filter with clamped borders computes: the results do not
-//! depend on which pieces were asked for, in which order, or on the
-//! instruction set.
+//! decoder's buffers between frames). Borders are clamped with copies of
+//! the end pixels, so that every output is the same sum of products in the
+//! same order as a whole-image filter with clamped borders computes: the
+//! results do not depend on which pieces were asked for, in which order,
+//! or on the instruction set.
 
 /// Outputs computed together: four AVX2 vectors (eight SSE ones), four
 /// independent chains of additions, enough to hide their latency.
