@@ -5,6 +5,10 @@
 use std::path::Path;
 use std::sync::OnceLock;
 
+// Only its copy_dir here.
+#[allow(dead_code)]
+mod common;
+
 use spaghetti::measure::{self, Flag, MeasureSettings, RunMeasurement};
 use spaghetti::recording::Dataset;
 use spaghetti::synth::{self, truth::Truth, SynthConfig};
@@ -271,4 +275,86 @@ fn overhanging_wire_is_flagged() {
     eprintln!("long fast run: centreline RMS {all:.4} px over {n} rows, steep {steep:.4} px over {n_steep}");
     assert!(n_steep > 100, "{n_steep} steep rows");
     assert!(steep < 0.15, "steep rows: RMS {steep} px");
+}
+
+/// A run of data-samples measured with `settings`.
+fn measured(root: &Path, id: &str, settings: &MeasureSettings) -> RunMeasurement {
+    let dataset = Dataset::open(root).unwrap();
+    measure::measure_run(&dataset, id, settings, &|_| {}).unwrap()
+}
+
+/// The whole measurement, but for how many frames were decoded only for
+/// their LED.
+fn all_but_led_only(m: &RunMeasurement) -> String {
+    let mut m = m.clone();
+    m.frames_led_only = 0;
+    format!("{m:?}")
+}
+
+#[test]
+fn frames_past_the_stop_decoded_for_their_led_alone_change_nothing() {
+    let samples = Path::new(env!("CARGO_MANIFEST_DIR")).join("data-samples");
+    let whole = MeasureSettings {
+        whole_frames_past_stop: true,
+        ..MeasureSettings::default()
+    };
+    // A stop placed 30 frames early while streaming: the frames it left
+    // out must be traced afterwards.
+    let short = MeasureSettings {
+        stop_margin_frames: -30,
+        ..MeasureSettings::default()
+    };
+    for id in ["u090_r01", "u360_r01"] {
+        let all = measured(&samples, id, &whole);
+        let usual = measured(&samples, id, &MeasureSettings::default());
+        let early = measured(&samples, id, &short);
+        assert_eq!(all.frames_led_only, 0);
+        // Every frame past the last one at or before the stop.
+        let last = all.frames.last().unwrap().index;
+        assert_eq!(usual.frames_led_only, all.frames_decoded - 1 - last, "{id}");
+        assert!(early.frames_led_only > usual.frames_led_only + 5);
+        assert_eq!(all_but_led_only(&usual), all_but_led_only(&all), "{id}");
+        assert_eq!(all_but_led_only(&early), all_but_led_only(&all), "{id}");
+    }
+}
+
+#[test]
+fn a_frame_damaged_below_its_led_is_corrupt_also_when_traced_late() {
+    let samples = Path::new(env!("CARGO_MANIFEST_DIR")).join("data-samples");
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("data");
+    std::fs::create_dir_all(root.join("runs")).unwrap();
+    std::fs::copy(samples.join("setup.toml"), root.join("setup.toml")).unwrap();
+    let id = "u360_r01";
+    common::copy_dir(&samples.join("runs").join(id), &root.join("runs").join(id));
+    // Frame 20 (of 30; the LED lights at frame 8, the motor stops at 27)
+    // cut in half: its rows down to the LED still decode.
+    let frame = root.join("runs").join(id).join("frames/frame_000020.png");
+    let bytes = std::fs::read(&frame).unwrap();
+    std::fs::write(&frame, &bytes[..bytes.len() / 2]).unwrap();
+    let whole = MeasureSettings {
+        whole_frames_past_stop: true,
+        ..MeasureSettings::default()
+    };
+    let short = MeasureSettings {
+        stop_margin_frames: -30,
+        ..MeasureSettings::default()
+    };
+    let mut lengths = Vec::new();
+    for settings in [whole, short] {
+        let m = measured(&root, id, &settings);
+        let f = m.frames.iter().find(|f| f.index == 20).unwrap();
+        assert!(f.flags.contains(&Flag::Corrupt), "{:?}", f.flags);
+        assert!(
+            m.warnings
+                .iter()
+                .any(|w| w.contains("1 frame(s) cannot be decoded") && w.contains("frame 20:")),
+            "{:?}",
+            m.warnings
+        );
+        lengths.push(m.frames.iter().filter(|f| f.length_mm.is_some()).count());
+    }
+    // The others traced alike: the damaged frame's LED, read in the second
+    // case, moves the switch-on a little, not what is traced.
+    assert!(lengths[0] >= 15 && lengths[0] == lengths[1], "{lengths:?}");
 }

@@ -53,6 +53,17 @@ pub struct MeasureSettings {
     /// Trace every n-th frame only (1: all). Every frame is still decoded
     /// (the LED needs them); the others get no row. For benchmarks.
     pub trace_every: usize,
+    /// Decode and trace the frames past the motor's stop too, which are
+    /// otherwise decoded only down to the LED's ROI (the same results;
+    /// not a configuration key: for tests and benchmarks).
+    #[serde(skip)]
+    pub whole_frames_past_stop: bool,
+    /// Frames traced past the last one at or before the stop placed while
+    /// streaming, 0 (the frames it leaves out that are at or before the
+    /// stop placed from all frames are traced afterwards; not a
+    /// configuration key: negative in tests, to leave some out).
+    #[serde(skip)]
+    pub stop_margin_frames: i64,
 }
 
 impl Default for MeasureSettings {
@@ -64,6 +75,8 @@ impl Default for MeasureSettings {
             pairing_step_mm: 2.0,
             speed_fit_min_fraction: 0.2,
             trace_every: 1,
+            whole_frames_past_stop: false,
+            stop_margin_frames: 0,
         }
     }
 }
@@ -202,6 +215,9 @@ pub struct RunMeasurement {
     pub frames: Vec<FrameMeasurement>,
     /// Frames decoded.
     pub frames_decoded: usize,
+    /// Of them, those past the motor's stop decoded only down to the LED's
+    /// ROI.
+    pub frames_led_only: usize,
     /// Each file read, the frames and `daq.csv`, with its size and hash
     /// from the bytes decoded or parsed (provenance reads none again).
     pub file_hashes: Vec<(std::path::PathBuf, recording::FileHash)>,
@@ -221,7 +237,12 @@ pub struct RunMeasurement {
 
 /// One frame after the parallel step of the streaming.
 struct Decoded {
+    /// The frame, or only its rows down to the LED's ROI past the stop.
     frame: Frame,
+    /// The frame's width and height (px).
+    size: (u32, u32),
+    /// Whether only its rows down to the LED's ROI were decoded.
+    led_only: bool,
     note: FrameNote,
     hash: recording::FileHash,
     /// All white or all black.
@@ -296,8 +317,23 @@ pub fn measure_run(
     let files = recording::open_run(dataset, run_id)?;
     let mut warnings = files.warnings.clone();
     let daq = read_daq(dataset, &files, &mut warnings)?;
-    let streamed = stream_frames(dataset, &files, settings, progress, &mut warnings)?;
-    let means = fill_flat_led_means(streamed.led_means);
+    // The motor's stop, before the frames when the log is held in memory
+    // (a read of it is then little next to a frame's decoding): the frames
+    // past it are decoded only for their LED.
+    let early_stop_s = if daq.file.is_held() && !settings.whole_frames_past_stop {
+        stop_from_force(&daq, setup)?.map(|t| t - daq.edge.time_s)
+    } else {
+        None
+    };
+    let mut streamed = stream_frames(
+        dataset,
+        &files,
+        settings,
+        early_stop_s,
+        progress,
+        &mut warnings,
+    )?;
+    let means = fill_flat_led_means(std::mem::take(&mut streamed.led_means));
     let video_edge =
         sync::video_edge(&means, setup.camera.fps, setup.camera.exposure()).map_err(|source| {
             RunError::Sync {
@@ -305,6 +341,24 @@ pub fn measure_run(
                 source,
             }
         })?;
+    let sync_offset_s = daq.edge.time_s - video_edge.time_s;
+    // Frames from time zero on, every `trace_every`-th: their exposures'
+    // mean forces and the motor's stop in one more read of the log.
+    let fps = setup.camera.fps;
+    let times: Vec<(usize, f64)> = (0..streamed.traces.len())
+        .map(|k| (k, k as f64 / fps - video_edge.time_s))
+        .filter(|&(k, t)| t >= 0.0 && k % settings.trace_every.max(1) == 0)
+        .collect();
+    let (forces, force_stop_s) = read_forces(&daq, &times, setup)?;
+    if let Some(stop_s) = force_stop_s {
+        trace_late_frames(
+            &files,
+            &mut streamed,
+            &times,
+            stop_s - daq.edge.time_s,
+            settings,
+        );
+    }
     let corrupt = judge_corrupt(&streamed.corrupt, files.frame_count, &video_edge, &files)?;
     if !corrupt.is_empty() {
         warnings.push(format!(
@@ -315,15 +369,6 @@ pub fn measure_run(
             streamed.corrupt[0].1
         ));
     }
-    let sync_offset_s = daq.edge.time_s - video_edge.time_s;
-    // Frames from time zero on, every `trace_every`-th: their exposures'
-    // mean forces and the motor's stop in one more read of the log.
-    let fps = setup.camera.fps;
-    let times: Vec<(usize, f64)> = (0..streamed.traces.len())
-        .map(|k| (k, k as f64 / fps - video_edge.time_s))
-        .filter(|&(k, t)| t >= 0.0 && k % settings.trace_every.max(1) == 0)
-        .collect();
-    let (forces, force_stop_s) = read_forces(&daq, &times, setup)?;
     let mut all = frames_from_zero(streamed.traces, &times, forces, setup, settings);
     for f in all
         .iter_mut()
@@ -369,6 +414,7 @@ pub fn measure_run(
         speed_se_mm_s: speed_fit.map(|f| f.1),
         frames,
         frames_decoded: files.frame_count,
+        frames_led_only: streamed.led_only,
         file_hashes: streamed
             .hashes
             .into_iter()
@@ -441,13 +487,7 @@ fn read_forces(
         })
         .collect();
     let mut means = force::WindowMeans::new(windows);
-    let mut stop = force::StopFinder::new(
-        &daq.file.summary,
-        daq.tare,
-        n_per_count,
-        daq.edge.time_s,
-        STOP_MIN_DROP_COUNTS * n_per_count,
-    );
+    let mut stop = stop_finder(daq, setup);
     recording::DaqSamples::for_each_sample(&daq.file, &mut |s| {
         means.push(s.time_s, s.load);
         stop.push(s.index, s.time_s, s.load);
@@ -455,6 +495,74 @@ fn read_forces(
     })?;
     let stop_s = stop.finish();
     Ok((means.finish(daq.tare, n_per_count), stop_s))
+}
+
+/// The finder of the motor's stop in the log's forces.
+fn stop_finder(daq: &Daq, setup: &crate::recording::format::Setup) -> force::StopFinder {
+    let n_per_count = setup.daq.load_n_per_count;
+    force::StopFinder::new(
+        &daq.file.summary,
+        daq.tare,
+        n_per_count,
+        daq.edge.time_s,
+        STOP_MIN_DROP_COUNTS * n_per_count,
+    )
+}
+
+/// The motor's stop from the force's drop (DAQ time, s), in a read of the
+/// log of its own: the same as [`read_forces`] finds.
+fn stop_from_force(
+    daq: &Daq,
+    setup: &crate::recording::format::Setup,
+) -> Result<Option<f64>, RunError> {
+    let mut stop = stop_finder(daq, setup);
+    recording::DaqSamples::for_each_sample(&daq.file, &mut |s| {
+        stop.push(s.index, s.time_s, s.load);
+        std::ops::ControlFlow::Continue(())
+    })?;
+    Ok(stop.finish())
+}
+
+/// Trace the frames at `times` (frame, run time s) up to the stop
+/// (`stop_s`, run time) that were decoded only for their LED, because the
+/// stop placed while streaming fell short of it. A frame that cannot be
+/// decoded joins the corrupt ones, as it would have when streamed.
+fn trace_late_frames(
+    files: &recording::RunFiles,
+    streamed: &mut Streamed,
+    times: &[(usize, f64)],
+    stop_s: f64,
+    settings: &MeasureSettings,
+) {
+    let (Some(last), Some((specs, bg))) = (streamed.trace_last, &streamed.background) else {
+        return;
+    };
+    let late: Vec<usize> = times
+        .iter()
+        .filter(|&&(k, t)| k > last && t <= stop_s && streamed.traces[k].is_none())
+        .filter(|&&(k, _)| !streamed.corrupt.iter().any(|c| c.0 == k))
+        .map(|&(k, _)| k)
+        .collect();
+    let traced: Vec<(usize, Result<Vec<ViewTrace>, RecordingError>)> = late
+        .par_iter()
+        .map(|&k| {
+            let traces = recording::read_frame(files, k).map(|(frame, _)| {
+                specs
+                    .iter()
+                    .zip(bg)
+                    .map(|(spec, b)| vision::trace_view(&frame, b, spec, &settings.trace))
+                    .collect()
+            });
+            (k, traces)
+        })
+        .collect();
+    for (k, t) in traced {
+        match t {
+            Ok(t) => streamed.traces[k] = Some(t),
+            Err(e) => streamed.corrupt.push((k, e.to_string())),
+        }
+    }
+    streamed.corrupt.sort_by_key(|c| c.0);
 }
 
 /// The run's force (N) against run time (s) from the switch-on to the
@@ -510,6 +618,13 @@ struct Streamed {
     corrupt: Vec<(usize, String)>,
     /// The frame files decoded, with their sizes and hashes.
     hashes: Vec<(std::path::PathBuf, recording::FileHash)>,
+    /// The views and their background, once the LED lit.
+    background: Option<(Vec<ViewSpec>, Vec<vision::Background>)>,
+    /// The last frame traced when the stop was known while streaming:
+    /// those after it were decoded only down to the LED.
+    trace_last: Option<usize>,
+    /// How many were.
+    led_only: usize,
 }
 
 /// The streaming's state between chunks.
@@ -530,6 +645,12 @@ struct Stream<'a> {
     /// Frames whose file could not be read or decoded, with why.
     corrupt: Vec<(usize, String)>,
     hashes: Vec<(std::path::PathBuf, recording::FileHash)>,
+    /// The motor's stop (run time, s), when known before the frames.
+    stop_s: Option<f64>,
+    /// The last frame to trace, once the stop is placed in the video.
+    trace_last: Option<usize>,
+    /// Frames decoded only down to the LED's ROI.
+    led_only: usize,
 }
 
 /// Decode every frame once, in chunks of `settings.chunk_frames`: the
@@ -539,6 +660,7 @@ fn stream_frames(
     dataset: &Dataset,
     files: &recording::RunFiles,
     settings: &MeasureSettings,
+    stop_s: Option<f64>,
     progress: &(dyn Fn(usize) + Sync),
     warnings: &mut Vec<String>,
 ) -> Result<Streamed, RunError> {
@@ -562,10 +684,14 @@ fn stream_frames(
         flat_frames: Vec::new(),
         corrupt: Vec::new(),
         hashes: Vec::with_capacity(files.frame_count),
+        stop_s,
+        trace_last: None,
+        led_only: 0,
     };
     let chunk = settings.chunk_frames.max(1);
     for start in (0..files.frame_count).step_by(chunk) {
         let end = (start + chunk).min(files.frame_count);
+        st.place_stop(setup);
         let decoded = decode_chunk(&st, files, setup, start..end);
         let untraced = st.sort_chunk(dataset, files, start, decoded, warnings)?;
         st.trace_after_background(files, untraced)?;
@@ -583,6 +709,9 @@ fn stream_frames(
         traces: st.traces,
         corrupt: st.corrupt,
         hashes: st.hashes,
+        background: st.ready.map(|bg| (st.specs, bg)),
+        trace_last: st.trace_last,
+        led_only: st.led_only,
     })
 }
 
@@ -598,7 +727,29 @@ fn decode_chunk(
     frames
         .into_par_iter()
         .map(|k| {
-            let (frame, note, hash) = recording::read_frame_hashed(files, k)?;
+            let (path, bytes, hash) = recording::read_frame_file(files, k)?;
+            if st.trace_last.is_some_and(|last| k > last) {
+                // Past the stop: the rows down to the LED's ROI, unless
+                // they are flat (whether the frame is flat is then judged
+                // on all of it).
+                let led = setup.camera.led.roi;
+                let top = recording::decode_frame_top(&bytes, &path, k, led.row + led.height)?
+                    .filter(|(top, _)| !is_flat(top));
+                if let Some((top, height)) = top {
+                    return Ok(Decoded {
+                        led_only: true,
+                        size: (top.width, height),
+                        led: led_mean(&top, led),
+                        frame: top,
+                        note: FrameNote::Grey,
+                        hash,
+                        flat: false,
+                        traced: None,
+                    });
+                }
+            }
+            let (frame, note) = recording::decode_frame(&bytes, &path, k)?;
+            drop(bytes);
             let flat = is_flat(&frame);
             let led = if flat {
                 f64::NAN
@@ -628,6 +779,8 @@ fn decode_chunk(
                 frame.drop_samples();
             }
             Ok(Decoded {
+                led_only: false,
+                size: (frame.width, frame.height),
                 frame,
                 note,
                 hash,
@@ -640,6 +793,27 @@ fn decode_chunk(
 }
 
 impl Stream<'_> {
+    /// Once the LED has lit, place the stop known before the frames in the
+    /// video, from the switch-on the frames so far give: the last frame to
+    /// trace is the last one at or before the stop (and the settings'
+    /// margin). The switch-on placed from all frames is a small part of a
+    /// frame away; [`trace_late_frames`] traces a frame that this left out.
+    fn place_stop(&mut self, setup: &crate::recording::format::Setup) {
+        let Some(stop_s) = self.stop_s else {
+            return;
+        };
+        if self.trace_last.is_some() || self.ready.is_none() {
+            return;
+        }
+        let means = fill_flat_led_means(self.led_means.clone());
+        let fps = setup.camera.fps;
+        if let Ok(edge) = sync::video_edge(&means, fps, setup.camera.exposure()) {
+            let margin = self.settings.stop_margin_frames as f64;
+            let last = ((stop_s + edge.time_s) * fps).floor() + margin;
+            self.trace_last = Some(last.max(0.0) as usize);
+        }
+    }
+
     /// Both views of a frame traced on the background.
     fn trace(&self, frame: &Frame, bg: &[vision::Background]) -> Vec<ViewTrace> {
         self.specs
@@ -666,6 +840,8 @@ impl Stream<'_> {
             // whether the run survives it is decided once the LED is placed.
             let Decoded {
                 frame,
+                led_only,
+                size,
                 note,
                 hash,
                 flat,
@@ -680,7 +856,8 @@ impl Stream<'_> {
                 }
             };
             self.hashes.push((files.frame_path(k), hash));
-            self.check_size(dataset, files, k, &frame)?;
+            self.led_only += usize::from(led_only);
+            self.check_size(dataset, files, k, size)?;
             if note == FrameNote::Colour && !self.colour_warned {
                 warnings.push(format!(
                     "frame {k} and maybe others: colour PNG, converted to grey"
@@ -720,26 +897,23 @@ impl Stream<'_> {
         dataset: &Dataset,
         files: &recording::RunFiles,
         k: usize,
-        frame: &Frame,
+        (width, height): (u32, u32),
     ) -> Result<(), RunError> {
         match self.size {
             None => {
                 recording::check_rois(
                     &layout::setup(&dataset.root),
                     &dataset.setup,
-                    frame.width,
-                    frame.height,
+                    width,
+                    height,
                 )?;
-                self.size = Some((frame.width, frame.height));
+                self.size = Some((width, height));
             }
-            Some((w, h)) if (w, h) != (frame.width, frame.height) => {
+            Some((w, h)) if (w, h) != (width, height) => {
                 return Err(RecordingError::Frame {
                     path: files.frame_path(k),
                     frame: k,
-                    message: format!(
-                        "{}x{} px, but frame 0 is {w}x{h}",
-                        frame.width, frame.height
-                    ),
+                    message: format!("{width}x{height} px, but frame 0 is {w}x{h}"),
                 }
                 .into())
             }

@@ -595,13 +595,98 @@ pub fn read_frame_hashed(
     files: &RunFiles,
     index: usize,
 ) -> Result<(Frame, FrameNote, FileHash), RecordingError> {
+    let (path, bytes, hash) = read_frame_file(files, index)?;
+    let (frame, note) = decode_frame(&bytes, &path, index)?;
+    Ok((frame, note, hash))
+}
+
+/// A frame file's path and bytes, undecoded, with its size and BLAKE3 hash.
+pub fn read_frame_file(
+    files: &RunFiles,
+    index: usize,
+) -> Result<(PathBuf, Vec<u8>, FileHash), RecordingError> {
     let (path, bytes) = frame_bytes(files, index)?;
     let hash = FileHash {
         bytes: bytes.len() as u64,
         blake3: blake3::hash(&bytes).to_hex().to_string(),
     };
-    let (frame, note) = decode_frame(&bytes, &path, index)?;
-    Ok((frame, note, hash))
+    Ok((path, bytes, hash))
+}
+
+/// The first `rows` rows of a PNG frame, for what lies in them alone (the
+/// LED of a frame past the motor's stop): its rows are inflated and
+/// unfiltered only down to there, its samples the same as
+/// [`decode_frame`]'s. Returns the frame of those rows (its height `rows`,
+/// or the file's own if smaller) and the file's height (px); `None` when
+/// the file is not a PNG of 8- or 16-bit grey without interlacing or
+/// transparency, for [`decode_frame`] to decode whole. Damage past those
+/// rows goes unseen.
+pub fn decode_frame_top(
+    bytes: &[u8],
+    path: &Path,
+    index: usize,
+    rows: u32,
+) -> Result<Option<(Frame, u32)>, RecordingError> {
+    if matches!(
+        path.extension().and_then(|e| e.to_str()),
+        Some("tif" | "tiff")
+    ) {
+        return Ok(None);
+    }
+    let err = |e: png::DecodingError| RecordingError::Frame {
+        path: path.to_path_buf(),
+        frame: index,
+        message: format!("cannot decode the PNG: {e}"),
+    };
+    let mut decoder = png::Decoder::new(std::io::Cursor::new(bytes));
+    // As `image` reads a PNG: low depths and palettes expanded, 16 bits
+    // kept (big-endian in the rows).
+    decoder.set_transformations(png::Transformations::EXPAND);
+    let mut reader = decoder.read_info().map_err(err)?;
+    let (width, height) = (reader.info().width, reader.info().height);
+    if reader.info().interlaced || width == 0 {
+        return Ok(None);
+    }
+    let rows = rows.min(height);
+    let w = width as usize;
+    let missing = || RecordingError::Frame {
+        path: path.to_path_buf(),
+        frame: index,
+        message: format!("the PNG ends before its row {rows}"),
+    };
+    let samples = match reader.output_color_type() {
+        (png::ColorType::Grayscale, png::BitDepth::Eight) => {
+            let mut s = vec![0u8; w * rows as usize];
+            for row in s.chunks_exact_mut(w) {
+                reader.read_row(row).map_err(err)?.ok_or_else(missing)?;
+            }
+            Samples::Eight(s)
+        }
+        (png::ColorType::Grayscale, png::BitDepth::Sixteen) => {
+            let mut s = Vec::with_capacity(w * rows as usize);
+            let mut row = vec![0u8; 2 * w];
+            for _ in 0..rows {
+                reader
+                    .read_row(&mut row)
+                    .map_err(err)?
+                    .ok_or_else(missing)?;
+                s.extend(
+                    row.chunks_exact(2)
+                        .map(|b| u16::from_be_bytes([b[0], b[1]])),
+                );
+            }
+            Samples::Sixteen(s)
+        }
+        _ => return Ok(None),
+    };
+    Ok(Some((
+        Frame {
+            width,
+            height: rows,
+            samples,
+        },
+        height,
+    )))
 }
 
 /// A frame file's path and bytes.
@@ -682,4 +767,71 @@ pub fn check_rois(
         ));
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn encoded<P: image::PixelWithColorType>(
+        img: &image::ImageBuffer<P, Vec<P::Subpixel>>,
+    ) -> Vec<u8>
+    where
+        [P::Subpixel]: image::EncodableLayout,
+    {
+        let mut bytes = Vec::new();
+        img.write_to(
+            &mut std::io::Cursor::new(&mut bytes),
+            image::ImageFormat::Png,
+        )
+        .unwrap();
+        bytes
+    }
+
+    #[test]
+    fn a_frames_top_rows_are_the_whole_decodes_first_rows() {
+        let (w, h) = (37u32, 29u32);
+        let level = |x: u32, y: u32| (x * 7 + y * y * 3 + (x ^ y)) % 256;
+        let eight = image::GrayImage::from_fn(w, h, |x, y| image::Luma([level(x, y) as u8]));
+        let sixteen =
+            image::ImageBuffer::from_fn(w, h, |x, y| image::Luma([(level(x, y) * 251 + y) as u16]));
+        let path = Path::new("frame_000003.png");
+        for bytes in [encoded(&eight), encoded(&sixteen)] {
+            let (whole, _) = decode_frame(&bytes, path, 3).unwrap();
+            for rows in [1, 11, h, h + 5] {
+                let (top, height) = decode_frame_top(&bytes, path, 3, rows).unwrap().unwrap();
+                let r = rows.min(h) as usize;
+                assert_eq!((top.width, top.height, height), (w, r as u32, h));
+                let n = w as usize * r;
+                match (&top.samples, &whole.samples) {
+                    (Samples::Eight(a), Samples::Eight(b)) => assert_eq!(a[..], b[..n]),
+                    (Samples::Sixteen(a), Samples::Sixteen(b)) => assert_eq!(a[..], b[..n]),
+                    _ => panic!("the depths differ"),
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_colour_frame_or_a_tiff_is_left_to_the_whole_decode() {
+        let rgb = image::RgbImage::from_fn(8, 6, |x, y| image::Rgb([x as u8, y as u8, 9]));
+        let bytes = encoded(&rgb);
+        assert!(decode_frame_top(&bytes, Path::new("f.png"), 0, 3)
+            .unwrap()
+            .is_none());
+        let grey = encoded(&image::GrayImage::new(8, 6));
+        assert!(decode_frame_top(&grey, Path::new("f.tif"), 0, 3)
+            .unwrap()
+            .is_none());
+    }
+
+    #[test]
+    fn a_png_cut_short_names_its_file_and_frame() {
+        let img = image::GrayImage::from_fn(64, 64, |x, y| image::Luma([(x * y) as u8]));
+        let bytes = encoded(&img);
+        let cut = &bytes[..bytes.len() / 3];
+        let e = decode_frame_top(cut, Path::new("frame_000012.png"), 12, 64).unwrap_err();
+        let text = e.to_string();
+        assert!(text.contains("frame_000012.png"), "{text}");
+    }
 }
