@@ -525,12 +525,25 @@ fn inverse_gain<T: Grey>(
     let (wu, hu) = (roi.width as usize, roi.height as usize);
     let (r0, c0) = (roi.row as usize, roi.col as usize);
     let mut ratios: Vec<f32> = Vec::with_capacity(background.gain_inverse.len());
-    let mut inverse = background.gain_inverse.iter();
-    gain_sample(wu, hu, |r, c| {
-        if let Some(&inv) = inverse.next() {
-            ratios.push(samples[(r0 + r) * width + c0 + c].grey() * inv);
+    // The pixels of `gain_sample`, a row at a time (through its closure,
+    // a pixel at a time, they cost as much as the median).
+    let mut inverse = &background.gain_inverse[..];
+    for r in (0..hu).step_by(3) {
+        let first = (r / 3) % 6;
+        if first >= wu {
+            continue;
         }
-    });
+        let n = (wu - first).div_ceil(6).min(inverse.len());
+        let row = &samples[(r0 + r) * width + c0 + first..][..wu - first];
+        let (now, rest) = inverse.split_at(n);
+        ratios.extend(
+            row.iter()
+                .step_by(6)
+                .zip(now)
+                .map(|(p, &inv)| p.grey() * inv),
+        );
+        inverse = rest;
+    }
     let gain = median_f32(&ratios);
     (gain >= MIN_GAIN).then(|| 1.0 / gain)
 }
@@ -672,6 +685,9 @@ pub fn local_quadratic(points: &[[f64; 2]], half: usize) -> Vec<[f64; 2]> {
             let last = prefix[prefix.len() - 1];
             prefix.push([last[0] + v, last[1] + j * v, last[2] + j * j * v]);
         }
+        // The last window's sums of powers and determinant: most windows
+        // have the same extent about their row as the one before.
+        let mut last: Option<((i64, i64), [f64; 5], f64)> = None;
         for i in 0..run.len() {
             // Steep wire: col changes fast with row, and a quadratic in row
             // fits it over fewer rows.
@@ -681,7 +697,9 @@ pub fn local_quadratic(points: &[[f64; 2]], half: usize) -> Vec<[f64; 2]> {
             } else {
                 0.0
             };
-            let half = ((half as f64 / (1.0 + slope * slope)).round() as usize).max(2);
+            // Rounded (half up, without a call to libm's round: they differ
+            // only below 1, which the floor of 2 takes up).
+            let half = ((half as f64 / (1.0 + slope * slope) + 0.5) as usize).max(2);
             let (a, b) = (i.saturating_sub(half), (i + half + 1).min(run.len()));
             if b - a < 5 {
                 continue;
@@ -695,7 +713,7 @@ pub fn local_quadratic(points: &[[f64; 2]], half: usize) -> Vec<[f64; 2]> {
             // A short window (a steep wire) is summed directly: there the
             // value at the centre is ten times more sensitive to the
             // moments, and the differences' rounding would show (1e-8 px).
-            let s = power_sums(a as i64 - i as i64, (b - 1) as i64 - i as i64);
+            let extent = (a as i64 - i as i64, (b - 1) as i64 - i as i64);
             let m = if b - a < DIRECT_WINDOW {
                 let mut m = [0.0f64; 3];
                 for q in &run[a..b] {
@@ -721,7 +739,15 @@ pub fn local_quadratic(points: &[[f64; 2]], half: usize) -> Vec<[f64; 2]> {
                     - a[0][1] * (a[1][0] * a[2][2] - a[1][2] * a[2][0])
                     + a[0][2] * (a[1][0] * a[2][1] - a[1][1] * a[2][0])
             };
-            let full = det([[s[0], s[1], s[2]], [s[1], s[2], s[3]], [s[2], s[3], s[4]]]);
+            let (s, full) = match last {
+                Some((e, s, full)) if e == extent => (s, full),
+                _ => {
+                    let s = power_sums(extent.0, extent.1);
+                    let full = det([[s[0], s[1], s[2]], [s[1], s[2], s[3]], [s[2], s[3], s[4]]]);
+                    last = Some((extent, s, full));
+                    (s, full)
+                }
+            };
             if full.abs() > 1e-12 {
                 let first = det([[m[0], s[1], s[2]], [m[1], s[2], s[3]], [m[2], s[3], s[4]]]);
                 out[start + i][0] = reference + first / full;
@@ -1089,6 +1115,43 @@ mod tests {
     }
 
     #[test]
+    fn the_gain_is_the_median_ratio_on_the_gain_samples_pixels() {
+        let mut rand = xorshift(7);
+        for (w, h) in [(96, 322), (13, 30), (5, 7), (3, 10), (1, 4)] {
+            let (width, c0, r0) = (w + 9, 4usize, 2usize);
+            let samples: Vec<u8> = (0..width * (h + 5))
+                .map(|_| 60 + (rand() % 150) as u8)
+                .collect();
+            let inverse: Vec<f32> = (0..w * h)
+                .map(|_| 1.0 / (100.0 + (rand() % 100) as f32))
+                .collect();
+            let mut gain_inverse = Vec::new();
+            gain_sample(w, h, |r, c| gain_inverse.push(inverse[r * w + c]));
+            let mut ratios = Vec::new();
+            gain_sample(w, h, |r, c| {
+                ratios.push(samples[(r0 + r) * width + c0 + c].grey() * inverse[r * w + c])
+            });
+            let background = Background {
+                grey: vec![0.0; w * h],
+                inverse,
+                gain_inverse,
+            };
+            let roi = Roi {
+                col: c0 as u32,
+                row: r0 as u32,
+                width: w as u32,
+                height: h as u32,
+            };
+            let gain = median_f32(&ratios);
+            assert_eq!(
+                inverse_gain(&samples, width, &background, roi),
+                Some(1.0 / gain),
+                "{w} x {h}"
+            );
+        }
+    }
+
+    #[test]
     fn the_ignored_spans_are_the_led_and_the_rows_down_to_the_outlet() {
         // Against the rule pixel by pixel, on random geometries: ignored
         // are the LED's ROI with two pixels around it, and every row above
@@ -1134,7 +1197,7 @@ mod tests {
     fn the_integer_key_median_is_the_total_order_median() {
         // Negative, positive, zeros of both signs, ties, odd and even counts.
         let mut x = 0x2545_f491_u32;
-        for n in [1usize, 2, 3, 10, 101, 1000] {
+        for n in [1usize, 2, 3, 10, 101, 1000, 1700, 4099] {
             let values: Vec<f32> = (0..n)
                 .map(|i| {
                     x ^= x << 13;
