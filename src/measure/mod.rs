@@ -320,11 +320,10 @@ pub fn measure_run(
     // The motor's stop, before the frames when the log is held in memory
     // (a read of it is then little next to a frame's decoding): the frames
     // past it are decoded only for their LED.
-    let early_stop_s = if daq.file.is_held() && !settings.whole_frames_past_stop {
-        stop_from_force(&daq, setup)?.map(|t| t - daq.edge.time_s)
-    } else {
-        None
-    };
+    let known_stop = (daq.file.is_held() && !settings.whole_frames_past_stop)
+        .then(|| stop_from_force(&daq, setup))
+        .transpose()?;
+    let early_stop_s = known_stop.flatten().map(|t| t - daq.edge.time_s);
     let mut streamed = stream_frames(
         dataset,
         &files,
@@ -349,7 +348,7 @@ pub fn measure_run(
         .map(|k| (k, k as f64 / fps - video_edge.time_s))
         .filter(|&(k, t)| t >= 0.0 && k % settings.trace_every.max(1) == 0)
         .collect();
-    let (forces, force_stop_s) = read_forces(&daq, &times, setup)?;
+    let (forces, force_stop_s) = read_forces(&daq, &times, setup, known_stop)?;
     if let Some(stop_s) = force_stop_s {
         trace_late_frames(
             &files,
@@ -471,11 +470,12 @@ fn read_daq(
 
 /// One read of the log for the frames at run times `times` (s): the mean
 /// force (N) over each one's exposure, and the motor's stop from the
-/// force's drop (DAQ time, s).
+/// force's drop (DAQ time, s), unless `known_stop` already holds it.
 fn read_forces(
     daq: &Daq,
     times: &[(usize, f64)],
     setup: &crate::recording::format::Setup,
+    known_stop: Option<Option<f64>>,
 ) -> Result<(Vec<Option<f64>>, Option<f64>), RunError> {
     let exposure = setup.camera.exposure();
     let n_per_count = setup.daq.load_n_per_count;
@@ -487,13 +487,18 @@ fn read_forces(
         })
         .collect();
     let mut means = force::WindowMeans::new(windows);
-    let mut stop = stop_finder(daq, setup);
+    let mut stop = known_stop.is_none().then(|| stop_finder(daq, setup));
     recording::DaqSamples::for_each_sample(&daq.file, &mut |s| {
         means.push(s.time_s, s.load);
-        stop.push(s.index, s.time_s, s.load);
+        if let Some(stop) = &mut stop {
+            stop.push(s.index, s.time_s, s.load);
+        }
         std::ops::ControlFlow::Continue(())
     })?;
-    let stop_s = stop.finish();
+    let stop_s = match stop {
+        Some(stop) => stop.finish(),
+        None => known_stop.flatten(),
+    };
     Ok((means.finish(daq.tare, n_per_count), stop_s))
 }
 

@@ -948,22 +948,26 @@ fn flood_fill(
             }
         }
     }
-    // By row (a counting sort: the rows are few and known), then by column
-    // within each row (most rows hold one run).
-    let mut starts = vec![0usize; h + 1];
+    // By row (a counting sort over the rows the runs span: few and
+    // known), then by column within each row (most rows hold one run).
+    let Some(top) = runs.iter().map(|run| run.0).min() else {
+        return runs;
+    };
+    let rows = runs.iter().map(|run| run.0).max().unwrap_or(top) - top + 1;
+    let mut starts = vec![0usize; rows + 1];
     for run in &runs {
-        starts[run.0 + 1] += 1;
+        starts[run.0 - top + 1] += 1;
     }
-    for r in 0..h {
+    for r in 0..rows {
         starts[r + 1] += starts[r];
     }
     let mut sorted = vec![(0, 0, 0); runs.len()];
     let mut next = starts.clone();
     for run in runs {
-        sorted[next[run.0]] = run;
-        next[run.0] += 1;
+        sorted[next[run.0 - top]] = run;
+        next[run.0 - top] += 1;
     }
-    for r in 0..h {
+    for r in 0..rows {
         if starts[r + 1] - starts[r] > 1 {
             sorted[starts[r]..starts[r + 1]].sort_unstable();
         }
