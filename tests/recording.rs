@@ -284,10 +284,10 @@ fn measured(root: &Path, id: &str, settings: &MeasureSettings) -> RunMeasurement
 }
 
 /// The whole measurement, but for how many frames were decoded only for
-/// their LED.
+/// their LED or only down to their ROIs.
 fn all_but_led_only(m: &RunMeasurement) -> String {
     let mut m = m.clone();
-    m.frames_led_only = 0;
+    (m.frames_led_only, m.frames_cropped) = (0, 0);
     format!("{m:?}")
 }
 
@@ -295,7 +295,7 @@ fn all_but_led_only(m: &RunMeasurement) -> String {
 fn frames_past_the_stop_decoded_for_their_led_alone_change_nothing() {
     let samples = Path::new(env!("CARGO_MANIFEST_DIR")).join("data-samples");
     let whole = MeasureSettings {
-        whole_frames_past_stop: true,
+        whole_frames: true,
         ..MeasureSettings::default()
     };
     // A stop placed 30 frames early while streaming: the frames it left
@@ -333,7 +333,7 @@ fn a_frame_damaged_below_its_led_is_corrupt_also_when_traced_late() {
     let bytes = std::fs::read(&frame).unwrap();
     std::fs::write(&frame, &bytes[..bytes.len() / 2]).unwrap();
     let whole = MeasureSettings {
-        whole_frames_past_stop: true,
+        whole_frames: true,
         ..MeasureSettings::default()
     };
     let short = MeasureSettings {
@@ -357,4 +357,38 @@ fn a_frame_damaged_below_its_led_is_corrupt_also_when_traced_late() {
     // The others traced alike: the damaged frame's LED, read in the second
     // case, moves the switch-on a little, not what is traced.
     assert!(lengths[0] >= 15 && lengths[0] == lengths[1], "{lengths:?}");
+}
+
+#[test]
+fn frames_taller_than_their_views_decoded_down_to_them_change_nothing() {
+    // data-samples' fast run, its views ending at row 250 of 322.
+    let samples = Path::new(env!("CARGO_MANIFEST_DIR")).join("data-samples");
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("data");
+    std::fs::create_dir_all(root.join("runs")).unwrap();
+    let setup = std::fs::read_to_string(samples.join("setup.toml")).unwrap();
+    let short = setup
+        .replace("roi = [0, 0, 96, 322]", "roi = [0, 0, 96, 250]")
+        .replace("roi = [96, 0, 96, 322]", "roi = [96, 0, 96, 250]");
+    assert_eq!(short.matches(", 250]").count(), 2);
+    std::fs::write(root.join("setup.toml"), short).unwrap();
+    let id = "u360_r01";
+    common::copy_dir(&samples.join("runs").join(id), &root.join("runs").join(id));
+    let whole = MeasureSettings {
+        whole_frames: true,
+        ..MeasureSettings::default()
+    };
+    let all = measured(&root, id, &whole);
+    let usual = measured(&root, id, &MeasureSettings::default());
+    assert_eq!((all.frames_cropped, all.frames_led_only), (0, 0));
+    // All but the first chunk's (frame 0 tells the frames' height).
+    let chunk = MeasureSettings::default().chunk_frames;
+    assert!(usual.frames_led_only > 0);
+    assert_eq!(
+        usual.frames_cropped + usual.frames_led_only,
+        usual.frames_decoded - chunk
+    );
+    assert_eq!(all_but_led_only(&usual), all_but_led_only(&all));
+    // The views' rows are what is traced: the wire is followed to row 250.
+    assert!(all.frames.iter().any(|f| f.traces[0].points.len() > 200));
 }

@@ -53,11 +53,12 @@ pub struct MeasureSettings {
     /// Trace every n-th frame only (1: all). Every frame is still decoded
     /// (the LED needs them); the others get no row. For benchmarks.
     pub trace_every: usize,
-    /// Decode and trace the frames past the motor's stop too, which are
-    /// otherwise decoded only down to the LED's ROI (the same results;
-    /// not a configuration key: for tests and benchmarks).
+    /// Decode every frame whole and trace it, where the frames past the
+    /// motor's stop are otherwise decoded only down to the LED's ROI, and
+    /// the others down to the last row a view or the LED needs (the same
+    /// results; not a configuration key: for tests and benchmarks).
     #[serde(skip)]
-    pub whole_frames_past_stop: bool,
+    pub whole_frames: bool,
     /// Frames traced past the last one at or before the stop placed while
     /// streaming, 0 (the frames it leaves out that are at or before the
     /// stop placed from all frames are traced afterwards; not a
@@ -75,7 +76,7 @@ impl Default for MeasureSettings {
             pairing_step_mm: 2.0,
             speed_fit_min_fraction: 0.2,
             trace_every: 1,
-            whole_frames_past_stop: false,
+            whole_frames: false,
             stop_margin_frames: 0,
         }
     }
@@ -218,6 +219,9 @@ pub struct RunMeasurement {
     /// Of them, those past the motor's stop decoded only down to the LED's
     /// ROI.
     pub frames_led_only: usize,
+    /// And those decoded only down to the last row a view or the LED
+    /// needs (the frames are taller than their ROIs reach).
+    pub frames_cropped: usize,
     /// Each file read, the frames and `daq.csv`, with its size and hash
     /// from the bytes decoded or parsed (provenance reads none again).
     pub file_hashes: Vec<(std::path::PathBuf, recording::FileHash)>,
@@ -243,6 +247,8 @@ struct Decoded {
     size: (u32, u32),
     /// Whether only its rows down to the LED's ROI were decoded.
     led_only: bool,
+    /// Whether only its rows down to those the views need were.
+    cropped: bool,
     note: FrameNote,
     hash: recording::FileHash,
     /// All white or all black.
@@ -320,7 +326,7 @@ pub fn measure_run(
     // The motor's stop, before the frames when the log is held in memory
     // (a read of it is then little next to a frame's decoding): the frames
     // past it are decoded only for their LED.
-    let known_stop = (daq.file.is_held() && !settings.whole_frames_past_stop)
+    let known_stop = (daq.file.is_held() && !settings.whole_frames)
         .then(|| stop_from_force(&daq, setup))
         .transpose()?;
     let early_stop_s = known_stop.flatten().map(|t| t - daq.edge.time_s);
@@ -414,6 +420,7 @@ pub fn measure_run(
         frames,
         frames_decoded: files.frame_count,
         frames_led_only: streamed.led_only,
+        frames_cropped: streamed.cropped,
         file_hashes: streamed
             .hashes
             .into_iter()
@@ -630,6 +637,8 @@ struct Streamed {
     trace_last: Option<usize>,
     /// How many were.
     led_only: usize,
+    /// Frames decoded only down to the rows the views and the LED need.
+    cropped: usize,
 }
 
 /// The streaming's state between chunks.
@@ -656,6 +665,10 @@ struct Stream<'a> {
     trace_last: Option<usize>,
     /// Frames decoded only down to the LED's ROI.
     led_only: usize,
+    /// The rows the views and the LED need: down to the last of their ROIs.
+    rows_needed: u32,
+    /// Frames decoded only down to those.
+    cropped: usize,
 }
 
 /// Decode every frame once, in chunks of `settings.chunk_frames`: the
@@ -692,6 +705,16 @@ fn stream_frames(
         stop_s,
         trace_last: None,
         led_only: 0,
+        rows_needed: setup
+            .camera
+            .view
+            .iter()
+            .map(|v| v.roi)
+            .chain([setup.camera.led.roi])
+            .map(|roi| roi.row + roi.height)
+            .max()
+            .unwrap_or(0),
+        cropped: 0,
     };
     let chunk = settings.chunk_frames.max(1);
     for start in (0..files.frame_count).step_by(chunk) {
@@ -717,6 +740,7 @@ fn stream_frames(
         background: st.ready.map(|bg| (st.specs, bg)),
         trace_last: st.trace_last,
         led_only: st.led_only,
+        cropped: st.cropped,
     })
 }
 
@@ -733,46 +757,54 @@ fn decode_chunk(
         .into_par_iter()
         .map(|k| {
             let (path, bytes, hash) = recording::read_frame_file(files, k)?;
-            if st.trace_last.is_some_and(|last| k > last) {
-                // Past the stop: the rows down to the LED's ROI, unless
-                // they are flat (whether the frame is flat is then judged
-                // on all of it).
-                let led = setup.camera.led.roi;
-                let top = recording::decode_frame_top(&bytes, &path, k, led.row + led.height)?
-                    .filter(|(top, _)| !is_flat(top));
-                if let Some((top, height)) = top {
-                    return Ok(Decoded {
-                        led_only: true,
-                        size: (top.width, height),
-                        led: led_mean(&top, led),
-                        frame: top,
-                        note: FrameNote::Grey,
-                        hash,
-                        flat: false,
-                        traced: None,
-                    });
+            let led_roi = setup.camera.led.roi;
+            // Past the stop, only the LED is read; before it, the rows
+            // below every ROI are not (once frame 0 showed there are any).
+            let past_stop = st.trace_last.is_some_and(|last| k > last);
+            let rows = if past_stop {
+                led_roi.row + led_roi.height
+            } else {
+                st.rows_needed
+            };
+            let crop =
+                !st.settings.whole_frames && (past_stop || st.size.is_some_and(|(_, h)| rows < h));
+            // Rows that are flat leave whether the frame is flat to all of it.
+            let top = match crop {
+                true => recording::decode_frame_top(&bytes, &path, k, rows)?
+                    .filter(|(top, _)| !is_flat(top)),
+                false => None,
+            };
+            let cropped = top.is_some();
+            let (mut frame, size, note, flat) = match top {
+                Some((top, height)) => {
+                    let size = (top.width, height);
+                    (top, size, FrameNote::Grey, false)
                 }
-            }
-            let (frame, note) = recording::decode_frame(&bytes, &path, k)?;
+                None => {
+                    let (frame, note) = recording::decode_frame(&bytes, &path, k)?;
+                    let flat = is_flat(&frame);
+                    let size = (frame.width, frame.height);
+                    (frame, size, note, flat)
+                }
+            };
             drop(bytes);
-            let flat = is_flat(&frame);
             let led = if flat {
                 f64::NAN
             } else {
-                led_mean(&frame, setup.camera.led.roi)
+                led_mean(&frame, led_roi)
             };
             // A frame of the wrong size is refused later, not traced.
             let traced = match &st.ready {
                 Some(bg)
                     if !flat
-                        && st.size == Some((frame.width, frame.height))
+                        && !past_stop
+                        && st.size == Some(size)
                         && k % st.settings.trace_every.max(1) == 0 =>
                 {
                     Some(st.trace(&frame, bg))
                 }
                 _ => None,
             };
-            let mut frame = frame;
             if traced.is_some() || st.ready.is_some() {
                 // Nothing needs its pixels any more (only the frames before
                 // the background is known wait for it): freed here, on the
@@ -784,8 +816,9 @@ fn decode_chunk(
                 frame.drop_samples();
             }
             Ok(Decoded {
-                led_only: false,
-                size: (frame.width, frame.height),
+                led_only: cropped && past_stop,
+                cropped: cropped && !past_stop,
+                size,
                 frame,
                 note,
                 hash,
@@ -846,6 +879,7 @@ impl Stream<'_> {
             let Decoded {
                 frame,
                 led_only,
+                cropped,
                 size,
                 note,
                 hash,
@@ -862,6 +896,7 @@ impl Stream<'_> {
             };
             self.hashes.push((files.frame_path(k), hash));
             self.led_only += usize::from(led_only);
+            self.cropped += usize::from(cropped);
             self.check_size(dataset, files, k, size)?;
             if note == FrameNote::Colour && !self.colour_warned {
                 warnings.push(format!(
