@@ -569,13 +569,24 @@ fn darkness_threshold(
     {
         // The even columns, a piece at a time (LANES is even: a piece's
         // even lanes are even columns), but those ignored.
+        // The row's columns but its ignored span, as one or two ranges.
         let ignore = &spec.ignore[r];
+        let kept = if ignore.is_empty() {
+            [0..wu, 0..0]
+        } else {
+            [0..ignore.start.min(wu), ignore.end.min(wu)..wu]
+        };
         for p in 0..smooth.pieces() {
             let (c0, c1) = (p * LANES, ((p + 1) * LANES).min(wu));
             let piece = smooth.piece(r, p);
-            for c in (c0..c1).step_by(2) {
-                if !ignore.contains(&c) {
-                    considered.push(piece[c - c0]);
+            for span in &kept {
+                // The even columns of the piece within the span.
+                let (a, b) = (span.start.max(c0), span.end.min(c1));
+                if a < b {
+                    let a = a.next_multiple_of(2);
+                    if a < b {
+                        considered.extend(piece[a - c0..b - c0].iter().step_by(2));
+                    }
                 }
             }
         }
@@ -1151,6 +1162,60 @@ mod tests {
                 inverse_gain(&samples, width, &background, roi),
                 Some(1.0 / gain),
                 "{w} x {h}"
+            );
+        }
+    }
+
+    #[test]
+    fn the_noise_threshold_is_that_of_the_bands_even_pixels_not_ignored() {
+        // Against the samples taken pixel by pixel, on random views and
+        // ignored spans (none, inside, at either side, the whole row).
+        let mut next = xorshift(5);
+        for _ in 0..40 {
+            let (w, h) = (1 + (next() % 100) as usize, 1 + (next() % 300) as usize);
+            let image: Vec<f32> = (0..w * h).map(|_| (next() % 1000) as f32 * 1e-3).collect();
+            let ignore: Vec<std::ops::Range<usize>> = (0..h)
+                .map(|_| {
+                    let (a, b) = ((next() as usize) % (w + 1), (next() as usize) % (w + 1));
+                    match next() % 4 {
+                        0 => 0..0,
+                        1 => 0..w,
+                        _ => a.min(b)..a.max(b),
+                    }
+                })
+                .collect();
+            let spec = ViewSpec {
+                view: View {
+                    name: "front".into(),
+                    roi: [0, 0, w as u32, h as u32].into(),
+                    nozzle_px: [1.0, 1.0],
+                    mm_per_px: 1.0,
+                    mirrored: false,
+                },
+                ignore,
+            };
+            let kernel = gaussian_kernel(1.0);
+            let first = (next() as usize) % h;
+            let whole = separable_filter(&image, w, h, &kernel, &kernel);
+            let mut samples = Vec::new();
+            for r in first..h {
+                if (r - first + NOISE_BAND_EVERY / 2) % NOISE_BAND_EVERY < NOISE_BAND_ROWS {
+                    for c in (0..w).step_by(2) {
+                        if !spec.ignore[r].contains(&c) {
+                            samples.push(whole[r * w + c]);
+                        }
+                    }
+                }
+            }
+            let centre = median_f32(&samples);
+            let deviations: Vec<f32> = samples.iter().map(|d| (d - centre).abs()).collect();
+            let expected = centre + 4.0 * (1.4826 * median_f32(&deviations)).max(1e-4);
+            let mut smooth = smooth::from_image(&image, w, h, &kernel, &kernel);
+            let got = darkness_threshold(&mut smooth, &spec, first, 4.0);
+            assert_eq!(
+                got.to_bits(),
+                expected.to_bits(),
+                "{w} x {h} from row {first}"
             );
         }
     }
