@@ -620,6 +620,8 @@ fn trace_rows(
     let mut last_row = first;
     // The row's runs, those a pixel apart merged.
     let mut runs: Vec<(usize, usize)> = Vec::new();
+    // The smoothed darkness of the row's run and its sides.
+    let mut values: Vec<f32> = Vec::with_capacity(settings.max_run_px + 2);
     let start = wire.partition_point(|run| run.0 < first);
     for row in wire[start..].chunk_by(|x, y| x.0 == y.0) {
         let r = row[0].0;
@@ -643,25 +645,27 @@ fn trace_rows(
             trace.flat = true;
             continue;
         }
-        // The darkest pixel (the last of equals, as `max_by`), read a
-        // piece at a time.
-        let (mut best, mut peak) = (a, smooth.get(r, a));
-        for p in a / LANES..=b / LANES {
+        // The run and a pixel either side (fewer at the ROI's border),
+        // read a piece at a time.
+        let (lo, hi) = (a.saturating_sub(1), (b + 1).min(wu - 1));
+        values.clear();
+        for p in lo / LANES..=hi / LANES {
             let piece = smooth.piece(r, p);
-            for c in a.max(p * LANES)..=b.min(p * LANES + LANES - 1) {
-                let v = piece[c - p * LANES];
-                if v.total_cmp(&peak).is_ge() {
-                    (best, peak) = (c, v);
-                }
+            values.extend_from_slice(
+                &piece[lo.max(p * LANES) - p * LANES..=hi.min(p * LANES + LANES - 1) - p * LANES],
+            );
+        }
+        // The darkest pixel (the last of equals, as `max_by`).
+        let (mut best, mut peak) = (a, values[a - lo]);
+        for (c, &v) in (a..=b).zip(&values[a - lo..=b - lo]) {
+            if v.total_cmp(&peak).is_ge() {
+                (best, peak) = (c, v);
             }
         }
-        // The darkest pixel and its neighbours (fewer at the ROI's border).
-        let (lo, hi) = (best.saturating_sub(1), (best + 1).min(wu - 1));
-        let mut around = [0.0f32; 3];
-        for (v, c) in around.iter_mut().zip(lo..=hi) {
-            *v = smooth.get(r, c);
-        }
-        let col = best as f64 + refine(&around[..=hi - lo], best - lo, settings.subpixel);
+        // It and its neighbours.
+        let (l, h) = (best.saturating_sub(1), (best + 1).min(wu - 1));
+        let around = &values[l - lo..=h - lo];
+        let col = best as f64 + refine(around, best - l, settings.subpixel);
         peaks.push((r, peak, col));
         trace.points.push([col, r as f64]);
     }
