@@ -318,6 +318,28 @@ fn frames_past_the_stop_decoded_for_their_led_alone_change_nothing() {
     }
 }
 
+/// A well-formed PNG of `png`'s header and half its compressed image data
+/// (one IDAT chunk, its CRC right): its first rows decode, not all of them.
+fn half_its_image_data(png: &[u8]) -> Vec<u8> {
+    let (mut at, mut idat) = (8, Vec::new());
+    while at + 12 <= png.len() {
+        let len = u32::from_be_bytes(png[at..at + 4].try_into().unwrap()) as usize;
+        if &png[at + 4..at + 8] == b"IDAT" {
+            idat.extend_from_slice(&png[at + 8..at + 8 + len]);
+        }
+        at += 12 + len;
+    }
+    let half = &idat[..idat.len() / 2];
+    let mut out = png[..33].to_vec();
+    out.extend_from_slice(&(half.len() as u32).to_be_bytes());
+    let mut chunk = b"IDAT".to_vec();
+    chunk.extend_from_slice(half);
+    out.extend_from_slice(&chunk);
+    out.extend_from_slice(&crc32fast::hash(&chunk).to_be_bytes());
+    out.extend_from_slice(&png[png.len() - 12..]);
+    out
+}
+
 #[test]
 fn a_frame_damaged_below_its_led_is_corrupt_also_when_traced_late() {
     let samples = Path::new(env!("CARGO_MANIFEST_DIR")).join("data-samples");
@@ -325,17 +347,22 @@ fn a_frame_damaged_below_its_led_is_corrupt_also_when_traced_late() {
     let root = dir.path().join("data");
     std::fs::create_dir_all(root.join("runs")).unwrap();
     std::fs::copy(samples.join("setup.toml"), root.join("setup.toml")).unwrap();
-    let id = "u360_r01";
+    let id = "u090_r01";
     common::copy_dir(&samples.join("runs").join(id), &root.join("runs").join(id));
-    // Frame 20 (of 30; the LED lights at frame 8, the motor stops at 27)
-    // cut in half: its rows down to the LED still decode.
-    let frame = root.join("runs").join(id).join("frames/frame_000020.png");
-    let bytes = std::fs::read(&frame).unwrap();
-    std::fs::write(&frame, &bytes[..bytes.len() / 2]).unwrap();
+    // Of its 89 frames (the LED lights at frame 8, the motor stops at 84),
+    // frame 60 cut in half, and frame 66 a well-formed PNG of half its
+    // compressed rows: the LED's rows of the second still decode.
+    let frame = |k: usize| root.join(format!("runs/{id}/frames/frame_{k:06}.png"));
+    let bytes = std::fs::read(frame(60)).unwrap();
+    std::fs::write(frame(60), &bytes[..bytes.len() / 2]).unwrap();
+    let bytes = std::fs::read(frame(66)).unwrap();
+    std::fs::write(frame(66), half_its_image_data(&bytes)).unwrap();
     let whole = MeasureSettings {
         whole_frames: true,
         ..MeasureSettings::default()
     };
+    // Every frame from 55 on decoded for its LED while streaming, those
+    // up to the stop then traced.
     let short = MeasureSettings {
         stop_margin_frames: -30,
         ..MeasureSettings::default()
@@ -343,20 +370,22 @@ fn a_frame_damaged_below_its_led_is_corrupt_also_when_traced_late() {
     let mut lengths = Vec::new();
     for settings in [whole, short] {
         let m = measured(&root, id, &settings);
-        let f = m.frames.iter().find(|f| f.index == 20).unwrap();
-        assert!(f.flags.contains(&Flag::Corrupt), "{:?}", f.flags);
+        for k in [60, 66] {
+            let f = m.frames.iter().find(|f| f.index == k).unwrap();
+            assert!(f.flags.contains(&Flag::Corrupt), "frame {k}: {:?}", f.flags);
+        }
         assert!(
             m.warnings
                 .iter()
-                .any(|w| w.contains("1 frame(s) cannot be decoded") && w.contains("frame 20:")),
+                .any(|w| w.contains("2 frame(s) cannot be decoded") && w.contains("[60, 66]")),
             "{:?}",
             m.warnings
         );
         lengths.push(m.frames.iter().filter(|f| f.length_mm.is_some()).count());
     }
-    // The others traced alike: the damaged frame's LED, read in the second
-    // case, moves the switch-on a little, not what is traced.
-    assert!(lengths[0] >= 15 && lengths[0] == lengths[1], "{lengths:?}");
+    // The others traced alike: frame 66's LED, read in the second case,
+    // moves the switch-on a little, not what is traced.
+    assert!(lengths[0] >= 60 && lengths[0] == lengths[1], "{lengths:?}");
 }
 
 #[test]

@@ -614,70 +614,70 @@ pub fn read_frame_file(
 }
 
 /// The first `rows` rows of a PNG frame, for what lies in them alone (the
-/// LED of a frame past the motor's stop): its rows are inflated and
-/// unfiltered only down to there, its samples the same as
+/// LED of a frame past the motor's stop, the rows the views need): only
+/// they are inflated and unfiltered, their samples the same as
 /// [`decode_frame`]'s. Returns the frame of those rows (its height `rows`,
 /// or the file's own if smaller) and the file's height (px); `None` when
 /// the file is not a PNG of 8- or 16-bit grey without interlacing or
-/// transparency, for [`decode_frame`] to decode whole. Damage past those
-/// rows goes unseen.
+/// transparency, for [`decode_frame`] to decode whole. The file's chunks
+/// are still read to their end and their CRCs checked, but damage to the
+/// compressed rows past those goes unseen.
 pub fn decode_frame_top(
     bytes: &[u8],
     path: &Path,
     index: usize,
     rows: u32,
 ) -> Result<Option<(Frame, u32)>, RecordingError> {
-    if matches!(
+    // The IHDR chunk is first, 13 bytes: width, height, depth, colour
+    // type, compression, filter, interlace.
+    const IHDR: [u8; 8] = [0, 0, 0, 13, b'I', b'H', b'D', b'R'];
+    let tiff = matches!(
         path.extension().and_then(|e| e.to_str()),
         Some("tif" | "tiff")
-    ) {
+    );
+    if tiff || bytes.len() < 33 || bytes[8..16] != IHDR || bytes[28] != 0 {
         return Ok(None);
     }
+    let height = u32::from_be_bytes([bytes[20], bytes[21], bytes[22], bytes[23]]);
+    let rows = rows.min(height);
+    if rows == 0 {
+        return Ok(None);
+    }
+    // Read as the PNG of its first rows: the same bytes but for the height
+    // its IHDR declares (and that chunk's CRC). png ignores the compressed
+    // data past the rows declared, as libpng does; asked for its first rows
+    // row by row, it inflated 32 KB past each one it handed out (it
+    // unfilters in place, behind the inflater's window): most of a small
+    // frame, 144 us of 248 for data-samples' LED.
+    let mut top = bytes.to_vec();
+    top[20..24].copy_from_slice(&rows.to_be_bytes());
+    let crc = crc32fast::hash(&top[12..29]);
+    top[29..33].copy_from_slice(&crc.to_be_bytes());
     let err = |e: png::DecodingError| RecordingError::Frame {
         path: path.to_path_buf(),
         frame: index,
         message: format!("cannot decode the PNG: {e}"),
     };
-    let mut decoder = png::Decoder::new(std::io::Cursor::new(bytes));
+    let mut decoder = png::Decoder::new(std::io::Cursor::new(&top[..]));
     // As `image` reads a PNG: low depths and palettes expanded, 16 bits
-    // kept (big-endian in the rows).
+    // kept (big-endian).
     decoder.set_transformations(png::Transformations::EXPAND);
     let mut reader = decoder.read_info().map_err(err)?;
-    let (width, height) = (reader.info().width, reader.info().height);
-    if reader.info().interlaced || width == 0 {
-        return Ok(None);
-    }
-    let rows = rows.min(height);
-    let w = width as usize;
-    let missing = || RecordingError::Frame {
-        path: path.to_path_buf(),
-        frame: index,
-        message: format!("the PNG ends before its row {rows}"),
-    };
-    let samples = match reader.output_color_type() {
-        (png::ColorType::Grayscale, png::BitDepth::Eight) => {
-            let mut s = vec![0u8; w * rows as usize];
-            for row in s.chunks_exact_mut(w) {
-                reader.read_row(row).map_err(err)?.ok_or_else(missing)?;
-            }
-            Samples::Eight(s)
-        }
-        (png::ColorType::Grayscale, png::BitDepth::Sixteen) => {
-            let mut s = Vec::with_capacity(w * rows as usize);
-            let mut row = vec![0u8; 2 * w];
-            for _ in 0..rows {
-                reader
-                    .read_row(&mut row)
-                    .map_err(err)?
-                    .ok_or_else(missing)?;
-                s.extend(
-                    row.chunks_exact(2)
-                        .map(|b| u16::from_be_bytes([b[0], b[1]])),
-                );
-            }
-            Samples::Sixteen(s)
-        }
+    let width = reader.info().width;
+    let depth = match reader.output_color_type() {
+        (png::ColorType::Grayscale, png::BitDepth::Eight) => 1,
+        (png::ColorType::Grayscale, png::BitDepth::Sixteen) => 2,
         _ => return Ok(None),
+    };
+    let mut data = vec![0u8; width as usize * rows as usize * depth];
+    reader.next_frame(&mut data).map_err(err)?;
+    let samples = match depth {
+        1 => Samples::Eight(data),
+        _ => Samples::Sixteen(
+            data.chunks_exact(2)
+                .map(|b| u16::from_be_bytes([b[0], b[1]]))
+                .collect(),
+        ),
     };
     Ok(Some((
         Frame {
@@ -808,6 +808,44 @@ mod tests {
                     (Samples::Sixteen(a), Samples::Sixteen(b)) => assert_eq!(a[..], b[..n]),
                     _ => panic!("the depths differ"),
                 }
+            }
+        }
+    }
+
+    /// A grey PNG of `depth` bits written with png itself, its image data
+    /// in IDAT chunks of at most `chunk` bytes.
+    fn grey_png(w: u32, h: u32, depth: png::BitDepth, data: &[u8], chunk: usize) -> Vec<u8> {
+        let mut bytes = Vec::new();
+        let mut e = png::Encoder::new(&mut bytes, w, h);
+        e.set_color(png::ColorType::Grayscale);
+        e.set_depth(depth);
+        let mut writer = e.write_header().unwrap();
+        let mut stream = writer.stream_writer_with_size(chunk).unwrap();
+        std::io::Write::write_all(&mut stream, data).unwrap();
+        stream.finish().unwrap();
+        drop(writer);
+        bytes
+    }
+
+    #[test]
+    fn a_frames_top_rows_are_also_those_of_low_depths_and_of_many_chunks() {
+        let (w, h) = (40u32, 50u32);
+        // 4 bits a pixel: two a byte, 20 bytes a row.
+        let four: Vec<u8> = (0..20 * h).map(|i| (i * 37 % 256) as u8).collect();
+        let sixteen: Vec<u8> = (0..2 * w * h).map(|i| (i * 91 % 253) as u8).collect();
+        let path = Path::new("frame_000001.png");
+        for bytes in [
+            grey_png(w, h, png::BitDepth::Four, &four, 1 << 20),
+            grey_png(w, h, png::BitDepth::Sixteen, &sixteen, 97),
+        ] {
+            let (whole, _) = decode_frame(&bytes, path, 1).unwrap();
+            let (top, height) = decode_frame_top(&bytes, path, 1, 7).unwrap().unwrap();
+            assert_eq!((top.height, height), (7, h));
+            let n = (w * 7) as usize;
+            match (&top.samples, &whole.samples) {
+                (Samples::Eight(a), Samples::Eight(b)) => assert_eq!(a[..], b[..n]),
+                (Samples::Sixteen(a), Samples::Sixteen(b)) => assert_eq!(a[..], b[..n]),
+                _ => panic!("the depths differ"),
             }
         }
     }
