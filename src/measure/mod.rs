@@ -241,7 +241,8 @@ pub struct RunMeasurement {
 
 /// One frame after the parallel step of the streaming.
 struct Decoded {
-    /// The frame, or only its rows down to the LED's ROI past the stop.
+    /// The frame, or only its first rows: down to the LED's ROI past the
+    /// stop, else down to the last row a view or the LED needs.
     frame: Frame,
     /// The frame's width and height (px).
     size: (u32, u32),
@@ -348,7 +349,8 @@ pub fn measure_run(
         })?;
     let sync_offset_s = daq.edge.time_s - video_edge.time_s;
     // Frames from time zero on, every `trace_every`-th: their exposures'
-    // mean forces and the motor's stop in one more read of the log.
+    // mean forces in one more read of the log (and the motor's stop, if
+    // not found before the frames).
     let fps = setup.camera.fps;
     let times: Vec<(usize, f64)> = (0..streamed.traces.len())
         .map(|k| (k, k as f64 / fps - video_edge.time_s))
@@ -768,11 +770,16 @@ fn decode_chunk(
             };
             let crop =
                 !st.settings.whole_frames && (past_stop || st.size.is_some_and(|(_, h)| rows < h));
-            // Rows that are flat leave whether the frame is flat to all of it.
-            let top = match crop {
-                true => recording::decode_frame_top(&bytes, &path, k, rows)?
-                    .filter(|(top, _)| !is_flat(top)),
-                false => None,
+            // Rows that are flat leave whether the frame is flat to all of
+            // it, and a frame whose first rows cannot be decoded is decoded
+            // whole, which says why (the same message either way).
+            let top = if crop {
+                recording::decode_frame_top(&bytes, &path, k, rows)
+                    .ok()
+                    .flatten()
+                    .filter(|(top, _)| !is_flat(top))
+            } else {
+                None
             };
             let cropped = top.is_some();
             let (mut frame, size, note, flat) = match top {

@@ -589,18 +589,8 @@ pub fn read_frame(files: &RunFiles, index: usize) -> Result<(Frame, FrameNote), 
     decode_frame(&bytes, &path, index)
 }
 
-/// [`read_frame`], and the frame file's size and BLAKE3 hash from the same
-/// bytes, for provenance: a frame is read once.
-pub fn read_frame_hashed(
-    files: &RunFiles,
-    index: usize,
-) -> Result<(Frame, FrameNote, FileHash), RecordingError> {
-    let (path, bytes, hash) = read_frame_file(files, index)?;
-    let (frame, note) = decode_frame(&bytes, &path, index)?;
-    Ok((frame, note, hash))
-}
-
-/// A frame file's path and bytes, undecoded, with its size and BLAKE3 hash.
+/// A frame file's path and bytes, undecoded, with its size and BLAKE3 hash
+/// from those bytes, for provenance: a frame is read once.
 pub fn read_frame_file(
     files: &RunFiles,
     index: usize,

@@ -568,8 +568,8 @@ fn darkness_threshold(
         .filter(|r| (r - first + NOISE_BAND_EVERY / 2) % NOISE_BAND_EVERY < NOISE_BAND_ROWS)
     {
         // The even columns, a piece at a time (LANES is even: a piece's
-        // even lanes are even columns), but those ignored.
-        // The row's columns but its ignored span, as one or two ranges.
+        // even lanes are even columns), but those ignored: the row's
+        // columns less its ignored span are one or two ranges.
         let ignore = &spec.ignore[r];
         let kept = if ignore.is_empty() {
             [0..wu, 0..0]
@@ -702,7 +702,7 @@ pub fn local_quadratic(points: &[[f64; 2]], half: usize) -> Vec<[f64; 2]> {
         }
         // The last window's sums of powers and determinant: most windows
         // have the same extent about their row as the one before.
-        let mut last: Option<((i64, i64), [f64; 5], f64)> = None;
+        let mut cached: Option<((i64, i64), [f64; 5], f64)> = None;
         for i in 0..run.len() {
             // Steep wire: col changes fast with row, and a quadratic in row
             // fits it over fewer rows.
@@ -754,12 +754,12 @@ pub fn local_quadratic(points: &[[f64; 2]], half: usize) -> Vec<[f64; 2]> {
                     - a[0][1] * (a[1][0] * a[2][2] - a[1][2] * a[2][0])
                     + a[0][2] * (a[1][0] * a[2][1] - a[1][1] * a[2][0])
             };
-            let (s, full) = match last {
+            let (s, full) = match cached {
                 Some((e, s, full)) if e == extent => (s, full),
                 _ => {
                     let s = power_sums(extent.0, extent.1);
                     let full = det([[s[0], s[1], s[2]], [s[1], s[2], s[3]], [s[2], s[3], s[4]]]);
-                    last = Some((extent, s, full));
+                    cached = Some((extent, s, full));
                     (s, full)
                 }
             };
