@@ -2,7 +2,7 @@
 //! force, the centreline in both views, the tip, the extruded length and
 //! the speed, and overhangs flagged.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 // Only its copy_dir here.
@@ -283,6 +283,36 @@ fn measured(root: &Path, id: &str, settings: &MeasureSettings) -> RunMeasurement
     measure::measure_run(&dataset, id, settings, &|_| {}).unwrap()
 }
 
+/// Every frame decoded whole.
+fn whole_frames() -> MeasureSettings {
+    MeasureSettings {
+        whole_frames: true,
+        ..MeasureSettings::default()
+    }
+}
+
+/// The stop placed 30 frames early while streaming: the frames it left
+/// out up to the stop must be traced afterwards.
+fn stop_placed_early() -> MeasureSettings {
+    MeasureSettings {
+        stop_margin_frames: -30,
+        ..MeasureSettings::default()
+    }
+}
+
+/// A copy of data-samples' run `id` alone, its setup.toml edited by `edit`:
+/// (the temporary folder, the campaign in it).
+fn sample_run(id: &str, edit: impl FnOnce(String) -> String) -> (tempfile::TempDir, PathBuf) {
+    let samples = Path::new(env!("CARGO_MANIFEST_DIR")).join("data-samples");
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("data");
+    std::fs::create_dir_all(root.join("runs")).unwrap();
+    let setup = std::fs::read_to_string(samples.join("setup.toml")).unwrap();
+    std::fs::write(root.join("setup.toml"), edit(setup)).unwrap();
+    common::copy_dir(&samples.join("runs").join(id), &root.join("runs").join(id));
+    (dir, root)
+}
+
 /// The whole measurement, but for how many frames were decoded only for
 /// their LED or only down to their ROIs.
 fn all_but_led_only(m: &RunMeasurement) -> String {
@@ -294,20 +324,10 @@ fn all_but_led_only(m: &RunMeasurement) -> String {
 #[test]
 fn frames_past_the_stop_decoded_for_their_led_alone_change_nothing() {
     let samples = Path::new(env!("CARGO_MANIFEST_DIR")).join("data-samples");
-    let whole = MeasureSettings {
-        whole_frames: true,
-        ..MeasureSettings::default()
-    };
-    // A stop placed 30 frames early while streaming: the frames it left
-    // out must be traced afterwards.
-    let short = MeasureSettings {
-        stop_margin_frames: -30,
-        ..MeasureSettings::default()
-    };
     for id in ["u090_r01", "u360_r01"] {
-        let all = measured(&samples, id, &whole);
+        let all = measured(&samples, id, &whole_frames());
         let usual = measured(&samples, id, &MeasureSettings::default());
-        let early = measured(&samples, id, &short);
+        let early = measured(&samples, id, &stop_placed_early());
         assert_eq!(all.frames_led_only, 0);
         // Every frame past the last one at or before the stop.
         let last = all.frames.last().unwrap().index;
@@ -342,13 +362,8 @@ fn half_its_image_data(png: &[u8]) -> Vec<u8> {
 
 #[test]
 fn a_frame_damaged_below_its_led_is_corrupt_also_when_traced_late() {
-    let samples = Path::new(env!("CARGO_MANIFEST_DIR")).join("data-samples");
-    let dir = tempfile::tempdir().unwrap();
-    let root = dir.path().join("data");
-    std::fs::create_dir_all(root.join("runs")).unwrap();
-    std::fs::copy(samples.join("setup.toml"), root.join("setup.toml")).unwrap();
     let id = "u090_r01";
-    common::copy_dir(&samples.join("runs").join(id), &root.join("runs").join(id));
+    let (_dir, root) = sample_run(id, |setup| setup);
     // Of its 89 frames (the LED lights at frame 8, the motor stops at 84),
     // frame 60 cut in half, and frame 66 a well-formed PNG of half its
     // compressed rows: the LED's rows of the second still decode.
@@ -357,18 +372,10 @@ fn a_frame_damaged_below_its_led_is_corrupt_also_when_traced_late() {
     std::fs::write(frame(60), &bytes[..bytes.len() / 2]).unwrap();
     let bytes = std::fs::read(frame(66)).unwrap();
     std::fs::write(frame(66), half_its_image_data(&bytes)).unwrap();
-    let whole = MeasureSettings {
-        whole_frames: true,
-        ..MeasureSettings::default()
-    };
-    // Every frame from 55 on decoded for its LED while streaming, those
-    // up to the stop then traced.
-    let short = MeasureSettings {
-        stop_margin_frames: -30,
-        ..MeasureSettings::default()
-    };
+    // With the stop placed early, every frame from 55 on decoded for its
+    // LED while streaming, those up to the stop then traced.
     let mut lengths = Vec::new();
-    for settings in [whole, short] {
+    for settings in [whole_frames(), stop_placed_early()] {
         let m = measured(&root, id, &settings);
         for k in [60, 66] {
             let f = m.frames.iter().find(|f| f.index == k).unwrap();
@@ -391,23 +398,15 @@ fn a_frame_damaged_below_its_led_is_corrupt_also_when_traced_late() {
 #[test]
 fn frames_taller_than_their_views_decoded_down_to_them_change_nothing() {
     // data-samples' fast run, its views ending at row 250 of 322.
-    let samples = Path::new(env!("CARGO_MANIFEST_DIR")).join("data-samples");
-    let dir = tempfile::tempdir().unwrap();
-    let root = dir.path().join("data");
-    std::fs::create_dir_all(root.join("runs")).unwrap();
-    let setup = std::fs::read_to_string(samples.join("setup.toml")).unwrap();
-    let short = setup
-        .replace("roi = [0, 0, 96, 322]", "roi = [0, 0, 96, 250]")
-        .replace("roi = [96, 0, 96, 322]", "roi = [96, 0, 96, 250]");
-    assert_eq!(short.matches(", 250]").count(), 2);
-    std::fs::write(root.join("setup.toml"), short).unwrap();
     let id = "u360_r01";
-    common::copy_dir(&samples.join("runs").join(id), &root.join("runs").join(id));
-    let whole = MeasureSettings {
-        whole_frames: true,
-        ..MeasureSettings::default()
-    };
-    let all = measured(&root, id, &whole);
+    let (_dir, root) = sample_run(id, |setup| {
+        let short = setup
+            .replace("roi = [0, 0, 96, 322]", "roi = [0, 0, 96, 250]")
+            .replace("roi = [96, 0, 96, 322]", "roi = [96, 0, 96, 250]");
+        assert_eq!(short.matches(", 250]").count(), 2);
+        short
+    });
+    let all = measured(&root, id, &whole_frames());
     let usual = measured(&root, id, &MeasureSettings::default());
     assert_eq!((all.frames_cropped, all.frames_led_only), (0, 0));
     // All but the first chunk's (frame 0 tells the frames' height).
