@@ -652,19 +652,21 @@ fn bench_vision(data: &std::path::Path, out: &std::path::Path) -> anyhow::Result
     use spaghetti::bench::vision;
     let dataset = spaghetti::recording::Dataset::open(data)?;
     println!(
-        "{:>7} {:>7} {:>12} {:>12} {:>7}",
-        "threads", "frames", "decode f/s", "vision f/s", "ratio"
+        "{:>7} {:>7} {:>12} {:>12} {:>7} {:>14} {:>15}",
+        "threads", "frames", "decode f/s", "vision f/s", "ratio", "untraced f/s", "untraced ratio"
     );
     let mut rows = Vec::new();
     for threads in [1, 2] {
         let r = vision::bench_vision(&dataset, threads, 5).map_err(anyhow::Error::msg)?;
         println!(
-            "{:>7} {:>7} {:>12.0} {:>12.0} {:>7.2}",
+            "{:>7} {:>7} {:>12.0} {:>12.0} {:>7.2} {:>14.0} {:>15.2}",
             r.threads,
             r.frames,
             r.decode_fps,
             r.vision_fps,
-            r.ratio()
+            r.ratio(),
+            r.untraced_fps,
+            r.untraced_ratio
         );
         rows.push(r);
     }
@@ -677,6 +679,8 @@ fn bench_vision(data: &std::path::Path, out: &std::path::Path) -> anyhow::Result
             "decode_frames_per_s",
             "vision_frames_per_s",
             "ratio",
+            "untraced_frames_per_s",
+            "untraced_ratio",
         ],
         rows.iter().map(|r| {
             vec![
@@ -685,6 +689,8 @@ fn bench_vision(data: &std::path::Path, out: &std::path::Path) -> anyhow::Result
                 format!("{:.1}", r.decode_fps),
                 format!("{:.1}", r.vision_fps),
                 format!("{:.3}", r.ratio()),
+                format!("{:.1}", r.untraced_fps),
+                format!("{:.3}", r.untraced_ratio),
             ]
         }),
     )?;

@@ -420,3 +420,27 @@ fn frames_taller_than_their_views_decoded_down_to_them_change_nothing() {
     // The views' rows are what is traced: the wire is followed to row 250.
     assert!(all.frames.iter().any(|f| f.traces[0].points.len() > 200));
 }
+
+#[test]
+fn the_untraced_floor_of_bench_vision_does_all_but_the_tracing() {
+    let samples = Path::new(env!("CARGO_MANIFEST_DIR")).join("data-samples");
+    for id in ["u090_r01", "u360_r01"] {
+        let usual = measured(&samples, id, &MeasureSettings::default());
+        let floor = measured(&samples, id, &spaghetti::bench::vision::untraced());
+        // No frame traced, nor measured.
+        assert!(
+            floor.frames.is_empty(),
+            "{id}: {} frames",
+            floor.frames.len()
+        );
+        assert!(usual.frames.len() > 10);
+        // Every file read and hashed, the frames past the stop decoded for
+        // their LED as usual, and the LED and the stop found the same.
+        assert_eq!(floor.file_hashes, usual.file_hashes, "{id}");
+        assert_eq!(floor.frames_decoded, usual.frames_decoded);
+        assert_eq!(floor.frames_led_only, usual.frames_led_only);
+        assert!(floor.frames_led_only > 0, "{id}");
+        assert_eq!(floor.sync_offset_s, usual.sync_offset_s);
+        assert_eq!(floor.stop_time_s, usual.stop_time_s);
+    }
+}

@@ -1,7 +1,8 @@
-//! Frames per second for decoding alone, and for decoding plus the whole
+//! Frames per second for decoding alone, for decoding plus the whole
 //! vision stage (the run's measurement: LED, background, tracing, force),
-//! on a given number of threads, with the runs in parallel as the pipeline
-//! measures them.
+//! and for that stage with no frame traced (its floor: what the tracer's
+//! cost is added to), on a given number of threads, with the runs in
+//! parallel as the pipeline measures them.
 
 use std::time::Instant;
 
@@ -21,11 +22,18 @@ pub struct VisionRow {
     pub decode_fps: f64,
     /// The whole measurement of every run (frames/s).
     pub vision_fps: f64,
+    /// The same with no frame traced (frames/s): every frame still read,
+    /// hashed and decoded, its LED read, the background made and the log
+    /// read, as [`MeasureSettings::trace_every`] leaves them.
+    pub untraced_fps: f64,
     /// The vision stage's rate over the decode-only rate: the median over
     /// the repeats of the ratio of each repeat's two timings, taken one
     /// after the other (the machine's load changes less within a pair
     /// than between the best of each).
     pub ratio: f64,
+    /// The untraced stage's rate over the decode-only rate, as `ratio`:
+    /// the most `ratio` could be with a tracer that cost nothing.
+    pub untraced_ratio: f64,
 }
 
 impl VisionRow {
@@ -48,6 +56,27 @@ pub fn decode_all(runs: &[recording::RunFiles]) -> Result<(), String> {
         .map_err(|e| e.to_string())
 }
 
+/// The vision stage's settings with no frame traced: every frame is still
+/// read, hashed and decoded (the frames past the stop down to the LED, as
+/// usual), the LED placed, the background made and the log read. No frame
+/// but frame 0 is a multiple of `trace_every`, and frame 0 is before the
+/// LED, never traced.
+pub fn untraced() -> MeasureSettings {
+    MeasureSettings {
+        trace_every: usize::MAX,
+        ..MeasureSettings::default()
+    }
+}
+
+/// Every run measured, with `settings`.
+fn measure_all(dataset: &Dataset, settings: &MeasureSettings) -> Result<(), String> {
+    dataset
+        .run_ids
+        .par_iter()
+        .try_for_each(|id| measure::measure_run(dataset, id, settings, &|_| {}).map(|_| ()))
+        .map_err(|e| e.to_string())
+}
+
 /// Measure on `threads` threads; the best of `repeats` timings of each,
 /// and the median of the repeats' ratios.
 pub fn bench_vision(
@@ -65,30 +94,31 @@ pub fn bench_vision(
         .map(|id| recording::open_run(dataset, id).map_err(|e| e.to_string()))
         .collect::<Result<_, _>>()?;
     let frames: usize = runs.iter().map(|r| r.frame_count).sum();
-    let (mut decode, mut vision) = (f64::INFINITY, f64::INFINITY);
-    let mut ratios = Vec::new();
+    let untraced = untraced();
+    let time = |work: &(dyn Fn() -> Result<(), String> + Sync)| -> Result<f64, String> {
+        let t = Instant::now();
+        pool.install(work)?;
+        Ok(t.elapsed().as_secs_f64())
+    };
+    let (mut decode, mut vision, mut floor) = (f64::INFINITY, f64::INFINITY, f64::INFINITY);
+    let (mut ratios, mut floor_ratios) = (Vec::new(), Vec::new());
     for _ in 0..repeats.max(1) {
-        let t = Instant::now();
-        pool.install(|| decode_all(&runs))?;
-        let this_decode = t.elapsed().as_secs_f64();
+        let this_decode = time(&|| decode_all(&runs))?;
+        let this_vision = time(&|| measure_all(dataset, &MeasureSettings::default()))?;
+        let this_floor = time(&|| measure_all(dataset, &untraced))?;
         decode = decode.min(this_decode);
-        let t = Instant::now();
-        pool.install(|| {
-            runs.par_iter().try_for_each(|r| {
-                measure::measure_run(dataset, &r.id, &MeasureSettings::default(), &|_| {})
-                    .map(|_| ())
-            })
-        })
-        .map_err(|e| e.to_string())?;
-        let this_vision = t.elapsed().as_secs_f64();
         vision = vision.min(this_vision);
+        floor = floor.min(this_floor);
         ratios.push(this_decode / this_vision);
+        floor_ratios.push(this_decode / this_floor);
     }
     Ok(VisionRow {
         threads,
         frames,
         decode_fps: frames as f64 / decode,
         vision_fps: frames as f64 / vision,
+        untraced_fps: frames as f64 / floor,
         ratio: crate::stats::median(&ratios),
+        untraced_ratio: crate::stats::median(&floor_ratios),
     })
 }
