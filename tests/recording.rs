@@ -444,3 +444,44 @@ fn the_untraced_floor_of_bench_vision_does_all_but_the_tracing() {
         assert_eq!(floor.stop_time_s, usual.stop_time_s);
     }
 }
+
+#[test]
+fn random_rigs_with_frames_taller_than_their_views_decode_down_to_them_alone() {
+    // Random rigs' views span their frames: here a strip of rows below
+    // them, and for every other rig the LED in it, so that the rows a
+    // frame is decoded down to are the views' or the LED's.
+    for seed in 1..=4u64 {
+        let mut cfg = synth::rig::random_rig(seed);
+        let fastest = cfg.campaign.speeds_mm_s[2];
+        cfg.campaign.speeds_mm_s = vec![fastest];
+        cfg.campaign.repeats = 1;
+        let views_h = cfg.camera.height;
+        let strip = 20 + (seed as u32 * 23) % 60;
+        cfg.camera.height += strip;
+        let led_in_strip = seed % 2 == 0;
+        if led_in_strip {
+            let led = &mut cfg.camera.led_roi;
+            led.row = views_h + strip - led.height - 2;
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let root = dir.path().join("campaign");
+        synth::write_campaign(&cfg, seed, "test", &root, &spaghetti::pipeline::Silent).unwrap();
+        let id = Dataset::open(&root).unwrap().run_ids[0].clone();
+        let all = measured(&root, &id, &whole_frames());
+        let usual = measured(&root, &id, &MeasureSettings::default());
+        let chunk = MeasureSettings::default().chunk_frames;
+        let parted = usual.frames_cropped + usual.frames_led_only;
+        assert_eq!(parted, usual.frames_decoded - chunk, "rig {seed}");
+        assert!(usual.frames_cropped > 0, "rig {seed}");
+        assert_eq!(
+            all_but_led_only(&usual),
+            all_but_led_only(&all),
+            "rig {seed}"
+        );
+        // What is measured is the wire, down the views.
+        assert!(
+            all.frames.iter().filter(|f| f.length_mm.is_some()).count() > 10,
+            "rig {seed} (LED in the strip: {led_in_strip})"
+        );
+    }
+}
