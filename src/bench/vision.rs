@@ -102,10 +102,24 @@ pub fn bench_vision(
     };
     let (mut decode, mut vision, mut floor) = (f64::INFINITY, f64::INFINITY, f64::INFINITY);
     let (mut ratios, mut floor_ratios) = (Vec::new(), Vec::new());
-    for _ in 0..repeats.max(1) {
+    for repeat in 0..repeats.max(1) {
         let this_decode = time(&|| decode_all(&runs))?;
-        let this_vision = time(&|| measure_all(dataset, &MeasureSettings::default()))?;
-        let this_floor = time(&|| measure_all(dataset, &untraced))?;
+        // The two measurements in turn second and third after the decoding
+        // (the machine's load drifts within a repeat too).
+        let vision_first = repeat % 2 == 0;
+        let first = if vision_first {
+            MeasureSettings::default()
+        } else {
+            untraced
+        };
+        let second = if vision_first {
+            untraced
+        } else {
+            MeasureSettings::default()
+        };
+        let a = time(&|| measure_all(dataset, &first))?;
+        let b = time(&|| measure_all(dataset, &second))?;
+        let (this_vision, this_floor) = if vision_first { (a, b) } else { (b, a) };
         decode = decode.min(this_decode);
         vision = vision.min(this_vision);
         floor = floor.min(this_floor);
