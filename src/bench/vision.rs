@@ -27,9 +27,9 @@ pub struct VisionRow {
     /// read, as [`MeasureSettings::trace_every`] leaves them.
     pub untraced_fps: f64,
     /// The vision stage's rate over the decode-only rate: the median over
-    /// the repeats of the ratio of each repeat's two timings, taken one
-    /// after the other (the machine's load changes less within a pair
-    /// than between the best of each).
+    /// the repeats of the ratio of each repeat's decoding and measuring
+    /// times, taken within the repeat (the machine's load changes less
+    /// within a repeat than between the best of each).
     pub ratio: f64,
     /// The untraced stage's rate over the decode-only rate, as `ratio`:
     /// the most `ratio` could be with a tracer that cost nothing.
