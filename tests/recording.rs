@@ -277,7 +277,7 @@ fn overhanging_wire_is_flagged() {
     assert!(steep < 0.15, "steep rows: RMS {steep} px");
 }
 
-/// A run of data-samples measured with `settings`.
+/// Run `id` of the campaign at `root`, measured with `settings`.
 fn measured(root: &Path, id: &str, settings: &MeasureSettings) -> RunMeasurement {
     let dataset = Dataset::open(root).unwrap();
     measure::measure_run(&dataset, id, settings, &|_| {}).unwrap()
@@ -315,7 +315,7 @@ fn sample_run(id: &str, edit: impl FnOnce(String) -> String) -> (tempfile::TempD
 
 /// The whole measurement, but for how many frames were decoded only for
 /// their LED or only down to their ROIs.
-fn all_but_led_only(m: &RunMeasurement) -> String {
+fn all_but_partial_decodes(m: &RunMeasurement) -> String {
     let mut m = m.clone();
     (m.frames_led_only, m.frames_cropped) = (0, 0);
     format!("{m:?}")
@@ -333,8 +333,16 @@ fn frames_past_the_stop_decoded_for_their_led_alone_change_nothing() {
         let last = all.frames.last().unwrap().index;
         assert_eq!(usual.frames_led_only, all.frames_decoded - 1 - last, "{id}");
         assert!(early.frames_led_only > usual.frames_led_only + 5);
-        assert_eq!(all_but_led_only(&usual), all_but_led_only(&all), "{id}");
-        assert_eq!(all_but_led_only(&early), all_but_led_only(&all), "{id}");
+        assert_eq!(
+            all_but_partial_decodes(&usual),
+            all_but_partial_decodes(&all),
+            "{id}"
+        );
+        assert_eq!(
+            all_but_partial_decodes(&early),
+            all_but_partial_decodes(&all),
+            "{id}"
+        );
     }
 }
 
@@ -416,7 +424,10 @@ fn frames_taller_than_their_views_decoded_down_to_them_change_nothing() {
         usual.frames_cropped + usual.frames_led_only,
         usual.frames_decoded - chunk
     );
-    assert_eq!(all_but_led_only(&usual), all_but_led_only(&all));
+    assert_eq!(
+        all_but_partial_decodes(&usual),
+        all_but_partial_decodes(&all)
+    );
     // The views' rows are what is traced: the wire is followed to row 250.
     assert!(all.frames.iter().any(|f| f.traces[0].points.len() > 200));
 }
@@ -474,8 +485,8 @@ fn random_rigs_with_frames_taller_than_their_views_decode_down_to_them_alone() {
         assert_eq!(parted, usual.frames_decoded - chunk, "rig {seed}");
         assert!(usual.frames_cropped > 0, "rig {seed}");
         assert_eq!(
-            all_but_led_only(&usual),
-            all_but_led_only(&all),
+            all_but_partial_decodes(&usual),
+            all_but_partial_decodes(&all),
             "rig {seed}"
         );
         // What is measured is the wire, down the views.

@@ -560,13 +560,8 @@ fn trace_late_frames(
     let traced: Vec<(usize, Result<Vec<ViewTrace>, RecordingError>)> = late
         .par_iter()
         .map(|&k| {
-            let traces = recording::read_frame(files, k).map(|(frame, _)| {
-                specs
-                    .iter()
-                    .zip(bg)
-                    .map(|(spec, b)| vision::trace_view(&frame, b, spec, &settings.trace))
-                    .collect()
-            });
+            let traces = recording::read_frame(files, k)
+                .map(|(frame, _)| trace_views(&frame, specs, bg, &settings.trace));
             (k, traces)
         })
         .collect();
@@ -577,6 +572,20 @@ fn trace_late_frames(
         }
     }
     streamed.corrupt.sort_by_key(|c| c.0);
+}
+
+/// Every view of a frame traced on its background.
+fn trace_views(
+    frame: &Frame,
+    specs: &[ViewSpec],
+    bg: &[vision::Background],
+    settings: &vision::TraceSettings,
+) -> Vec<ViewTrace> {
+    specs
+        .iter()
+        .zip(bg)
+        .map(|(spec, b)| vision::trace_view(frame, b, spec, settings))
+        .collect()
 }
 
 /// The run's force (N) against run time (s) from the switch-on to the
@@ -861,11 +870,7 @@ impl Stream<'_> {
 
     /// Both views of a frame traced on the background.
     fn trace(&self, frame: &Frame, bg: &[vision::Background]) -> Vec<ViewTrace> {
-        self.specs
-            .iter()
-            .zip(bg)
-            .map(|(spec, b)| vision::trace_view(frame, b, spec, &self.settings.trace))
-            .collect()
+        trace_views(frame, &self.specs, bg, &self.settings.trace)
     }
 
     /// Take a decoded chunk in frame order: check its size, keep its LED

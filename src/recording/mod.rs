@@ -778,6 +778,15 @@ mod tests {
         bytes
     }
 
+    /// `top`'s samples are `whole`'s first `n`, at the same depth.
+    fn assert_first_samples(top: &Frame, whole: &Frame, n: usize) {
+        match (&top.samples, &whole.samples) {
+            (Samples::Eight(a), Samples::Eight(b)) => assert_eq!(a[..], b[..n]),
+            (Samples::Sixteen(a), Samples::Sixteen(b)) => assert_eq!(a[..], b[..n]),
+            _ => panic!("the depths differ"),
+        }
+    }
+
     #[test]
     fn a_frames_top_rows_are_the_whole_decodes_first_rows() {
         let (w, h) = (37u32, 29u32);
@@ -792,12 +801,7 @@ mod tests {
                 let (top, height) = decode_frame_top(&bytes, path, 3, rows).unwrap().unwrap();
                 let r = rows.min(h) as usize;
                 assert_eq!((top.width, top.height, height), (w, r as u32, h));
-                let n = w as usize * r;
-                match (&top.samples, &whole.samples) {
-                    (Samples::Eight(a), Samples::Eight(b)) => assert_eq!(a[..], b[..n]),
-                    (Samples::Sixteen(a), Samples::Sixteen(b)) => assert_eq!(a[..], b[..n]),
-                    _ => panic!("the depths differ"),
-                }
+                assert_first_samples(&top, &whole, w as usize * r);
             }
         }
     }
@@ -831,12 +835,7 @@ mod tests {
             let (whole, _) = decode_frame(&bytes, path, 1).unwrap();
             let (top, height) = decode_frame_top(&bytes, path, 1, 7).unwrap().unwrap();
             assert_eq!((top.height, height), (7, h));
-            let n = (w * 7) as usize;
-            match (&top.samples, &whole.samples) {
-                (Samples::Eight(a), Samples::Eight(b)) => assert_eq!(a[..], b[..n]),
-                (Samples::Sixteen(a), Samples::Sixteen(b)) => assert_eq!(a[..], b[..n]),
-                _ => panic!("the depths differ"),
-            }
+            assert_first_samples(&top, &whole, (w * 7) as usize);
         }
     }
 

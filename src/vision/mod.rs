@@ -501,13 +501,26 @@ fn view_is_flat<T: Grey>(samples: &[T], width: usize, roi: Roi) -> bool {
 /// dark to trace.
 const MIN_GAIN: f32 = 0.05;
 
+/// The columns between two of [`gain_sample`]'s pixels in a row.
+const GAIN_COL_STEP: usize = 6;
+
+/// The rows of a `w x h` view that [`gain_sample`] takes pixels from, each
+/// with its first column (inside the view): every 3rd row, the first
+/// column shifted from row to row.
+fn gain_rows(w: usize, h: usize) -> impl Iterator<Item = (usize, usize)> {
+    (0..h)
+        .step_by(3)
+        .map(|r| (r, (r / 3) % GAIN_COL_STEP))
+        .filter(move |&(_, first)| first < w)
+}
+
 /// The pixels `(row, col)` of a `w x h` view the frame's gain is measured
 /// on: every 6th pixel of every 3rd row, the columns shifted from row to
 /// row.
 #[inline(always)]
 fn gain_sample(w: usize, h: usize, mut pixel: impl FnMut(usize, usize)) {
-    for r in (0..h).step_by(3) {
-        for c in ((r / 3) % 6..w).step_by(6) {
+    for (r, first) in gain_rows(w, h) {
+        for c in (first..w).step_by(GAIN_COL_STEP) {
             pixel(r, c);
         }
     }
@@ -528,17 +541,13 @@ fn inverse_gain<T: Grey>(
     // The pixels of `gain_sample`, a row at a time (through its closure,
     // a pixel at a time, they cost as much as the median).
     let mut inverse = &background.gain_inverse[..];
-    for r in (0..hu).step_by(3) {
-        let first = (r / 3) % 6;
-        if first >= wu {
-            continue;
-        }
-        let n = (wu - first).div_ceil(6).min(inverse.len());
+    for (r, first) in gain_rows(wu, hu) {
+        let n = (wu - first).div_ceil(GAIN_COL_STEP).min(inverse.len());
         let row = &samples[(r0 + r) * width + c0 + first..][..wu - first];
         let (now, rest) = inverse.split_at(n);
         ratios.extend(
             row.iter()
-                .step_by(6)
+                .step_by(GAIN_COL_STEP)
                 .zip(now)
                 .map(|(p, &inv)| p.grey() * inv),
         );
