@@ -93,8 +93,7 @@ proptest! {
                 // Slow settings stay bounded on this tiny campaign.
                 cfg.simulation.dt = cfg.simulation.dt.map(|dt| dt.max(0.02));
                 cfg.simulation.resolution = cfg.simulation.resolution.min(10.0);
-                let c = pipeline::run(&cfg, &Silent).unwrap();
-                spaghetti::outputs::write(&c, &spaghetti::outputs::OutFolder::lock(&c.config.out).unwrap()).unwrap();
+                pipeline::run_into(&cfg, &Silent, &mut spaghetti::outputs::Output::new()).unwrap();
             }
         }
     }

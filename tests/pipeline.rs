@@ -33,10 +33,10 @@ fn outputs() -> &'static (tempfile::TempDir, Counts) {
             PipelineConfig::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("pipeline.toml"))
                 .unwrap();
         cfg.out = dir.path().join("out");
-        let campaign = pipeline::run(&cfg, &pipeline::Silent).unwrap();
-        spaghetti::outputs::write(
-            &campaign,
-            &spaghetti::outputs::OutFolder::lock(&campaign.config.out).unwrap(),
+        let campaign = pipeline::run_into(
+            &cfg,
+            &pipeline::Silent,
+            &mut spaghetti::outputs::Output::new(),
         )
         .unwrap();
         (dir, campaign.counts())

@@ -13,7 +13,8 @@
 //! a pixel) it must say: a failed run or a campaign-level problem.
 //! Spurious energy before buckling is printed, not held to its target.
 
-use spaghetti::bench::robustness::{score_rig, table_header};
+use spaghetti::bench::robustness::{score_rig, RigScore};
+use spaghetti::bench::table;
 use spaghetti::config::PipelineConfig;
 use spaghetti::pipeline::{self, RunOutcome, Silent};
 use spaghetti::synth::truth::Truth;
@@ -197,11 +198,11 @@ fn a_full_period_exposure_keeps_the_energy_after_buckling() {
 #[test]
 fn random_rigs_meet_the_targets_or_say_why_not() {
     let dir = tempfile::tempdir().unwrap();
-    eprintln!("{}", table_header());
+    eprintln!("{}", table::header::<RigScore>());
     let mut clean = 0;
     for seed in 1..=8 {
         let s = score_rig(seed, dir.path()).unwrap();
-        eprintln!("{}", s.table_line());
+        eprintln!("{}", table::line(&s));
         let says_so = s.runs_ok < s.runs || !s.problems.is_empty();
         assert!(
             s.sync_err_frames <= s.sync_limit_frames + 0.1,

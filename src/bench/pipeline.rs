@@ -4,16 +4,22 @@
 //! centreline, energy, zeta and critical-length errors and the frames per
 //! second of measuring and fitting.
 
+use std::path::Path;
 use std::time::Instant;
+
+use anyhow::Context;
 
 use rayon::prelude::*;
 
+use super::pareto;
+use super::table::{self, Column, Shown, Table};
 use crate::campaign::{friction, scaling};
 use crate::config::{FrictionConfig, ModesConfig, PipelineConfig};
 use crate::measure::MeasureSettings;
 use crate::physics::fit::ModeChoice;
 use crate::physics::RunResult;
-use crate::pipeline::{self, Silent};
+use crate::pipeline;
+use crate::progress::Silent;
 use crate::recording::Dataset;
 use crate::synth::truth::Truth;
 use crate::vision::{BackgroundMethod, Subpixel};
@@ -107,55 +113,166 @@ pub struct Row {
     pub modes_mean: f64,
 }
 
-/// Header of `bench_pipeline.csv`.
-pub const HEADER: [&str; 9] = [
-    "setting",
-    "wall_s",
-    "frames_per_s",
-    "centreline_rms_px",
-    "energy_rel_rms",
-    "zeta_rel_err",
-    "critical_length_abs_err_star",
-    "modes_mean",
-    "default",
-];
+impl Table for Row {
+    const COLUMNS: &'static [Column<Self>] = &[
+        Column {
+            csv: "setting",
+            head: "setting",
+            width: -34,
+            shown: Shown::Plain,
+            value: |r| r.name.as_str().into(),
+        },
+        Column {
+            csv: "wall_s",
+            head: "wall s",
+            width: 8,
+            shown: Shown::Fixed(3),
+            value: |r| r.wall_s.into(),
+        },
+        Column {
+            csv: "frames_per_s",
+            head: "frames/s",
+            width: 8,
+            shown: Shown::Fixed(0),
+            value: |r| r.fps.into(),
+        },
+        Column {
+            csv: "centreline_rms_px",
+            head: "line px",
+            width: 11,
+            shown: Shown::Fixed(4),
+            value: |r| r.centreline_rms_px.into(),
+        },
+        Column {
+            csv: "energy_rel_rms",
+            head: "energy",
+            width: 9,
+            shown: Shown::Fixed(4),
+            value: |r| r.energy_rel_rms.into(),
+        },
+        Column {
+            csv: "zeta_rel_err",
+            head: "zeta",
+            width: 9,
+            shown: Shown::Fixed(5),
+            value: |r| r.zeta_rel_err.into(),
+        },
+        Column {
+            csv: "critical_length_abs_err_star",
+            head: "L_cr/l",
+            width: 9,
+            shown: Shown::Fixed(4),
+            value: |r| r.critical_abs_err.into(),
+        },
+        Column {
+            csv: "modes_mean",
+            head: "modes",
+            width: 6,
+            shown: Shown::Fixed(2),
+            value: |r| r.modes_mean.into(),
+        },
+        Column {
+            csv: "default",
+            head: "default",
+            width: 7,
+            shown: Shown::Plain,
+            value: |r| r.default.into(),
+        },
+    ];
+}
 
-impl Row {
-    /// The row as CSV fields, in the order of [`HEADER`].
-    pub fn fields(&self) -> Vec<String> {
-        vec![
-            self.name.clone(),
-            format!("{:.4}", self.wall_s),
-            format!("{:.1}", self.fps),
-            format!("{:.4}", self.centreline_rms_px),
-            format!("{:.4}", self.energy_rel_rms),
-            format!("{:.5}", self.zeta_rel_err),
-            format!("{:.4}", self.critical_abs_err),
-            format!("{:.2}", self.modes_mean),
-            self.default.to_string(),
-        ]
+/// `spaghetti bench pipeline`: every setting of [`grid`] on the campaign
+/// at `data` against its `truth.json`; the table, `out/bench_pipeline.csv`
+/// and the Pareto fronts' figures.
+pub fn command(data: &Path, out: &Path) -> anyhow::Result<()> {
+    let dataset = Dataset::open(data)?;
+    let truth_path = data.join("truth.json");
+    let truth: Truth = serde_json::from_str(
+        &std::fs::read_to_string(&truth_path)
+            .with_context(|| format!("{}", truth_path.display()))?,
+    )
+    .with_context(|| format!("{}", truth_path.display()))?;
+    println!("{}", table::header::<Row>());
+    let mut rows = Vec::new();
+    for setting in grid() {
+        let row = bench_setting(&dataset, &truth, &setting).map_err(anyhow::Error::msg)?;
+        println!("{}", table::line(&row));
+        rows.push(row);
     }
-    /// The header of the printed table.
-    pub fn table_header() -> String {
-        format!(
-            "{:<34} {:>8} {:>8} {:>11} {:>9} {:>9} {:>9} {:>6}",
-            "setting", "wall s", "frames/s", "line px", "energy", "zeta", "L_cr/l", "modes"
-        )
+    let path = out.join("bench_pipeline.csv");
+    table::write_csv(&path, &rows)?;
+    fronts(&rows, out)?;
+    eprintln!("wrote {} and its plots", path.display());
+    Ok(())
+}
+
+/// The Pareto fronts of the energy and the centreline errors against time
+/// (printed and drawn into `out`), and the settings no other beats in time
+/// and every error at once.
+fn fronts(rows: &[Row], out: &Path) -> anyhow::Result<()> {
+    type Metric = fn(&Row) -> f64;
+    let metrics: [(&str, &str, &str, Metric); 2] = [
+        (
+            "bench_pipeline_energy",
+            "pipeline: energy error against time",
+            "energy RMS relative error",
+            |r| r.energy_rel_rms,
+        ),
+        (
+            "bench_pipeline_centreline",
+            "pipeline: centreline error against time",
+            "centreline RMS error (px)",
+            |r| r.centreline_rms_px,
+        ),
+    ];
+    for (stem, title, label, metric) in metrics {
+        let points: Vec<pareto::Point> = rows
+            .iter()
+            .map(|r| pareto::Point {
+                name: r.name.clone(),
+                cost: r.wall_s,
+                error: metric(r).max(1e-6),
+                default: r.default,
+            })
+            .collect();
+        let on_front = pareto::front_names(&points);
+        println!(
+            "Pareto front of {label} against wall time: {}",
+            on_front.join(", ")
+        );
+        pareto::save(
+            &out.join(stem),
+            &pareto::ParetoFigure {
+                title: title.into(),
+                cost_label: "wall time, all runs (s)".into(),
+                error_label: label.into(),
+                points: &points,
+            },
+        )?;
     }
-    /// The row as a line of the printed table.
-    pub fn table_line(&self) -> String {
-        format!(
-            "{:<34} {:>8.3} {:>8.0} {:>11.4} {:>9.4} {:>9.5} {:>9.4} {:>6.2}",
-            self.name,
-            self.wall_s,
-            self.fps,
-            self.centreline_rms_px,
-            self.energy_rel_rms,
-            self.zeta_rel_err,
-            self.critical_abs_err,
-            self.modes_mean
-        )
-    }
+    let objectives: Vec<Vec<f64>> = rows
+        .iter()
+        .map(|r| {
+            vec![
+                r.wall_s,
+                r.centreline_rms_px,
+                r.energy_rel_rms,
+                r.zeta_rel_err,
+                r.critical_abs_err,
+            ]
+        })
+        .collect();
+    let kept: Vec<&str> = rows
+        .iter()
+        .zip(pareto::non_dominated(&objectives))
+        .filter(|(_, kept)| *kept)
+        .map(|(r, _)| r.name.as_str())
+        .collect();
+    println!(
+        "Not beaten in time and all four errors at once: {}",
+        kept.join(", ")
+    );
+    Ok(())
 }
 
 /// Measure one setting on `dataset` against `truth`.

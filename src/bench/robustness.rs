@@ -7,8 +7,10 @@
 
 use std::path::Path;
 
+use super::table::{self, Column, Shown, Table};
 use crate::config::PipelineConfig;
-use crate::pipeline::{self, RunOutcome, Silent};
+use crate::pipeline::{self, RunOutcome};
+use crate::progress::Silent;
 use crate::synth::{self, rig};
 
 /// One random rig's errors against its truth.
@@ -173,46 +175,199 @@ pub fn score_rig(seed: u64, dir: &Path) -> Result<RigScore, String> {
     Ok(score)
 }
 
-/// The header of the printed table.
-pub fn table_header() -> String {
-    format!(
-        "{:>5} {:>6} {:>5} {:>5} {:>9} {:>7} {:>8} {:>8} {:>7} {:>6} {:>9} {:>7} {:>9}",
-        "seed",
-        "fps",
-        "exp",
-        "runs",
-        "zeta err",
-        "covered",
-        "sync",
-        "limit",
-        "Lcr err",
-        "wrong",
-        "E after",
-        "limited",
-        "spurious"
-    )
+impl Table for RigScore {
+    const COLUMNS: &'static [Column<Self>] = &[
+        Column {
+            csv: "seed",
+            head: "seed",
+            width: 5,
+            shown: Shown::Plain,
+            value: |r| r.seed.into(),
+        },
+        Column {
+            csv: "fps",
+            head: "fps",
+            width: 6,
+            shown: Shown::Fixed(1),
+            value: |r| r.fps.into(),
+        },
+        Column {
+            csv: "exposure_fraction",
+            head: "exp",
+            width: 5,
+            shown: Shown::Fixed(2),
+            value: |r| r.exposure_fraction.into(),
+        },
+        Column {
+            csv: "runs",
+            head: "runs",
+            width: 4,
+            shown: Shown::Plain,
+            value: |r| r.runs.into(),
+        },
+        Column {
+            csv: "runs_ok",
+            head: "ok",
+            width: 3,
+            shown: Shown::Plain,
+            value: |r| r.runs_ok.into(),
+        },
+        Column {
+            csv: "zeta_rel_err",
+            head: "zeta err",
+            width: 9,
+            shown: Shown::SignedPercent(3),
+            value: |r| r.zeta_rel_err.into(),
+        },
+        Column {
+            csv: "zeta_covered",
+            head: "covered",
+            width: 7,
+            shown: Shown::Plain,
+            value: |r| r.zeta_covered.into(),
+        },
+        Column {
+            csv: "zeta_half_width",
+            head: "zeta hw",
+            width: 8,
+            shown: Shown::Percent(3),
+            value: |r| r.zeta_half_width.into(),
+        },
+        Column {
+            csv: "sync_err_frames",
+            head: "sync",
+            width: 7,
+            shown: Shown::Fixed(3),
+            value: |r| r.sync_err_frames.into(),
+        },
+        Column {
+            csv: "sync_limit_frames",
+            head: "limit",
+            width: 7,
+            shown: Shown::Fixed(3),
+            value: |r| r.sync_limit_frames.into(),
+        },
+        Column {
+            csv: "critical_err_star",
+            head: "Lcr err",
+            width: 7,
+            shown: Shown::Fixed(3),
+            value: |r| r.critical_err.into(),
+        },
+        Column {
+            csv: "critical_wrong",
+            head: "wrong",
+            width: 5,
+            shown: Shown::Plain,
+            value: |r| r.critical_wrong.into(),
+        },
+        Column {
+            csv: "energy_after_rel_rms",
+            head: "E after",
+            width: 8,
+            shown: Shown::Percent(1),
+            value: |r| r.energy_after_rms.into(),
+        },
+        Column {
+            csv: "energy_after_limited",
+            head: "lim",
+            width: 4,
+            shown: Shown::Plain,
+            value: |r| r.energy_after_limited[0].into(),
+        },
+        Column {
+            csv: "energy_after_frames",
+            head: "of",
+            width: 4,
+            shown: Shown::Plain,
+            value: |r| r.energy_after_limited[1].into(),
+        },
+        Column {
+            csv: "spurious_max_star",
+            head: "spurious",
+            width: 9,
+            shown: Shown::Fixed(4),
+            value: |r| r.spurious_max_star.into(),
+        },
+    ];
 }
 
-impl RigScore {
-    /// The rig as a line of the printed table.
-    pub fn table_line(&self) -> String {
-        format!(
-            "{:>5} {:>6.1} {:>5.2} {:>2}/{:<2} {:>+8.3}% {:>7} {:>8.3} {:>8.3} {:>7.3} {:>6} {:>8.1}% {:>3}/{:<3} {:>9.4}",
-            self.seed,
-            self.fps,
-            self.exposure_fraction,
-            self.runs_ok,
-            self.runs,
-            100.0 * self.zeta_rel_err,
-            self.zeta_covered,
-            self.sync_err_frames,
-            self.sync_limit_frames,
-            self.critical_err,
-            self.critical_wrong,
-            100.0 * self.energy_after_rms,
-            self.energy_after_limited[0],
-            self.energy_after_limited[1],
-            self.spurious_max_star
-        )
+/// `spaghetti bench robustness`: rigs 1 to `campaigns` scored, a line
+/// each, then each error's distribution over them; `out/bench_robustness.csv`.
+pub fn command(campaigns: u64, out: &Path) -> anyhow::Result<()> {
+    let work = tempfile::tempdir()?;
+    println!("{}", table::header::<RigScore>());
+    let mut rows = Vec::new();
+    for seed in 1..=campaigns {
+        match score_rig(seed, work.path()) {
+            Ok(r) => {
+                println!("{}", table::line(&r));
+                rows.push(r);
+            }
+            Err(e) => println!("{seed:>5} failed: {e}"),
+        }
+        // Each rig's frames are deleted once scored (disk).
+        let _ = std::fs::remove_dir_all(work.path().join(format!("rig{seed}")));
     }
+    distributions(&rows);
+    let path = out.join("bench_robustness.csv");
+    table::write_csv(&path, &rows)?;
+    eprintln!("wrote {}", path.display());
+    Ok(())
+}
+
+/// Each error's median, 90th percentile and worst over the rigs, and the
+/// intervals' coverage.
+fn distributions(rows: &[RigScore]) {
+    let dist = |name: &str, v: Vec<f64>| {
+        let mut v: Vec<f64> = v.into_iter().filter(|x| x.is_finite()).collect();
+        v.sort_by(f64::total_cmp);
+        if v.is_empty() {
+            return println!("{name:>28}: none");
+        }
+        let q = |p: f64| v[((v.len() - 1) as f64 * p).round() as usize];
+        println!(
+            "{name:>28}: median {:.4}, 90 % {:.4}, max {:.4} (n = {})",
+            q(0.5),
+            q(0.9),
+            v[v.len() - 1],
+            v.len()
+        );
+    };
+    dist(
+        "|zeta error| (%)",
+        rows.iter().map(|r| 100.0 * r.zeta_rel_err.abs()).collect(),
+    );
+    dist(
+        "zeta half-width (%)",
+        rows.iter().map(|r| 100.0 * r.zeta_half_width).collect(),
+    );
+    dist(
+        "sync error - limit (frames)",
+        rows.iter()
+            .map(|r| r.sync_err_frames - r.sync_limit_frames)
+            .collect(),
+    );
+    dist(
+        "critical length error (l)",
+        rows.iter().map(|r| r.critical_err).collect(),
+    );
+    dist(
+        "energy after buckling (%)",
+        rows.iter().map(|r| 100.0 * r.energy_after_rms).collect(),
+    );
+    dist(
+        "spurious energy (B/l)",
+        rows.iter().map(|r| r.spurious_max_star).collect(),
+    );
+    let covered = rows.iter().filter(|r| r.zeta_covered).count();
+    let [ci, cn] = rows.iter().fold([0, 0], |a, r| {
+        [a[0] + r.critical_covered[0], a[1] + r.critical_covered[1]]
+    });
+    let lost: usize = rows.iter().map(|r| r.runs - r.runs_ok).sum();
+    let wrong: usize = rows.iter().map(|r| r.critical_wrong).sum();
+    println!(
+        "zeta's 95 % interval holds the truth on {covered} of {} rigs; critical-length intervals {ci} of {cn}; runs lost {lost}; buckling missed or invented {wrong}",
+        rows.len()
+    );
 }

@@ -5,8 +5,11 @@
 use std::path::Path;
 use std::time::Instant;
 
+use super::table::{self, Column, Shown, Table};
 use crate::config::PipelineConfig;
-use crate::pipeline::{self, Silent, StageTimes};
+use crate::outputs::Output;
+use crate::pipeline::{self, StageTimes};
+use crate::progress::Silent;
 use crate::recording::{self, Dataset};
 
 /// One thread count's figures.
@@ -25,6 +28,98 @@ pub struct RunRow {
     pub ratio: f64,
     /// The best run's stage times (s), outputs included.
     pub stages: StageTimes,
+}
+
+impl Table for RunRow {
+    const COLUMNS: &'static [Column<Self>] = &[
+        Column {
+            csv: "threads",
+            head: "threads",
+            width: 7,
+            shown: Shown::Plain,
+            value: |r| r.threads.into(),
+        },
+        Column {
+            csv: "frames",
+            head: "frames",
+            width: 7,
+            shown: Shown::Plain,
+            value: |r| r.frames.into(),
+        },
+        Column {
+            csv: "decode_s",
+            head: "decode s",
+            width: 9,
+            shown: Shown::Fixed(3),
+            value: |r| r.decode_s.into(),
+        },
+        Column {
+            csv: "run_s",
+            head: "run s",
+            width: 9,
+            shown: Shown::Fixed(3),
+            value: |r| r.run_s.into(),
+        },
+        Column {
+            csv: "ratio",
+            head: "ratio",
+            width: 7,
+            shown: Shown::Fixed(3),
+            value: |r| r.ratio.into(),
+        },
+        Column {
+            csv: "measure_and_fit_s",
+            head: "measure s",
+            width: 9,
+            shown: Shown::Fixed(3),
+            value: |r| r.stages.measure_and_fit_s.into(),
+        },
+        Column {
+            csv: "friction_s",
+            head: "friction s",
+            width: 10,
+            shown: Shown::Fixed(3),
+            value: |r| r.stages.friction_s.into(),
+        },
+        Column {
+            csv: "scaling_s",
+            head: "scaling s",
+            width: 9,
+            shown: Shown::Fixed(3),
+            value: |r| r.stages.scaling_s.into(),
+        },
+        Column {
+            csv: "simulation_s",
+            head: "model s",
+            width: 8,
+            shown: Shown::Fixed(3),
+            value: |r| r.stages.simulation_s.into(),
+        },
+        Column {
+            csv: "outputs_s",
+            head: "outputs s",
+            width: 9,
+            shown: Shown::Fixed(3),
+            value: |r| r.stages.outputs_s.into(),
+        },
+    ];
+}
+
+/// `spaghetti bench run`: the table on 1 and 2 threads, and
+/// `out/bench_run.csv`.
+pub fn command(data: &Path, out: &Path) -> anyhow::Result<()> {
+    let scratch = tempfile::tempdir()?;
+    println!("{}", table::header::<RunRow>());
+    let mut rows = Vec::new();
+    for threads in [1, 2] {
+        let r = bench_run(data, scratch.path(), threads, 5).map_err(anyhow::Error::msg)?;
+        println!("{}", table::line(&r));
+        rows.push(r);
+    }
+    let path = out.join("bench_run.csv");
+    table::write_csv(&path, &rows)?;
+    eprintln!("wrote {}", path.display());
+    Ok(())
 }
 
 /// Time decoding alone and the whole run on `threads` threads, `repeats`
@@ -60,13 +155,9 @@ pub fn bench_run(
         let this_decode = t.elapsed().as_secs_f64();
         let t = Instant::now();
         let times = pool.install(|| -> Result<StageTimes, String> {
-            let folder = crate::outputs::OutFolder::lock(&cfg.out).map_err(|e| e.to_string())?;
-            let (campaign, outputs_s) =
-                pipeline::run_and_write(&cfg, &Silent, &folder).map_err(|e| e.to_string())?;
-            Ok(StageTimes {
-                outputs_s,
-                ..campaign.times.clone()
-            })
+            let campaign =
+                pipeline::run_into(&cfg, &Silent, &mut Output::new()).map_err(|e| e.to_string())?;
+            Ok(campaign.times)
         })?;
         let this_run = t.elapsed().as_secs_f64();
         decode_s = decode_s.min(this_decode);

@@ -4,10 +4,12 @@
 //! cost is added to), on a given number of threads, with the runs in
 //! parallel as the pipeline measures them.
 
+use std::path::Path;
 use std::time::Instant;
 
 use rayon::prelude::*;
 
+use super::table::{self, Column, Shown, Table};
 use crate::measure::{self, MeasureSettings};
 use crate::recording::{self, Dataset};
 
@@ -36,11 +38,75 @@ pub struct VisionRow {
     pub untraced_ratio: f64,
 }
 
-impl VisionRow {
-    /// The vision stage's rate over the decode-only rate.
-    pub fn ratio(&self) -> f64 {
-        self.ratio
+impl Table for VisionRow {
+    const COLUMNS: &'static [Column<Self>] = &[
+        Column {
+            csv: "threads",
+            head: "threads",
+            width: 7,
+            shown: Shown::Plain,
+            value: |r| r.threads.into(),
+        },
+        Column {
+            csv: "frames",
+            head: "frames",
+            width: 7,
+            shown: Shown::Plain,
+            value: |r| r.frames.into(),
+        },
+        Column {
+            csv: "decode_frames_per_s",
+            head: "decode f/s",
+            width: 12,
+            shown: Shown::Fixed(0),
+            value: |r| r.decode_fps.into(),
+        },
+        Column {
+            csv: "vision_frames_per_s",
+            head: "vision f/s",
+            width: 12,
+            shown: Shown::Fixed(0),
+            value: |r| r.vision_fps.into(),
+        },
+        Column {
+            csv: "ratio",
+            head: "ratio",
+            width: 7,
+            shown: Shown::Fixed(2),
+            value: |r| r.ratio.into(),
+        },
+        Column {
+            csv: "untraced_frames_per_s",
+            head: "untraced f/s",
+            width: 14,
+            shown: Shown::Fixed(0),
+            value: |r| r.untraced_fps.into(),
+        },
+        Column {
+            csv: "untraced_ratio",
+            head: "untraced ratio",
+            width: 15,
+            shown: Shown::Fixed(2),
+            value: |r| r.untraced_ratio.into(),
+        },
+    ];
+}
+
+/// `spaghetti bench vision`: the table on 1 and 2 threads, and
+/// `out/bench_vision.csv`.
+pub fn command(data: &Path, out: &Path) -> anyhow::Result<()> {
+    let dataset = Dataset::open(data)?;
+    println!("{}", table::header::<VisionRow>());
+    let mut rows = Vec::new();
+    for threads in [1, 2] {
+        let r = bench_vision(&dataset, threads, 5).map_err(anyhow::Error::msg)?;
+        println!("{}", table::line(&r));
+        rows.push(r);
     }
+    let path = out.join("bench_vision.csv");
+    table::write_csv(&path, &rows)?;
+    eprintln!("wrote {}", path.display());
+    Ok(())
 }
 
 /// Read and decode every frame of `runs` with the pipeline's decoder, the

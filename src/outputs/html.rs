@@ -7,7 +7,7 @@ use crate::campaign::friction::FrictionReport;
 use crate::campaign::master::Collapse;
 use crate::campaign::scaling::ScaledRun;
 use crate::model::Comparison;
-use crate::pipeline::RunOutcome;
+use crate::results::RunOutcome;
 
 /// What the page shows.
 pub(super) struct Page<'a> {

@@ -11,8 +11,8 @@ use crate::campaign::master::{Collapse, MasterCurves, CURVE_NAMES};
 use crate::campaign::scaling::{Scaled, ScaledRun, Scales, SpeedSource};
 use crate::config::PipelineConfig;
 use crate::model::Comparison;
-use crate::pipeline::{RunOutcome, StageTimes};
 use crate::recording::InputFile;
+use crate::results::{RunOutcome, StageTimes};
 
 /// The contract's header of `timeseries.csv`, then ours.
 pub const TIMESERIES_HEADER: [&str; 15] = [
@@ -234,4 +234,45 @@ pub(super) struct NoFriction<'a> {
     pub error: &'a str,
     /// What to do about it.
     pub how_to_go_on: &'a str,
+}
+
+/// The header of `spaghetti simulate`'s CSV.
+pub const SIMULATION_HEADER: [&str; 6] = [
+    "time_star",
+    "force_star",
+    "energy_star",
+    "base_curvature_star",
+    "tip_x_star",
+    "tip_y_star",
+];
+
+/// `spaghetti simulate`'s CSV: a row per record, [`SIMULATION_HEADER`].
+pub fn write_simulation(
+    path: &Path,
+    records: &[crate::simulate::StepRecord],
+) -> Result<(), OutputError> {
+    super::write_csv(
+        path,
+        &SIMULATION_HEADER,
+        records.iter().map(|r| {
+            [
+                r.time,
+                r.force,
+                r.energy,
+                r.base_curvature,
+                r.tip_x,
+                r.tip_y,
+            ]
+        }),
+    )
+}
+
+/// `spaghetti simulate --shapes`: the centreline at every step, rows of
+/// `time_star,s_star,x_star,y_star,kappa_star`.
+pub fn write_shapes(path: &Path, rows: &[[f64; 5]]) -> Result<(), OutputError> {
+    super::write_csv(
+        path,
+        &["time_star", "s_star", "x_star", "y_star", "kappa_star"],
+        rows,
+    )
 }

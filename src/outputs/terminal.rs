@@ -4,7 +4,7 @@
 
 use std::path::Path;
 
-use crate::pipeline::{Campaign, RunOutcome};
+use crate::results::{Campaign, RunOutcome};
 
 /// The closing summary of `campaign`, one line per item; `elapsed_s` is the
 /// whole run's wall time (s).

@@ -31,7 +31,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::physics::buckling::critical_length;
-use crate::pipeline::Progress;
+use crate::progress::Progress;
 use crate::recording::format::{self, layout, Roi, RunSettings, Setup, View};
 use crate::simulate::SimError;
 use render::{Dust, LedLook, Scene, TankEdge, ViewLook};

@@ -1,0 +1,173 @@
+//! The command line's definitions, parsed and checked by clap and never
+//! acting: `src/main.rs` matches on them and calls the library. The help
+//! text comes from these doc comments.
+
+#![allow(missing_docs)] // clap's derives document the fields as options.
+
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand, ValueEnum};
+
+use crate::simulate::{self, Scheme, SimParams, Space};
+
+#[derive(Parser)]
+#[command(
+    name = "spaghetti",
+    version,
+    about = "The inverse spaghetti problem: simulator and pipeline"
+)]
+pub struct Cli {
+    /// The subcommand.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum SpaceArg {
+    /// The trapezoidal rule (second order).
+    Trapezoid,
+    /// Hermite-Simpson (fourth order).
+    HermiteSimpson,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum SchemeArg {
+    /// Backward Euler (first order).
+    Euler,
+    /// BDF2 (second order).
+    Bdf2,
+}
+
+/// The subcommands.
+#[derive(Subcommand)]
+pub enum Command {
+    /// Process a campaign: friction, scaling, master curves, model, report.
+    Run {
+        /// Pipeline settings (TOML).
+        #[arg(long, default_value = "pipeline.toml")]
+        config: PathBuf,
+        /// The campaign (overrides the config's `data`).
+        #[arg(long)]
+        data: Option<PathBuf>,
+        /// The output folder (overrides the config's `out`).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// The paper's trichocyst estimate: bending rigidity from a critical
+    /// length, or the critical length from a rigidity.
+    Predict {
+        /// Critical length (um).
+        #[arg(long)]
+        critical_length_um: Option<f64>,
+        /// Bending rigidity (N um^2), for the inverse.
+        #[arg(long)]
+        rigidity_n_um2: Option<f64>,
+        /// zeta U (N/um).
+        #[arg(long)]
+        zeta_u_n_per_um: f64,
+        /// L_cr / l: the paper's measured 7.
+        #[arg(long, default_value_t = 7.0)]
+        critical_ratio: f64,
+    },
+    /// Write a synthetic campaign, in the recording format, with its truth.
+    Synth {
+        /// The new campaign's folder (must not exist, or be empty).
+        #[arg(long)]
+        out: PathBuf,
+        /// Seed of every random draw.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Rig and campaign parameters (TOML); the defaults are the paper's rig.
+        #[arg(long, conflicts_with = "random_rig")]
+        config: Option<PathBuf>,
+        /// A random rig drawn from the documented ranges (`synth::rig`), by the seed.
+        #[arg(long)]
+        random_rig: bool,
+    },
+    /// Measure speed against error and print the tables.
+    Bench {
+        /// What to measure.
+        #[arg(value_enum, default_value = "sim")]
+        target: crate::bench::Target,
+        /// Folder for the CSV tables and plots.
+        #[arg(long, default_value = "bench")]
+        out: PathBuf,
+        /// A synthetic campaign with its truth.json (vision and pipeline).
+        #[arg(long, default_value = "data-samples")]
+        data: PathBuf,
+        /// Random rigs to try (robustness), seeds 1..=N.
+        #[arg(long, default_value_t = 20)]
+        campaigns: u64,
+    },
+    /// Simulate the lengthening elastica in dimensionless units, from t* = 1.
+    Simulate(SimulateArgs),
+}
+
+/// `spaghetti simulate`'s options.
+#[derive(Args)]
+pub struct SimulateArgs {
+    /// Initial uniform curvature at t* = 1 (1/l).
+    #[arg(long, default_value_t = 0.001, allow_hyphen_values = true)]
+    pub kappa0: f64,
+    /// Last time (l/U).
+    #[arg(long, default_value_t = 70.0)]
+    pub t_end: f64,
+    /// A fixed time step (l/U); rows at every step.
+    #[arg(long, conflicts_with = "tol")]
+    pub dt: Option<f64>,
+    /// Adaptive steps to this local error tolerance [default: 2e-5
+    /// unless --dt is given].
+    #[arg(long)]
+    pub tol: Option<f64>,
+    /// Spacing of the output rows with adaptive steps (l/U).
+    #[arg(long, default_value_t = simulate::DEFAULT_DT, conflicts_with = "dt")]
+    pub every: f64,
+    /// Implicit scheme.
+    #[arg(long, value_enum, default_value = "bdf2")]
+    pub scheme: SchemeArg,
+    /// Mesh nodes per bending length.
+    #[arg(long, default_value_t = simulate::DEFAULT_RESOLUTION)]
+    pub resolution: f64,
+    /// The rule on the mesh's intervals [default: the library's].
+    #[arg(long, value_enum)]
+    pub space: Option<SpaceArg>,
+    /// zeta_perp / zeta_par.
+    #[arg(long, default_value_t = 2.0)]
+    pub drag_ratio: f64,
+
+    /// Output CSV: time_star,force_star,energy_star,base_curvature_star,tip_x_star,tip_y_star.
+    #[arg(long, default_value = "sim.csv")]
+    pub out: PathBuf,
+    /// Also write the centreline at every output step:
+    /// time_star,s_star,x_star,y_star,kappa_star.
+    #[arg(long)]
+    pub shapes: Option<PathBuf>,
+}
+
+impl SimulateArgs {
+    /// The simulator's parameters these options ask for.
+    pub fn params(&self) -> SimParams {
+        let space = match self.space {
+            None => simulate::DEFAULT_SPACE,
+            Some(SpaceArg::Trapezoid) => Space::Trapezoid,
+            Some(SpaceArg::HermiteSimpson) => Space::HermiteSimpson,
+        };
+        let scheme = match self.scheme {
+            SchemeArg::Euler => Scheme::Euler,
+            SchemeArg::Bdf2 => Scheme::Bdf2,
+        };
+        SimParams {
+            kappa0: self.kappa0,
+            t_end: self.t_end,
+            dt: self.dt.unwrap_or(self.every),
+            tol: match self.dt {
+                Some(_) => None,
+                None => Some(self.tol.unwrap_or(simulate::DEFAULT_TOL)),
+            },
+            scheme,
+            resolution: self.resolution,
+            space,
+            drag_ratio: self.drag_ratio,
+        }
+    }
+}
