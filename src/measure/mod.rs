@@ -995,7 +995,7 @@ impl Stream<'_> {
                 if self.background.count() < 2 {
                     return Err(RunError::Unusable(format!(
                         "{}: the LED is lit from frame {k}: fewer than 2 frames before it to build the background from",
-                        files.dir.join("frames").display()
+                        layout::frames(&files.dir).display()
                     )));
                 }
                 self.ready = Some(self.background.background());

@@ -241,13 +241,14 @@ pub mod layout {
     pub fn frames(run_dir: &Path) -> PathBuf {
         run_dir.join("frames")
     }
-    /// `<run>/frames/frame_NNNNNN.png`.
-    pub fn frame(run_dir: &Path, index: usize) -> PathBuf {
-        frames(run_dir).join(frame_name(index))
+    /// `<run>/frames/frame_NNNNNN.<ext>`.
+    pub fn frame(run_dir: &Path, index: usize, ext: &str) -> PathBuf {
+        frames(run_dir).join(frame_name(index, ext))
     }
-    /// `frame_NNNNNN.png`: six digits, from 000000.
-    pub fn frame_name(index: usize) -> String {
-        format!("frame_{index:06}.png")
+    /// `frame_NNNNNN.<ext>`: six digits, from 000000 (the inverse of
+    /// [`parse_frame_name`]).
+    pub fn frame_name(index: usize, ext: &str) -> String {
+        format!("frame_{index:06}.{ext}")
     }
     /// The extensions a frame file may have: PNG or TIFF.
     pub const FRAME_EXTENSIONS: [&str; 3] = ["png", "tif", "tiff"];
@@ -308,6 +309,10 @@ mod tests {
         assert!(!layout::is_run_id(""));
         assert!(!layout::is_run_id("a b"));
         assert!(!layout::is_run_id("../x"));
-        assert_eq!(layout::frame_name(12), "frame_000012.png");
+        assert_eq!(layout::frame_name(12, "png"), "frame_000012.png");
+        assert_eq!(
+            layout::parse_frame_name("frame_000012.tif"),
+            Some((12, "tif"))
+        );
     }
 }

@@ -995,7 +995,7 @@ fn write_run(
         .into_par_iter()
         .map(|k| {
             let (pixels, truth) = frame(cfg, plan, motion, &scene, seed, k);
-            let path = layout::frame(&dir, k);
+            let path = layout::frame(&dir, k, "png");
             pixels.write_png(&path, cfg.camera.width, cfg.camera.height)?;
             progress.advance(1);
             Ok(truth)
@@ -1101,7 +1101,7 @@ fn write_frame_preview(cfg: &SynthConfig, truth: &Truth, root: &Path) -> Result<
     else {
         return Ok(());
     };
-    let path = layout::frame(&layout::run_dir(root, &run.run_id), best.frame);
+    let path = layout::frame(&layout::run_dir(root, &run.run_id), best.frame, "png");
     let img = image::open(&path)
         .map_err(|source| SynthError::Image {
             path: path.clone(),

@@ -1,0 +1,198 @@
+//! A dataset opened: its rig constants and its runs, and each run's
+//! settings and frame files (numbered from 0 without gaps, one extension a
+//! run).
+
+use std::path::{Path, PathBuf};
+
+use super::format::{layout, RunSettings, Setup};
+use super::frames::{check_rois, read_frame};
+use super::setup::{read_toml, validate_setup};
+use super::{invalid, io, RecordingError};
+
+/// An opened dataset: its rig constants and its runs.
+#[derive(Debug, Clone)]
+pub struct Dataset {
+    /// The campaign's folder.
+    pub root: PathBuf,
+    /// setup.toml: the rig constants.
+    pub setup: Setup,
+    /// Warnings about setup.toml, for every run's summary.
+    pub setup_warnings: Vec<String>,
+    /// The folders under `runs/`, sorted: run ids, and names that cannot
+    /// be one (their runs fail in [`open_run`], saying why).
+    pub run_ids: Vec<String>,
+}
+
+impl Dataset {
+    /// Read `setup.toml` and list `runs/`.
+    pub fn open(root: &Path) -> Result<Self, RecordingError> {
+        let setup_path = layout::setup(root);
+        let (mut setup, mut setup_warnings): (Setup, _) = read_toml(&setup_path)?;
+        validate_setup(&setup_path, &mut setup, &mut setup_warnings)?;
+        let runs = layout::runs(root);
+        let mut run_ids = Vec::new();
+        for entry in std::fs::read_dir(&runs).map_err(io(&runs))? {
+            let entry = entry.map_err(io(&runs))?;
+            // Symlinks followed; one that leads nowhere is listed, so that
+            // its run fails saying so. Plain files in runs/ are not runs.
+            let followed = std::fs::metadata(entry.path());
+            let is_link = entry.file_type().is_ok_and(|t| t.is_symlink());
+            if followed.as_ref().is_ok_and(|m| m.is_dir()) || (is_link && followed.is_err()) {
+                run_ids.push(entry.file_name().to_string_lossy().into_owned());
+            }
+        }
+        run_ids.sort();
+        if run_ids.is_empty() {
+            return Err(invalid(&runs, "no run folders"));
+        }
+        Ok(Self {
+            root: root.to_path_buf(),
+            setup,
+            setup_warnings,
+            run_ids,
+        })
+    }
+
+    /// The folder of run `id`.
+    pub fn run_dir(&self, id: &str) -> PathBuf {
+        layout::run_dir(&self.root, id)
+    }
+
+    /// How many entries the runs' frame folders hold (for progress).
+    pub fn frame_files(&self) -> u64 {
+        self.run_ids
+            .iter()
+            .map(|id| {
+                std::fs::read_dir(layout::frames(&self.run_dir(id))).map_or(0, |d| d.count() as u64)
+            })
+            .sum()
+    }
+}
+
+/// Check the ROIs against the first readable frame of the campaign, before
+/// any work (a run whose frames differ in size fails on its own).
+pub fn check_rois_on_first_frame(dataset: &Dataset) -> Result<(), RecordingError> {
+    if let Some((frame, _)) = dataset
+        .run_ids
+        .iter()
+        .find_map(|id| read_frame(&open_run(dataset, id).ok()?, 0).ok())
+    {
+        check_rois(
+            &layout::setup(&dataset.root),
+            &dataset.setup,
+            frame.width,
+            frame.height,
+        )?;
+    }
+    Ok(())
+}
+
+/// A run's settings and files.
+#[derive(Debug, Clone)]
+pub struct RunFiles {
+    /// The run's folder name.
+    pub id: String,
+    /// The run's folder.
+    pub dir: PathBuf,
+    /// run.toml.
+    pub settings: RunSettings,
+    /// Number of frames, numbered 0..count without gaps.
+    pub frame_count: usize,
+    /// The frames' extension (`png`, `tif` or `tiff`), one per run.
+    pub frame_ext: String,
+    /// What is odd but usable in run.toml.
+    pub warnings: Vec<String>,
+}
+
+/// Read `run.toml` and check the frames' numbering.
+pub fn open_run(dataset: &Dataset, id: &str) -> Result<RunFiles, RecordingError> {
+    let dir = dataset.run_dir(id);
+    if !layout::is_run_id(id) {
+        return Err(invalid(
+            &dir,
+            format!(
+                "`{id}` is not a run id (letters, digits, `_` and `-` only): rename the folder"
+            ),
+        ));
+    }
+    if !dir.is_dir() {
+        return Err(invalid(&dir, "a symlink to nothing: not a run folder"));
+    }
+    let path = layout::run_settings(&dir);
+    let (settings, warnings): (RunSettings, _) = read_toml(&path)?;
+    if !(settings.nominal_speed_mm_s.is_finite() && settings.nominal_speed_mm_s > 0.0) {
+        return Err(invalid(
+            &path,
+            format!(
+                "`nominal_speed_mm_s` = {}: must be a positive speed",
+                settings.nominal_speed_mm_s
+            ),
+        ));
+    }
+    let frames = layout::frames(&dir);
+    let mut indices = Vec::new();
+    let mut extensions: Vec<String> = Vec::new();
+    for entry in std::fs::read_dir(&frames).map_err(io(&frames))? {
+        let name = entry
+            .map_err(io(&frames))?
+            .file_name()
+            .to_string_lossy()
+            .into_owned();
+        if let Some((k, ext)) = layout::parse_frame_name(&name) {
+            indices.push(k);
+            if !extensions.iter().any(|e| e == ext) {
+                extensions.push(ext.to_string());
+            }
+        }
+    }
+    indices.sort_unstable();
+    if indices.is_empty() {
+        return Err(invalid(
+            &frames,
+            "no frames (frame_000000.png, or .tif / .tiff, ...)",
+        ));
+    }
+    if extensions.len() > 1 {
+        extensions.sort();
+        return Err(invalid(
+            &frames,
+            format!(
+                "frames of several kinds ({}): one run's frames must share one extension",
+                extensions.join(", ")
+            ),
+        ));
+    }
+    let frame_ext = extensions.remove(0);
+    let path_of = |k: usize| layout::frame(&dir, k, &frame_ext);
+    if let Some(missing) = indices
+        .iter()
+        .enumerate()
+        .find(|(i, k)| i != *k)
+        .map(|(i, _)| i)
+    {
+        return Err(RecordingError::Frame {
+            path: path_of(missing),
+            frame: missing,
+            message: format!(
+                "missing: frames must be numbered from 000000 without gaps ({} found, last {})",
+                indices.len(),
+                indices.last().copied().unwrap_or(0)
+            ),
+        });
+    }
+    Ok(RunFiles {
+        id: id.to_string(),
+        dir,
+        settings,
+        frame_count: indices.len(),
+        frame_ext,
+        warnings,
+    })
+}
+
+impl RunFiles {
+    /// `<run>/frames/frame_NNNNNN.<ext>` of frame `index`.
+    pub fn frame_path(&self, index: usize) -> PathBuf {
+        layout::frame(&self.dir, index, &self.frame_ext)
+    }
+}
