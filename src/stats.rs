@@ -90,6 +90,23 @@ pub fn robust_sigma(values: &[f64]) -> f64 {
     1.4826 * median(&deviations)
 }
 
+/// The upper median of `values` in `f32::total_cmp`'s order (0 when
+/// empty), selected on that order's integer keys: the same element, and
+/// integers compare several times faster (the medians were a tenth of the
+/// tracer's time).
+pub fn median_f32(values: &[f32]) -> f32 {
+    // total_cmp's key: the bits as i32, the magnitude bits flipped for
+    // negative numbers. The map is its own inverse.
+    let key = |bits: i32| bits ^ ((((bits >> 31) as u32) >> 1) as i32);
+    let mut keys: Vec<i32> = values.iter().map(|v| key(v.to_bits() as i32)).collect();
+    if keys.is_empty() {
+        return 0.0;
+    }
+    let mid = keys.len() / 2;
+    let k = *keys.select_nth_unstable(mid).1;
+    f32::from_bits(key(k) as u32)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -114,5 +131,34 @@ mod tests {
             "{}",
             line.slope_se
         );
+    }
+
+    #[test]
+    fn the_integer_key_median_is_the_total_order_median() {
+        // Negative, positive, zeros of both signs, ties, odd and even counts.
+        let mut x = 0x2545_f491_u32;
+        for n in [1usize, 2, 3, 10, 101, 1000, 1700, 4099] {
+            let values: Vec<f32> = (0..n)
+                .map(|i| {
+                    x ^= x << 13;
+                    x ^= x >> 17;
+                    x ^= x << 5;
+                    match i % 7 {
+                        0 => -0.0,
+                        1 => 0.0,
+                        2 => 0.25,
+                        _ => (x as f32 / u32::MAX as f32 - 0.5) * 3.0,
+                    }
+                })
+                .collect();
+            let mut sorted = values.clone();
+            sorted.sort_by(f32::total_cmp);
+            assert_eq!(
+                median_f32(&values).to_bits(),
+                sorted[n / 2].to_bits(),
+                "n = {n}"
+            );
+        }
+        assert_eq!(median_f32(&[]), 0.0);
     }
 }

@@ -391,7 +391,7 @@ fn measured_energy(shape: &[[f64; 3]], seed: u64) -> f64 {
         .zip(&bg)
         .map(|(spec, b)| {
             let t = vision::trace_view(&frame, b, spec, &TraceSettings::default());
-            assert!(!t.overhang && !t.flat && !t.leaves_roi, "{t:?}");
+            assert!(!t.overhang && !t.too_oblique && !t.leaves_roi, "{t:?}");
             let tip_x = spec.view.x_mm(t.tip_px.unwrap()[1]);
             fit::fit_modes(
                 &geometry::to_mm(&spec.view, &t.raw_points),

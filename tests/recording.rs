@@ -9,7 +9,7 @@ use std::sync::OnceLock;
 #[allow(dead_code)]
 mod common;
 
-use spaghetti::measure::{self, Flag, MeasureSettings, RunMeasurement};
+use spaghetti::measure::{self, Flag, MeasureSettings, Probes, RunMeasurement};
 use spaghetti::recording::Dataset;
 use spaghetti::synth::{self, truth::Truth, SynthConfig};
 
@@ -251,7 +251,7 @@ fn overhanging_wire_is_flagged() {
         let truth = &t.frames[f.index];
         let true_overhang = truth.views.iter().any(|v| v.overhang);
         let flagged = f.flags.contains(&Flag::Overhang);
-        if f.flags.contains(&Flag::Flat) {
+        if f.flags.contains(&Flag::TooOblique) {
             assert!(f.length_mm.is_none());
         }
         if true_overhang {
@@ -277,26 +277,28 @@ fn overhanging_wire_is_flagged() {
     assert!(steep < 0.15, "steep rows: RMS {steep} px");
 }
 
-/// Run `id` of the campaign at `root`, measured with `settings`.
-fn measured(root: &Path, id: &str, settings: &MeasureSettings) -> RunMeasurement {
+/// Run `id` of the campaign at `root`, measured at the default settings,
+/// its frames taken as `probes` say.
+fn measured(root: &Path, id: &str, probes: &Probes) -> RunMeasurement {
     let dataset = Dataset::open(root).unwrap();
-    measure::measure_run(&dataset, id, settings, &|_| {}).unwrap()
+    let settings = MeasureSettings::default();
+    measure::measure_run_with(&dataset, id, &settings, probes, &|_| {}).unwrap()
 }
 
 /// Every frame decoded whole.
-fn whole_frames() -> MeasureSettings {
-    MeasureSettings {
+fn whole_frames() -> Probes {
+    Probes {
         whole_frames: true,
-        ..MeasureSettings::default()
+        ..Probes::default()
     }
 }
 
 /// The stop placed 30 frames early while streaming: the frames it left
 /// out up to the stop must be traced afterwards.
-fn stop_placed_early() -> MeasureSettings {
-    MeasureSettings {
+fn stop_placed_early() -> Probes {
+    Probes {
         stop_margin_frames: -30,
-        ..MeasureSettings::default()
+        ..Probes::default()
     }
 }
 
@@ -313,12 +315,68 @@ fn sample_run(id: &str, edit: impl FnOnce(String) -> String) -> (tempfile::TempD
     (dir, root)
 }
 
-/// The whole measurement, but for how many frames were decoded only for
-/// their LED or only down to their ROIs.
-fn all_but_partial_decodes(m: &RunMeasurement) -> String {
-    let mut m = m.clone();
-    (m.frames_led_only, m.frames_cropped) = (0, 0);
-    format!("{m:?}")
+/// `a` and `b` are the same measurement, field by field and frame by
+/// frame, but for how many frames were decoded only for their LED or only
+/// down to their ROIs: a difference names its field (and frame) and
+/// `what` the comparison is.
+fn assert_same_but_partial_decodes(a: &RunMeasurement, b: &RunMeasurement, what: &str) {
+    macro_rules! same {
+        ($x:expr, $y:expr, $($field:ident),+) => {
+            $(assert_eq!(
+                format!("{:?}", $x.$field),
+                format!("{:?}", $y.$field),
+                "{what}: field `{}` differs", stringify!($field)
+            );)+
+        };
+    }
+    same!(
+        a,
+        b,
+        run_id,
+        nominal_speed_mm_s,
+        repeat,
+        warnings,
+        daq_edge,
+        video_edge,
+        sync_offset_s,
+        tare_count,
+        stop_time_s,
+        stop_source,
+        measured_speed_mm_s,
+        speed_se_mm_s,
+        frames_decoded,
+        file_hashes,
+        force_series,
+        daq_end_s,
+        implausible
+    );
+    assert_eq!(
+        a.frames.len(),
+        b.frames.len(),
+        "{what}: the number of frames differs"
+    );
+    for (f, g) in a.frames.iter().zip(&b.frames) {
+        let what = format!("{what}, frame {}", f.index);
+        let what = what.as_str();
+        macro_rules! same_frame {
+            ($($field:ident),+) => {
+                $(assert_eq!(
+                    format!("{:?}", f.$field),
+                    format!("{:?}", g.$field),
+                    "{what}: field `{}` differs", stringify!($field)
+                );)+
+            };
+        }
+        same_frame!(
+            index,
+            time_s,
+            force_n,
+            traces,
+            centreline_mm,
+            length_mm,
+            flags
+        );
+    }
 }
 
 #[test]
@@ -326,22 +384,18 @@ fn frames_past_the_stop_decoded_for_their_led_alone_change_nothing() {
     let samples = Path::new(env!("CARGO_MANIFEST_DIR")).join("data-samples");
     for id in ["u090_r01", "u360_r01"] {
         let all = measured(&samples, id, &whole_frames());
-        let usual = measured(&samples, id, &MeasureSettings::default());
+        let usual = measured(&samples, id, &Probes::default());
         let early = measured(&samples, id, &stop_placed_early());
         assert_eq!(all.frames_led_only, 0);
         // Every frame past the last one at or before the stop.
         let last = all.frames.last().unwrap().index;
         assert_eq!(usual.frames_led_only, all.frames_decoded - 1 - last, "{id}");
         assert!(early.frames_led_only > usual.frames_led_only + 5);
-        assert_eq!(
-            all_but_partial_decodes(&usual),
-            all_but_partial_decodes(&all),
-            "{id}"
-        );
-        assert_eq!(
-            all_but_partial_decodes(&early),
-            all_but_partial_decodes(&all),
-            "{id}"
+        assert_same_but_partial_decodes(&usual, &all, &format!("{id}, usual against whole frames"));
+        assert_same_but_partial_decodes(
+            &early,
+            &all,
+            &format!("{id}, stop placed early against whole frames"),
         );
     }
 }
@@ -407,15 +461,11 @@ fn a_frame_damaged_below_its_led_is_corrupt_also_when_traced_late() {
 fn frames_taller_than_their_views_decoded_down_to_them_change_nothing() {
     // data-samples' fast run, its views ending at row 250 of 322.
     let id = "u360_r01";
-    let (_dir, root) = sample_run(id, |setup| {
-        let short = setup
-            .replace("roi = [0, 0, 96, 322]", "roi = [0, 0, 96, 250]")
-            .replace("roi = [96, 0, 96, 322]", "roi = [96, 0, 96, 250]");
-        assert_eq!(short.matches(", 250]").count(), 2);
-        short
-    });
+    let (_dir, root) = fast_run_with_short_views();
+    let setup = std::fs::read_to_string(root.join("setup.toml")).unwrap();
+    assert_eq!(setup.matches(", 250]").count(), 2);
     let all = measured(&root, id, &whole_frames());
-    let usual = measured(&root, id, &MeasureSettings::default());
+    let usual = measured(&root, id, &Probes::default());
     assert_eq!((all.frames_cropped, all.frames_led_only), (0, 0));
     // All but the first chunk's (frame 0 tells the frames' height).
     let chunk = MeasureSettings::default().chunk_frames;
@@ -424,19 +474,67 @@ fn frames_taller_than_their_views_decoded_down_to_them_change_nothing() {
         usual.frames_cropped + usual.frames_led_only,
         usual.frames_decoded - chunk
     );
-    assert_eq!(
-        all_but_partial_decodes(&usual),
-        all_but_partial_decodes(&all)
-    );
+    assert_same_but_partial_decodes(&usual, &all, "usual against whole frames");
     // The views' rows are what is traced: the wire is followed to row 250.
     assert!(all.frames.iter().any(|f| f.traces[0].points.len() > 200));
+}
+
+/// data-samples' fast run alone, its views ending at row 250 of its 322.
+fn fast_run_with_short_views() -> (tempfile::TempDir, PathBuf) {
+    sample_run("u360_r01", |setup| {
+        setup
+            .replace("roi = [0, 0, 96, 322]", "roi = [0, 0, 96, 250]")
+            .replace("roi = [96, 0, 96, 322]", "roi = [96, 0, 96, 250]")
+    })
+}
+
+#[test]
+fn a_png_cut_below_the_rows_its_views_need_is_flagged_corrupt() {
+    // Frame 20 (in the second chunk, so decoded down to row 250 alone, and
+    // before the stop) cut to 95 % of its bytes: what is cut is below the
+    // rows the views need, but the file is damaged, and decode_frame_top
+    // reads its chunks to their end: the frame is corrupt, as when decoded
+    // whole.
+    let id = "u360_r01";
+    let (_dir, root) = fast_run_with_short_views();
+    let path = root.join(format!("runs/{id}/frames/frame_000020.png"));
+    let bytes = std::fs::read(&path).unwrap();
+    let cut = &bytes[..bytes.len() * 95 / 100];
+    std::fs::write(&path, cut).unwrap();
+    assert!(spaghetti::recording::decode_frame_top(cut, &path, 20, 250).is_err());
+    for probes in [Probes::default(), whole_frames()] {
+        let m = measured(&root, id, &probes);
+        let f = m.frames.iter().find(|f| f.index == 20).unwrap();
+        assert!(
+            f.flags.contains(&Flag::Corrupt),
+            "{probes:?}: {:?}",
+            f.flags
+        );
+        assert!(f.length_mm.is_none(), "{probes:?}");
+        assert!(
+            m.warnings
+                .iter()
+                .any(|w| w.contains("flagged corrupt_frame: [20]")),
+            "{probes:?}: {:?}",
+            m.warnings
+        );
+        // Its neighbours are measured.
+        for k in [19, 21] {
+            let g = m.frames.iter().find(|f| f.index == k).unwrap();
+            assert!(
+                g.length_mm.is_some(),
+                "{probes:?}, frame {k}: {:?}",
+                g.flags
+            );
+        }
+    }
 }
 
 #[test]
 fn the_untraced_floor_of_bench_vision_does_all_but_the_tracing() {
     let samples = Path::new(env!("CARGO_MANIFEST_DIR")).join("data-samples");
     for id in ["u090_r01", "u360_r01"] {
-        let usual = measured(&samples, id, &MeasureSettings::default());
+        let usual = measured(&samples, id, &Probes::default());
         let floor = measured(&samples, id, &spaghetti::bench::vision::untraced());
         // No frame traced, nor measured.
         assert!(
@@ -479,16 +577,12 @@ fn random_rigs_with_frames_taller_than_their_views_decode_down_to_them_alone() {
         synth::write_campaign(&cfg, seed, "test", &root, &spaghetti::pipeline::Silent).unwrap();
         let id = Dataset::open(&root).unwrap().run_ids[0].clone();
         let all = measured(&root, &id, &whole_frames());
-        let usual = measured(&root, &id, &MeasureSettings::default());
+        let usual = measured(&root, &id, &Probes::default());
         let chunk = MeasureSettings::default().chunk_frames;
         let parted = usual.frames_cropped + usual.frames_led_only;
         assert_eq!(parted, usual.frames_decoded - chunk, "rig {seed}");
         assert!(usual.frames_cropped > 0, "rig {seed}");
-        assert_eq!(
-            all_but_partial_decodes(&usual),
-            all_but_partial_decodes(&all),
-            "rig {seed}"
-        );
+        assert_same_but_partial_decodes(&usual, &all, &format!("rig {seed}"));
         // What is measured is the wire, down the views.
         assert!(
             all.frames.iter().filter(|f| f.length_mm.is_some()).count() > 10,

@@ -10,7 +10,7 @@ use std::time::Instant;
 use rayon::prelude::*;
 
 use super::table::{self, Column, Shown, Table};
-use crate::measure::{self, MeasureSettings};
+use crate::measure::{self, MeasureSettings, Probes};
 use crate::recording::{self, Dataset};
 
 /// One thread count's figures.
@@ -26,7 +26,7 @@ pub struct VisionRow {
     pub vision_fps: f64,
     /// The same with no frame traced (frames/s): every frame still read,
     /// hashed and decoded, its LED read, the background made and the log
-    /// read, as [`MeasureSettings::trace_every`] leaves them.
+    /// read, as [`untraced`] leaves them.
     pub untraced_fps: f64,
     /// The vision stage's rate over the decode-only rate: the median over
     /// the repeats of the ratio of each repeat's decoding and measuring
@@ -122,24 +122,25 @@ pub fn decode_all(runs: &[recording::RunFiles]) -> Result<(), String> {
         .map_err(|e| e.to_string())
 }
 
-/// The vision stage's settings with no frame traced: every frame is still
-/// read, hashed and decoded (the frames past the stop down to the LED, as
-/// usual), the LED placed, the background made and the log read. No frame
-/// but frame 0 is a multiple of `trace_every`, and frame 0 is before the
-/// LED, never traced.
-pub fn untraced() -> MeasureSettings {
-    MeasureSettings {
-        trace_every: usize::MAX,
-        ..MeasureSettings::default()
+/// The vision stage with no frame traced: every frame is still read,
+/// hashed and decoded (the frames past the stop down to the LED, as
+/// usual), the LED placed, the background made and the log read.
+pub fn untraced() -> Probes {
+    Probes {
+        untraced: true,
+        ..Probes::default()
     }
 }
 
-/// Every run measured, with `settings`.
-fn measure_all(dataset: &Dataset, settings: &MeasureSettings) -> Result<(), String> {
+/// Every run measured, the frames taken as `probes` say.
+fn measure_all(dataset: &Dataset, probes: &Probes) -> Result<(), String> {
+    let settings = MeasureSettings::default();
     dataset
         .run_ids
         .par_iter()
-        .try_for_each(|id| measure::measure_run(dataset, id, settings, &|_| {}).map(|_| ()))
+        .try_for_each(|id| {
+            measure::measure_run_with(dataset, id, &settings, probes, &|_| {}).map(|_| ())
+        })
         .map_err(|e| e.to_string())
 }
 
@@ -173,15 +174,10 @@ pub fn bench_vision(
         // The two measurements in turn second and third after the decoding
         // (the machine's load drifts within a repeat too).
         let vision_first = repeat % 2 == 0;
-        let first = if vision_first {
-            MeasureSettings::default()
+        let (first, second) = if vision_first {
+            (Probes::default(), untraced)
         } else {
-            untraced
-        };
-        let second = if vision_first {
-            untraced
-        } else {
-            MeasureSettings::default()
+            (untraced, Probes::default())
         };
         let a = time(&|| measure_all(dataset, &first))?;
         let b = time(&|| measure_all(dataset, &second))?;

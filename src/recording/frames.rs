@@ -6,7 +6,7 @@
 use std::path::{Path, PathBuf};
 
 use super::dataset::RunFiles;
-use super::format::Setup;
+use super::format::{Roi, Setup};
 use super::provenance::FileHash;
 use super::{invalid, io, RecordingError};
 
@@ -34,7 +34,7 @@ pub enum Samples {
 }
 
 /// A frame's sample type.
-pub trait Grey: Copy + Send + Sync + 'static {
+pub trait Grey: Copy + PartialOrd + Send + Sync + 'static {
     /// Its grey level on the 8-bit scale (0 to 255; a 16-bit sample divided by 257).
     fn grey(self) -> f32;
 }
@@ -75,6 +75,51 @@ impl Frame {
     /// Free the samples (the frame's size is kept).
     pub fn drop_samples(&mut self) {
         self.samples = Samples::Eight(Vec::new());
+    }
+}
+
+/// A frame or a view whose grey levels span less than this is blank: all
+/// white or all black, a dropped or saturated frame (grey levels).
+pub const BLANK_SPAN: f32 = 2.0;
+
+/// Whether the samples of `rows` span less than [`BLANK_SPAN`] grey
+/// levels. A usable image shows its span within its first pixels, so the
+/// scan stops at the first row that does.
+pub fn is_blank<'a, T: Grey>(rows: impl IntoIterator<Item = &'a [T]>) -> bool {
+    let mut span: Option<(T, T)> = None;
+    for row in rows {
+        for &p in row {
+            let (lo, hi) = span.get_or_insert((p, p));
+            *lo = if p < *lo { p } else { *lo };
+            *hi = if p > *hi { p } else { *hi };
+        }
+        if span.is_some_and(|(lo, hi)| hi.grey() - lo.grey() >= BLANK_SPAN) {
+            return false;
+        }
+    }
+    true
+}
+
+/// Whether the view `roi` of a frame's `samples`, `width` (px) a row, is
+/// blank ([`is_blank`]).
+pub fn roi_is_blank<T: Grey>(samples: &[T], width: usize, roi: Roi) -> bool {
+    let (c0, w) = (roi.col as usize, roi.width as usize);
+    is_blank(
+        (roi.row as usize..(roi.row + roi.height) as usize).map(|r| {
+            let start = r * width + c0;
+            &samples[start..start + w]
+        }),
+    )
+}
+
+impl Frame {
+    /// Whether the whole frame is blank ([`is_blank`]), judged 256 samples
+    /// at a time.
+    pub fn is_blank(&self) -> bool {
+        match &self.samples {
+            Samples::Eight(s) => is_blank(s.chunks(256)),
+            Samples::Sixteen(s) => is_blank(s.chunks(256)),
+        }
     }
 }
 
@@ -366,5 +411,40 @@ mod tests {
         let e = decode_frame_top(cut, Path::new("frame_000012.png"), 12, 64).unwrap_err();
         let text = e.to_string();
         assert!(text.contains("frame_000012.png"), "{text}");
+    }
+
+    #[test]
+    fn blank_is_a_grey_span_under_two_levels_anywhere_in_the_frame() {
+        let eight = |p: Vec<u8>| Frame::eight(p.len() as u32, 1, p);
+        let mut pixels = vec![100u8; 5000];
+        assert!(eight(pixels.clone()).is_blank());
+        pixels[4999] = 101;
+        assert!(eight(pixels.clone()).is_blank());
+        // A single pixel two levels off, past the first blocks, is enough.
+        pixels[4321] = 98;
+        assert!(!eight(pixels).is_blank());
+        assert!(eight(Vec::new()).is_blank());
+        // 16-bit: 257 a grey level. 1.9 levels are blank, 2.02 are not.
+        let sixteen = |p: Vec<u16>| Frame {
+            width: p.len() as u32,
+            height: 1,
+            samples: Samples::Sixteen(p),
+        };
+        let mut deep = vec![25_700u16; 5000];
+        deep[4000] = 25_700 + 488;
+        assert!(sixteen(deep.clone()).is_blank());
+        deep[4001] = 25_700 - 30;
+        assert!(!sixteen(deep).is_blank());
+    }
+
+    #[test]
+    fn a_views_blankness_is_that_of_its_roi_alone() {
+        // A 10 x 6 frame, flat but for a dark pixel at (7, 4).
+        let mut pixels = vec![200u8; 60];
+        pixels[4 * 10 + 7] = 20;
+        let inside: Roi = [5, 2, 4, 4].into();
+        let outside: Roi = [0, 0, 5, 6].into();
+        assert!(!roi_is_blank(&pixels, 10, inside));
+        assert!(roi_is_blank(&pixels, 10, outside));
     }
 }
