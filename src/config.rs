@@ -196,12 +196,22 @@ impl PipelineConfig {
             path: path.to_path_buf(),
             message,
         };
-        // (key, value, low, high, unit): low <= value <= high, finite.
+        for (key, value, lo, hi, unit) in self.ranges() {
+            if !(value.is_finite() && lo <= value && value <= hi) {
+                return Err(bad(format!("{key} = {value}: must be {lo} to {hi}{unit}")));
+            }
+        }
+        self.check_the_rest().map_err(bad)
+    }
+
+    /// Each numeric key with its value and the range it must lie in:
+    /// `(key, value, low, high, unit)`, low <= value <= high, finite.
+    fn ranges(&self) -> [(&'static str, f64, f64, f64, &'static str); 16] {
         let m = &self.measure;
         let t = &m.trace;
         let f = &self.friction;
         let sim = &self.simulation;
-        let ranges: [(&str, f64, f64, f64, &str); 16] = [
+        [
             (
                 "modes.max_modes",
                 self.modes.max_modes as f64,
@@ -296,48 +306,46 @@ impl PipelineConfig {
                 200.0,
                 " nodes per l",
             ),
-        ];
-        for (key, value, lo, hi, unit) in ranges {
-            if !(value.is_finite() && lo <= value && value <= hi) {
-                return Err(bad(format!("{key} = {value}: must be {lo} to {hi}{unit}")));
-            }
-        }
+        ]
+    }
+
+    /// The keys that are not a number in a range: why one is wrong.
+    fn check_the_rest(&self) -> Result<(), String> {
+        let (f, sim) = (&self.friction, &self.simulation);
         if self.measure.trace.fit_half_rows > 1000 {
-            return Err(bad(format!(
+            return Err(format!(
                 "measure.trace.fit_half_rows = {}: must be 0 to 1000 rows",
                 self.measure.trace.fit_half_rows
-            )));
+            ));
         }
         if !(10..=100_000).contains(&f.bootstrap_samples) {
-            return Err(bad(format!(
+            return Err(format!(
                 "friction.bootstrap_samples = {}: must be 10 to 100000",
                 f.bootstrap_samples
-            )));
+            ));
         }
         if let Some(z) = f.zeta_pa_s {
             if !(z.is_finite() && z > 0.0) {
-                return Err(bad(format!(
-                    "friction.zeta_pa_s = {z}: must be positive (Pa s)"
-                )));
+                return Err(format!("friction.zeta_pa_s = {z}: must be positive (Pa s)"));
             }
         }
         if let (Some(dt), Some(tol)) = (sim.dt, sim.tol) {
-            return Err(bad(format!(
+            return Err(format!(
                 "simulation.dt = {dt} and simulation.tol = {tol}: must be one or the other, \
                  dt for a fixed step, tol for adaptive ones"
-            )));
+            ));
         }
         if !(sim.kappa0.is_finite() && sim.kappa0 != 0.0 && sim.kappa0.abs() <= 1.0) {
-            return Err(bad(format!(
+            return Err(format!(
                 "simulation.kappa0 = {}: must be non-zero, -1 to 1 (1/l)",
                 sim.kappa0
-            )));
+            ));
         }
         if !(sim.drag_ratio.is_finite() && (0.1..=100.0).contains(&sim.drag_ratio)) {
-            return Err(bad(format!(
+            return Err(format!(
                 "simulation.drag_ratio = {}: must be 0.1 to 100",
                 sim.drag_ratio
-            )));
+            ));
         }
         Ok(())
     }

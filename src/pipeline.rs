@@ -102,7 +102,7 @@ pub fn run_into<S: Sink>(
     // 6 and 7, the runs' own results kept meanwhile, and the campaign's
     // figures as soon as the model is made, beside the runs' results
     // still to keep: the kappa0 fit is one sequence of simulations, which
-    // left a core idle for a tenth of the run.
+    // left a core idle.
     let ((stage, figures), runs) = rayon::join(
         || {
             let stage = model_stage(&campaign, progress);

@@ -92,8 +92,7 @@ pub fn robust_sigma(values: &[f64]) -> f64 {
 
 /// The upper median of `values` in `f32::total_cmp`'s order (0 when
 /// empty), selected on that order's integer keys: the same element, and
-/// integers compare several times faster (the medians were a tenth of the
-/// tracer's time).
+/// integers compare faster (the tracer takes several medians a view).
 pub fn median_f32(values: &[f32]) -> f32 {
     // total_cmp's key: the bits as i32, the magnitude bits flipped for
     // negative numbers. The map is its own inverse.

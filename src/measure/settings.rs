@@ -60,6 +60,6 @@ pub struct Probes {
 impl Probes {
     /// Whether frame `k` is traced under `settings`.
     pub fn traces(&self, settings: &MeasureSettings, k: usize) -> bool {
-        !self.untraced && k % settings.trace_every.max(1) == 0
+        !self.untraced && k.is_multiple_of(settings.trace_every.max(1))
     }
 }

@@ -284,8 +284,7 @@ fn decode_chunk(
                 // thread that decodes the next frame into the same memory.
                 // A chunk of frames held until it was sorted had glibc
                 // hand their pages back and fault them in again at every
-                // chunk (three times the page faults, and 12 to 20 % of
-                // the vision stage's CPU without tracing).
+                // chunk (docs/benchmarks.md, session 12).
                 frame.drop_samples();
             }
             Ok(Decoded {

@@ -92,21 +92,17 @@ impl Deferred {
 
 /// I/O threads of a [`deferred`] scope: each mostly waits in `fsync`, so
 /// many keep many files in flight without taking a core from the work
-/// (while one flush waits for the disk, the others need not). Measured on
-/// data-samples (`spaghetti run`, 2 threads, eight alternations, medians)
-/// while an `fsync` took 2 ms here: 4 threads 0.425 s, 16 threads 0.360 s,
-/// no `fsync` at all 0.355 s; while it took 0.6 ms, 4, 8, 16 and 32
-/// threads all within 0.28 to 0.29 s (no `fsync`: 0.27 s).
+/// (while one flush waits for the disk, the others need not; the counts
+/// tried are in docs/benchmarks.md, session 12).
 const IO_THREADS: usize = 16;
 
 /// Run `work` with a [`Deferred`] whose files [`IO_THREADS`] threads write,
 /// make durable and rename into place meanwhile; return its result once
 /// every file is in place, with the first failure (by path) if any failed.
 ///
-/// Each file's `fsync` waited for the disk (a few ms here): done on the
-/// threads that draw the figures, it left both cores idle for a quarter of
-/// `spaghetti run` on data-samples. The files are as atomic and as durable
-/// as before, and in place when the scope returns.
+/// Each file's `fsync` waits for the disk: done on the threads that draw
+/// the figures, it left both cores idle. The files are as atomic and as
+/// durable, and in place when the scope returns.
 pub fn deferred<R>(work: impl FnOnce(&Deferred) -> R) -> (R, Result<(), OutputError>) {
     let (queue, files) = std::sync::mpsc::channel::<(PathBuf, Vec<u8>)>();
     let files = std::sync::Mutex::new(files);

@@ -114,7 +114,6 @@ fn flag_counts(p: &ScaledRun) -> String {
 /// `report.html`.
 pub(super) fn write_html(dest: Dest, path: &Path, page: &Page) -> Result<(), OutputError> {
     let mut h = String::new();
-    let o = |x: Option<f64>| x.map_or("&ndash;".to_string(), |v| format!("{v:.3}"));
     h.push_str("<!doctype html><meta charset=\"utf-8\"><title>spaghetti report</title>\n<style>body{font-family:sans-serif;max-width:1250px;margin:auto}table{border-collapse:collapse}td,th{border:1px solid #bbb;padding:3px 8px;text-align:right}img{max-width:100%}.problem{background:#fdd;padding:6px;border:1px solid #c00}.stamp{color:#555}</style>\n<h1>Extruded-wire campaign</h1>\n");
     // One line that differs between two runs of the same data (the date,
     // the out folder): tests and scripts/same-outputs.sh compare without it.
@@ -131,6 +130,20 @@ pub(super) fn write_html(dest: Dest, path: &Path, page: &Page) -> Result<(), Out
             escape(p)
         ));
     }
+    friction_section(&mut h, page);
+    runs_section(&mut h, page);
+    collapse_and_model(&mut h, page);
+    figures_and_settings(&mut h, page);
+    dest.write_bytes(path, h.into_bytes())
+}
+
+/// A number with 3 decimals, or a dash.
+fn o(x: Option<f64>) -> String {
+    x.map_or("&ndash;".to_string(), |v| format!("{v:.3}"))
+}
+
+/// zeta, or why it could not be fitted, and the fit's figure.
+fn friction_section(h: &mut String, page: &Page) {
     h.push_str("<h2>Friction</h2>\n<p>");
     match &page.friction {
         Ok(friction) => match &friction.fit {
@@ -164,6 +177,10 @@ pub(super) fn write_html(dest: Dest, path: &Path, page: &Page) -> Result<(), Out
     if page.friction_figure {
         h.push_str("<p><img src=\"figures/friction_fit.png\" alt=\"friction fit\"><br>Left: each fitted frame's force (N) against U L (mm&sup2;/s), less its run's offset (a constant per run, fitted with zeta: a length or force bias constant over a run); the black line is zeta U L, the grey ones the ends of zeta's 95 % interval. Right: the residuals (N).</p>\n");
     }
+}
+
+/// A row per run: its status, speed, scales, peak and warnings.
+fn runs_section(h: &mut String, page: &Page) {
     h.push_str("<h2>Runs</h2>\n<table><tr><th>run</th><th>status</th><th>U (mm/s)</th><th>l (mm)</th><th>L<sub>cr</sub>/l</th><th>peak C0 l&sup2;/B</th><th>peak drop (fraction of the peak)</th><th>sync offset (s)</th><th>flagged frames</th><th>message</th></tr>\n");
     for oc in page.outcomes {
         match oc {
@@ -197,6 +214,10 @@ pub(super) fn write_html(dest: Dest, path: &Path, page: &Page) -> Result<(), Out
             }
         }
     }
+}
+
+/// The collapse of the master curves and the model against the campaign.
+fn collapse_and_model(h: &mut String, page: &Page) {
     let c = page.collapse;
     h.push_str("</table>\n<p>U is the speed measured from the video; l = (B / (zeta U))^(1/3); the peak drop is the smoothed force's fall after its peak (a run buckles at 0.02 or more).</p>\n<h2>Collapse</h2>\n<p>RMS spread across runs over RMS mean (dimensionless; smaller is better):</p>\n<table><tr><th></th><th>dimensional</th><th>dimensionless</th></tr>\n");
     h.push_str(&format!(
@@ -239,6 +260,10 @@ pub(super) fn write_html(dest: Dest, path: &Path, page: &Page) -> Result<(), Out
             }
         }
     }
+}
+
+/// The campaign's figures, the rig and settings, and each run's figures.
+fn figures_and_settings(h: &mut String, page: &Page) {
     h.push_str("<p><img src=\"figures/critical_length.png\" alt=\"critical length\"><br>Each buckling run's critical length in bending lengths against its nominal speed, with its 95 % interval (zeta's, the speed's and the peak's timing), and the model's.</p>\n");
     let mut figures = vec!["master_dimensional", "master_dimensionless"];
     if page.simulation_figure {
@@ -265,7 +290,6 @@ pub(super) fn write_html(dest: Dest, path: &Path, page: &Page) -> Result<(), Out
         }
         h.push_str("</p>\n");
     }
-    dest.write_bytes(path, h.into_bytes())
 }
 
 /// `path` made absolute against the working folder, as text.

@@ -18,9 +18,8 @@ const SCALE: u32 = 2;
 const GAP: u32 = 8;
 
 /// The overlay is drawn in palette indices (an indexed PNG, a byte a
-/// pixel: a third of the RGB image's bytes to filter and pack, 3.3 times
-/// faster to write and 2.9 times smaller on data-samples): [`GREYS`] levels
-/// of grey, then the two marks.
+/// pixel: a third of the RGB image's bytes to filter and pack):
+/// [`GREYS`] levels of grey, then the two marks.
 const GREYS: u32 = 254;
 /// The traced points' index (red).
 const TRACE: u8 = GREYS as u8;
@@ -89,8 +88,8 @@ pub(super) fn write_overlay(
     for (v, view) in views.iter().enumerate() {
         let roi = view.roi;
         // Each frame pixel SCALE x SCALE pixels, a frame row at a time
-        // into the raster (a put_pixel per pixel, with its bounds checks,
-        // cost 80 instructions a frame pixel).
+        // into the raster (not a put_pixel per pixel, with its bounds
+        // checks).
         const PX: usize = SCALE as usize;
         let stride = width as usize;
         let raster: &mut [u8] = &mut img;

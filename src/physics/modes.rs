@@ -228,9 +228,9 @@ fn value_table() -> &'static [[[f64; 3]; MAX_MODES]] {
 ///
 /// A mode fit's design matrix wants only values, of ten modes at each of
 /// up to 300 rows, and [`eval_all`]'s sines, cosines and exponentials were
-/// half of a fit's instructions (the fits of data-samples: 527 M -> 281 M
-/// with this). Curvatures (the energies) come from [`eval_all`]: an
-/// interpolant's second derivative is only good to `(h beta)^4`.
+/// half of a fit's cost (docs/benchmarks.md). Curvatures (the energies)
+/// come from [`eval_all`]: an interpolant's second derivative is only good
+/// to `(h beta)^4`.
 pub fn values_all(xi: f64, out: &mut [f64]) {
     let table = value_table();
     let t = xi.max(0.0) * TABLE_INTERVALS as f64;

@@ -1,16 +1,15 @@
 //! `daq.csv` read as a stream, as often as a stage needs it, held whole
-//! only when it is short: memory stays flat however long the log (a
-//! 10-million-line log held as three `Vec<f64>` took 240 MB, and the sort
-//! of the LED's levels as much again).
+//! only when it is short: memory stays flat however long the log
+//! (docs/pipeline.md gives the figures).
 //!
 //! The first read checks every line ([`scan_daq`]); the stages after it
 //! (the LED's edge, the tare, each frame's exposure mean, the motor's stop,
 //! the force series) each read it again through [`DaqSamples`], parsing
 //! the same lines the same way. A log of at most [`HOLD_SAMPLES`] samples
-//! (6.3 MB at most) is kept by the first read and the later ones go through
-//! it instead of the file: parsing the same few thousand lines five times
-//! was 4 to 5 % of the vision stage. A [`DaqLog`] in memory is a
-//! source too, for tests.
+//! is kept by the first read and the later ones go through it instead of
+//! the file: parsing the same few thousand lines again and again was a
+//! visible part of the vision stage. A [`DaqLog`] in memory is a source
+//! too, for tests.
 
 use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
@@ -270,22 +269,13 @@ fn check_length(summary: Option<DaqSummary>, path: &Path) -> Result<DaqSummary, 
     }
 }
 
-/// The one parser of `daq.csv`: every line checked, every sample given to
-/// `each` until it breaks. Returns the samples read (`None`: none) and the
-/// warnings. Records are reused, not allocated per line.
-fn stream(
-    source: impl std::io::Read,
+/// `daq.csv`'s header: the number of its columns, where `time_s`,
+/// `load_count` and `led_count` are among them (by name: DAQ software adds
+/// channels and orders them as it likes), and a warning naming the others.
+fn read_header<R: std::io::Read>(
+    reader: &mut csv::Reader<R>,
     path: &Path,
-    bits: u32,
-    rate_hz: f64,
-    max_gap_s: f64,
-    each: &mut dyn FnMut(Sample) -> ControlFlow<()>,
-) -> Result<(Option<DaqSummary>, Vec<String>), RecordingError> {
-    let mut reader = csv::ReaderBuilder::new()
-        .has_headers(true)
-        .flexible(true)
-        .buffer_capacity(1 << 16)
-        .from_reader(source);
+) -> Result<(usize, [usize; 3], Vec<String>), RecordingError> {
     let header = reader
         .headers()
         .map_err(|e| invalid(path, format!("cannot read the header: {e}")))?
@@ -296,8 +286,6 @@ fn stream(
             "empty file: expected the header `time_s,load_count,led_count`",
         ));
     }
-    // Columns by name: DAQ software adds channels (a temperature, a
-    // second load cell) and orders them as it likes.
     let names: Vec<&str> = header.iter().map(str::trim).collect();
     let mut columns = [0usize; 3];
     for (slot, wanted) in columns.iter_mut().zip(DAQ_HEADER) {
@@ -325,6 +313,26 @@ fn stream(
             extra.join("`, `")
         ));
     }
+    Ok((names.len(), columns, warnings))
+}
+
+/// The one parser of `daq.csv`: every line checked, every sample given to
+/// `each` until it breaks. Returns the samples read (`None`: none) and the
+/// warnings. Records are reused, not allocated per line.
+fn stream(
+    source: impl std::io::Read,
+    path: &Path,
+    bits: u32,
+    rate_hz: f64,
+    max_gap_s: f64,
+    each: &mut dyn FnMut(Sample) -> ControlFlow<()>,
+) -> Result<(Option<DaqSummary>, Vec<String>), RecordingError> {
+    let mut reader = csv::ReaderBuilder::new()
+        .has_headers(true)
+        .flexible(true)
+        .buffer_capacity(1 << 16)
+        .from_reader(source);
+    let (width, columns, mut warnings) = read_header(&mut reader, path)?;
     let max = f64::from(((1u64 << bits) - 1) as u32);
     let line_err = |line: u64, message: String| RecordingError::Line {
         path: path.to_path_buf(),
@@ -346,7 +354,7 @@ fn stream(
     while have {
         let more = read(&mut reader, &mut next)?;
         let line = current.position().map_or(0, |p| p.line());
-        let values = match parse_fields(&current, names.len(), columns) {
+        let values = match parse_fields(&current, width, columns) {
             Ok(values) => values,
             Err(_) if !more => {
                 warnings.push(format!("daq.csv: truncated last line {line} dropped"));

@@ -189,7 +189,7 @@ pub fn decode_frame_top(
     // data past the rows declared, as libpng does; asked for its first rows
     // row by row, it inflated 32 KB past each one it handed out (it
     // unfilters in place, behind the inflater's window): most of a small
-    // frame, 144 us of 248 for data-samples' LED.
+    // frame (docs/benchmarks.md, session 13).
     let mut top = bytes.to_vec();
     top[20..24].copy_from_slice(&rows.to_be_bytes());
     let crc = crc32fast::hash(&top[12..29]);

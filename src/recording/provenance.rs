@@ -78,10 +78,9 @@ pub fn input_files(
 }
 
 /// Size and BLAKE3 hash (hex) of a regular file, streamed. BLAKE3, not
-/// SHA-256: SHA-256 was a tenth of a run's CPU time on data-samples (perf;
-/// `sha256sum` reads 140 MB/s on this machine, which has no SHA
-/// extensions), BLAKE3 is 0.7 %; as collision-resistant, checked with
-/// `b3sum`.
+/// SHA-256: as collision-resistant, checked with `b3sum`, and a small
+/// fraction of SHA-256's cost on machines without SHA extensions
+/// (docs/benchmarks.md).
 fn hash_file(path: &Path) -> Result<(u64, String), String> {
     let meta = std::fs::metadata(path).map_err(|e| e.to_string())?;
     if !meta.is_file() {

@@ -101,8 +101,7 @@ impl<F: Rows> Smoothed<F> {
             input: vec![0.0; LANES + across.len() - 1],
             // Room for the whole image, reserved, not written (a wire
             // leaves most of a view alone): a store that grew moved all
-            // it held (with half reserved, a twentieth of the tracer's
-            // instructions went to reallocations).
+            // it held.
             row_index: vec![NONE; pieces * h],
             row_store: Vec::with_capacity(pieces * h),
             both_index: vec![NONE; pieces * h],

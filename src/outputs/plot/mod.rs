@@ -221,47 +221,19 @@ fn emptiest_corner(series: &[Series], r: (f64, f64, f64, f64)) -> SeriesLabelPos
         .clone()
 }
 
-/// Draw one panel on `area`.
-pub fn draw_panel<DB: DrawingBackend>(
-    area: &DrawingArea<DB, plotters::coord::Shift>,
+/// The panel's vertical markers on `chart`, whose axes span `range`: the
+/// labels one below the other, so that close markers stay readable, and
+/// written left of their line in the axes' right third.
+fn draw_markers<DB: DrawingBackend>(
+    chart: &mut ChartContext<
+        '_,
+        DB,
+        Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+    >,
     panel: &Panel,
+    (x0, x1, y0, y1): (f64, f64, f64, f64),
 ) -> Result<(), String> {
     let e = |e: &dyn std::fmt::Display| e.to_string();
-    let mut range = range_of(&panel.series);
-    if panel.equal_aspect {
-        // The plotting area: the panel less its margins, caption and labels.
-        let (w, h) = area.dim_in_pixel();
-        let (pw, ph) = (w as f64 - 24.0 - 64.0, h as f64 - 24.0 - 40.0 - 30.0);
-        range = equal_ranges(range, pw.max(10.0), ph.max(10.0));
-    }
-    let (x0, x1, y0, y1) = range;
-    let mut chart = ChartBuilder::on(area)
-        .caption(&panel.title, ("sans-serif", 20))
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(64)
-        .build_cartesian_2d(x0..x1, y0..y1)
-        .map_err(|x| e(&x))?;
-    // The grid in the opaque greys that plotters' default translucent
-    // black (0.2 and 0.1) makes on white: an opaque line is a fill, a
-    // translucent one a blend of every pixel, which was a sixth of a
-    // figure's drawing. One light line between bold ones, not plotters'
-    // up to ten (a line every 8 px on the run figures): the grid was
-    // clutter, and its lines most of what the PNG encoder had to pack
-    // (the out folder on data-samples 12 MB -> 6.4 MB, the run's
-    // instructions -4.8 %).
-    chart
-        .configure_mesh()
-        .bold_line_style(RGBColor(204, 204, 204))
-        .light_line_style(RGBColor(230, 230, 230))
-        .max_light_lines(1)
-        .x_desc(panel.x_label.as_str())
-        .y_desc(panel.y_label.as_str())
-        .label_style(("sans-serif", 14))
-        .draw()
-        .map_err(|x| e(&x))?;
-    // Labels one below the other, so that close markers stay readable;
-    // written left of their line in the axes' right third.
     let mut row = 0;
     for m in &panel.markers {
         let c = m.colour;
@@ -287,6 +259,46 @@ pub fn draw_panel<DB: DrawingBackend>(
             )])
             .map_err(|x| e(&x))?;
     }
+    Ok(())
+}
+
+/// Draw one panel on `area`.
+pub fn draw_panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    panel: &Panel,
+) -> Result<(), String> {
+    let e = |e: &dyn std::fmt::Display| e.to_string();
+    let mut range = range_of(&panel.series);
+    if panel.equal_aspect {
+        // The plotting area: the panel less its margins, caption and labels.
+        let (w, h) = area.dim_in_pixel();
+        let (pw, ph) = (w as f64 - 24.0 - 64.0, h as f64 - 24.0 - 40.0 - 30.0);
+        range = equal_ranges(range, pw.max(10.0), ph.max(10.0));
+    }
+    let (x0, x1, y0, y1) = range;
+    let mut chart = ChartBuilder::on(area)
+        .caption(&panel.title, ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(64)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(|x| e(&x))?;
+    // The grid in the opaque greys that plotters' default translucent
+    // black (0.2 and 0.1) makes on white: an opaque line is a fill, a
+    // translucent one a blend of every pixel. One light line between bold
+    // ones, not plotters' up to ten: the grid was clutter, and most of
+    // what the PNG encoder had to pack (docs/benchmarks.md, session 12).
+    chart
+        .configure_mesh()
+        .bold_line_style(RGBColor(204, 204, 204))
+        .light_line_style(RGBColor(230, 230, 230))
+        .max_light_lines(1)
+        .x_desc(panel.x_label.as_str())
+        .y_desc(panel.y_label.as_str())
+        .label_style(("sans-serif", 14))
+        .draw()
+        .map_err(|x| e(&x))?;
+    draw_markers(&mut chart, panel, range)?;
     let mut labelled = false;
     for s in &panel.series {
         let colour = s.colour;

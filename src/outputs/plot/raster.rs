@@ -11,10 +11,9 @@
 //!
 //! Thick lines: plotters strokes a path wider than a pixel as one polygon
 //! around the whole path, filled by scanning it row by row against all its
-//! edges (its `fill_polygon` was 2.8 % of the instructions of `spaghetti
-//! run` on data-samples). A curve is drawn here by scanning each segment
-//! on its own instead: pixel by pixel along it, a run of pixels across it,
-//! and a disc on each vertex.
+//! edges (a visible part of `spaghetti run`'s cost). A curve is drawn here
+//! by scanning each segment on its own instead: pixel by pixel along it, a
+//! run of pixels across it, and a disc on each vertex.
 //!
 //! A raster made white ([`Raster::on_white`]) skips the white fill of the
 //! whole of it that every figure starts with, until anything is drawn.
