@@ -35,20 +35,14 @@ struct Decoded {
 
 /// Mean brightness of the LED's ROI.
 fn led_mean(frame: &Frame, roi: Roi) -> f64 {
-    let Roi {
-        col: c,
-        row: r,
-        width: w,
-        height: h,
-    } = roi;
-    let mut row = Vec::with_capacity(w as usize);
+    let mut row = Vec::with_capacity(roi.width as usize);
     let mut sum = 0.0;
-    for y in r..r + h {
+    for span in roi.row_spans(frame.width) {
         row.clear();
-        frame.extend_grey((y * frame.width + c) as usize, w as usize, &mut row);
+        frame.extend_grey(span.start, span.len(), &mut row);
         sum += row.iter().map(|&p| f64::from(p)).sum::<f64>();
     }
-    sum / f64::from(w * h)
+    sum / roi.area() as f64
 }
 
 /// How much brighter than the dark LED a frame must be to count as lit

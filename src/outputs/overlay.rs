@@ -94,10 +94,9 @@ pub(super) fn write_overlay(
         let stride = width as usize;
         let raster: &mut [u8] = &mut img;
         let mut pixels = Vec::with_capacity(roi.width as usize);
-        for fr in 0..roi.height {
-            let start = ((roi.row + fr) * frame.width + roi.col) as usize;
+        for (fr, span) in (0u32..).zip(roi.row_spans(frame.width)) {
             pixels.clear();
-            frame.extend_grey(start, roi.width as usize, &mut pixels);
+            frame.extend_grey(span.start, span.len(), &mut pixels);
             let top = (fr * SCALE) as usize * stride + left as usize;
             let row = top..top + pixels.len() * PX;
             let (cells, _) = raster[row.clone()].as_chunks_mut::<PX>();

@@ -165,6 +165,16 @@ impl Roi {
             && u64::from(self.row) + u64::from(self.height) <= u64::from(height)
     }
 
+    /// Each of its rows as the range of sample indices it covers in a
+    /// row-major frame `frame_width` (px) wide, top row first.
+    pub fn row_spans(&self, frame_width: u32) -> impl Iterator<Item = std::ops::Range<usize>> {
+        let (c0, w, fw) = (self.col as usize, self.width as usize, frame_width as usize);
+        (self.row as usize..(self.row + self.height) as usize).map(move |r| {
+            let start = r * fw + c0;
+            start..start + w
+        })
+    }
+
     /// `[col, row, width, height]` as numbers (px).
     pub fn to_f64(&self) -> [f64; 4] {
         <[u32; 4]>::from(*self).map(f64::from)
@@ -301,6 +311,13 @@ mod tests {
             assert!((v.x_mm(v.row(x)) - x).abs() < 1e-12);
             assert!((m.lateral_mm(m.col(y)) - y).abs() < 1e-12);
         }
+    }
+
+    #[test]
+    fn an_rois_row_spans_are_its_pixels_row_by_row() {
+        let roi: Roi = [2, 1, 3, 2].into();
+        let spans: Vec<_> = roi.row_spans(10).collect();
+        assert_eq!(spans, [12..15, 22..25]);
     }
 
     #[test]

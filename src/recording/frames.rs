@@ -103,13 +103,7 @@ pub fn is_blank<'a, T: Grey>(rows: impl IntoIterator<Item = &'a [T]>) -> bool {
 /// Whether the view `roi` of a frame's `samples`, `width` (px) a row, is
 /// blank ([`is_blank`]).
 pub fn roi_is_blank<T: Grey>(samples: &[T], width: usize, roi: Roi) -> bool {
-    let (c0, w) = (roi.col as usize, roi.width as usize);
-    is_blank(
-        (roi.row as usize..(roi.row + roi.height) as usize).map(|r| {
-            let start = r * width + c0;
-            &samples[start..start + w]
-        }),
-    )
+    is_blank(roi.row_spans(width as u32).map(|span| &samples[span]))
 }
 
 impl Frame {

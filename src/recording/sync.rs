@@ -59,8 +59,7 @@ pub enum SyncError {
 /// 95th percentile (the LED stays on to the end).
 fn levels(values: &[f64], head: usize) -> (f64, f64) {
     let mut first: Vec<f64> = values.iter().take(head.max(1)).copied().collect();
-    first.sort_by(f64::total_cmp);
-    let lo = first.get(first.len() / 2).copied().unwrap_or(f64::NAN);
+    let lo = crate::stats::median_by(&mut first, f64::total_cmp).unwrap_or(f64::NAN);
     let mut sorted = values.to_vec();
     sorted.sort_by(f64::total_cmp);
     let hi = sorted

@@ -12,15 +12,9 @@ use crate::recording::{Frame, Grey, Samples};
 
 /// Crop a view's ROI out of a frame, as grey levels on the 8-bit scale.
 pub fn crop(frame: &Frame, view: &View) -> Vec<f32> {
-    let Roi {
-        col: c0,
-        row: r0,
-        width: w,
-        height: h,
-    } = view.roi;
-    let mut out = Vec::with_capacity((w * h) as usize);
-    for r in r0..r0 + h {
-        frame.extend_grey((r * frame.width + c0) as usize, w as usize, &mut out);
+    let mut out = Vec::with_capacity(view.roi.area());
+    for span in view.roi.row_spans(frame.width) {
+        frame.extend_grey(span.start, span.len(), &mut out);
     }
     out
 }
@@ -125,11 +119,7 @@ impl BackgroundSum {
                         .map(|i| {
                             column.clear();
                             column.extend(self.kept.iter().map(|f| f[view][i]));
-                            if column.is_empty() {
-                                return 0.0;
-                            }
-                            let mid = column.len() / 2;
-                            *column.select_nth_unstable_by(mid, f32::total_cmp).1
+                            crate::stats::median_by(&mut column, f32::total_cmp).unwrap_or(0.0)
                         })
                         .collect()
                 })
@@ -165,9 +155,8 @@ impl Sums {
             add: impl Fn(&mut S, T),
         ) {
             let w = roi.width as usize;
-            for (r, sums) in (roi.row..).zip(sums.chunks_exact_mut(w.max(1))) {
-                let start = (r * width + roi.col) as usize;
-                for (s, &p) in sums.iter_mut().zip(&samples[start..start + w]) {
+            for (span, sums) in roi.row_spans(width).zip(sums.chunks_exact_mut(w.max(1))) {
+                for (s, &p) in sums.iter_mut().zip(&samples[span]) {
                     add(s, p);
                 }
             }
