@@ -359,14 +359,14 @@ fn views() -> Vec<View> {
 /// The two views of `views` on a 320 x 322 px frame, the LED at its right.
 fn scene(views: &[View]) -> Scene {
     Scene::new(
-        320,
-        322,
+        (320, 322),
         vec![look(views[0].clone(), 1), look(views[1].clone(), 2)],
         LedLook {
             roi: [300, 2, 12, 12].into(),
             peak: 180.0,
         },
         2.5,
+        20.0,
     )
 }
 

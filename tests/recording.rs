@@ -235,7 +235,7 @@ fn overhanging_wire_is_flagged() {
     cfg.campaign.speeds_mm_s = vec![360.0];
     cfg.campaign.repeats = 1;
     cfg.campaign.kappa0_range = [0.02, 0.02];
-    cfg.rig.extrusion_length_mm = 330.0;
+    cfg.rig.extrusion_length_mm = 345.0;
     cfg.camera.width = 400;
     cfg.camera.view[0].roi = [0, 0, 200, 322].into();
     cfg.camera.view[0].nozzle_px = [99.6, 7.3];

@@ -58,6 +58,28 @@ pub struct RigScore {
     pub energy_after_limited: [usize; 2],
     /// Worst |E - E_true| (B/l) over frames between 1 and 6 l before the peak.
     pub spurious_max_star: f64,
+    /// The camera: the file's bits per sample, the sensor's significant
+    /// bits, and the background at a view's centre (8-bit scale).
+    pub camera_bits: [u32; 2],
+    /// The background's brightness (grey levels of 255).
+    pub brightness: f64,
+    /// The DAQ's bits.
+    pub daq_bits: u32,
+    /// DAQ samples per frame period.
+    pub samples_per_frame: f64,
+    /// Mains hum on the load channel, in noise sigmas (0: none).
+    pub hum_sigmas: f64,
+    /// The worst run's force error: the RMS over its frames of `force_n`
+    /// against the true force at the frame's time, over the run's RMS
+    /// true force.
+    pub force_err_rel: f64,
+    /// The noise floor beside it: the load cell's noise (N) over the
+    /// square root of the samples in a frame period, over the same RMS
+    /// force (the worst run's).
+    pub force_floor_rel: f64,
+    /// The worst run's length error: the RMS over its frames longer than
+    /// 20 % of the extrusion of the length's relative error.
+    pub length_err_rel: f64,
 }
 
 /// Make rig `seed` in `dir`, run the pipeline on it, score it.
@@ -109,6 +131,14 @@ pub fn score_rig(seed: u64, dir: &Path) -> Result<RigScore, String> {
         energy_after_rms: f64::NAN,
         energy_after_limited: [0, 0],
         spurious_max_star: 0.0,
+        camera_bits: [cfg.render.bit_depth, cfg.render.sensor_bits()],
+        brightness: cfg.render.brightness,
+        daq_bits: cfg.daq.bits,
+        samples_per_frame: cfg.daq.rate_hz / cfg.camera.fps,
+        hum_sigmas: cfg.daq.hum_counts / cfg.daq.load_noise_counts,
+        force_err_rel: 0.0,
+        force_floor_rel: 0.0,
+        length_err_rel: 0.0,
     };
     let (mut esq, mut en) = (0.0, 0usize);
     for o in &campaign.outcomes {
@@ -146,6 +176,10 @@ pub fn score_rig(seed: u64, dir: &Path) -> Result<RigScore, String> {
                 score.critical_covered[0] += usize::from(lo <= a && a <= hi);
             }
         }
+        let [force, floor, length] = run_errors(run, t, &cfg);
+        score.force_err_rel = score.force_err_rel.max(force);
+        score.force_floor_rel = score.force_floor_rel.max(floor);
+        score.length_err_rel = score.length_err_rel.max(length);
         let l = t.bending_length_mm;
         let peak_s = s.peak.map_or(f64::INFINITY, |p| p.time_s);
         for f in &run.frames {
@@ -173,6 +207,37 @@ pub fn score_rig(seed: u64, dir: &Path) -> Result<RigScore, String> {
         score.energy_after_rms = (esq / en as f64).sqrt();
     }
     Ok(score)
+}
+
+/// A run's force error, its noise floor and its length error, as
+/// [`RigScore`] defines them.
+fn run_errors(
+    run: &crate::physics::RunResult,
+    truth: &crate::synth::truth::RunTruth,
+    cfg: &crate::synth::SynthConfig,
+) -> [f64; 3] {
+    let (mut fsq, mut tsq, mut n) = (0.0, 0.0, 0usize);
+    let (mut lsq, mut ln) = (0.0, 0usize);
+    let min_length = 0.2 * cfg.rig.extrusion_length_mm;
+    for f in &run.frames {
+        let m = &f.measurement;
+        let Some(ft) = truth.frames.get(m.index) else {
+            continue;
+        };
+        if let Some(force) = m.force_n {
+            fsq += (force - ft.force_n).powi(2);
+            tsq += ft.force_n.powi(2);
+            n += 1;
+        }
+        if let Some(l) = m.length_mm.filter(|_| ft.length_mm > min_length) {
+            lsq += (l / ft.length_mm - 1.0).powi(2);
+            ln += 1;
+        }
+    }
+    let rms_force = (tsq / n.max(1) as f64).sqrt();
+    let noise_n = cfg.daq.load_noise_counts * cfg.daq.load_n_per_count;
+    let floor = noise_n / (cfg.daq.rate_hz / cfg.camera.fps).sqrt() / rms_force;
+    [(fsq / tsq).sqrt(), floor, (lsq / ln.max(1) as f64).sqrt()]
 }
 
 impl Table for RigScore {
@@ -289,6 +354,69 @@ impl Table for RigScore {
             shown: Shown::Fixed(4),
             value: |r| r.spurious_max_star.into(),
         },
+        Column {
+            csv: "file_bits",
+            head: "file",
+            width: 4,
+            shown: Shown::Plain,
+            value: |r| r.camera_bits[0].into(),
+        },
+        Column {
+            csv: "sensor_bits",
+            head: "bits",
+            width: 4,
+            shown: Shown::Plain,
+            value: |r| r.camera_bits[1].into(),
+        },
+        Column {
+            csv: "brightness_grey",
+            head: "bright",
+            width: 6,
+            shown: Shown::Fixed(0),
+            value: |r| r.brightness.into(),
+        },
+        Column {
+            csv: "daq_bits",
+            head: "daq",
+            width: 3,
+            shown: Shown::Plain,
+            value: |r| r.daq_bits.into(),
+        },
+        Column {
+            csv: "samples_per_frame",
+            head: "s/fr",
+            width: 5,
+            shown: Shown::Fixed(0),
+            value: |r| r.samples_per_frame.into(),
+        },
+        Column {
+            csv: "hum_sigmas",
+            head: "hum",
+            width: 4,
+            shown: Shown::Fixed(1),
+            value: |r| r.hum_sigmas.into(),
+        },
+        Column {
+            csv: "force_err_rel_rms",
+            head: "F err",
+            width: 7,
+            shown: Shown::Percent(2),
+            value: |r| r.force_err_rel.into(),
+        },
+        Column {
+            csv: "force_floor_rel",
+            head: "F floor",
+            width: 7,
+            shown: Shown::Percent(2),
+            value: |r| r.force_floor_rel.into(),
+        },
+        Column {
+            csv: "length_err_rel_rms",
+            head: "L err",
+            width: 6,
+            shown: Shown::Percent(2),
+            value: |r| r.length_err_rel.into(),
+        },
     ];
 }
 
@@ -359,6 +487,14 @@ fn distributions(rows: &[RigScore]) {
     dist(
         "spurious energy (B/l)",
         rows.iter().map(|r| r.spurious_max_star).collect(),
+    );
+    dist(
+        "force error (% RMS)",
+        rows.iter().map(|r| 100.0 * r.force_err_rel).collect(),
+    );
+    dist(
+        "length error (% RMS)",
+        rows.iter().map(|r| 100.0 * r.length_err_rel).collect(),
     );
     let covered = rows.iter().filter(|r| r.zeta_covered).count();
     let [ci, cn] = rows.iter().fold([0, 0], |a, r| {

@@ -160,7 +160,7 @@ pub fn peak(r: &RunResult, extrusion_length_mm: f64) -> Scaled {
     });
     let peak = undecided
         .is_none()
-        .then(|| buckling::measured_peak(&m.force_series));
+        .then(|| buckling::measured_peak(&m.force_curve));
     let lengths: Vec<(f64, f64)> = r
         .frames
         .iter()
@@ -171,8 +171,11 @@ pub fn peak(r: &RunResult, extrusion_length_mm: f64) -> Scaled {
         master::interpolate(&lengths, t)
             .or_else(|| lengths.last().filter(|l| t >= l.0).map(|l| l.1))
     };
+    // Where the peak may lie in the force, and where the frames may lie
+    // in time against the force (the sync's uncertainty).
+    let u = m.sync_uncertainty_s;
     let peak_length_interval_mm =
-        peak.and_then(|p| Some([at(p.time_interval_s[0])?, at(p.time_interval_s[1])?]));
+        peak.and_then(|p| Some([at(p.time_interval_s[0] - u)?, at(p.time_interval_s[1] + u)?]));
     let mut undecided = undecided;
     if let Some(l) =
         peak_length_mm.filter(|&l| l > extrusion_length_mm * (1.0 + EXTRUSION_TOLERANCE))

@@ -9,8 +9,10 @@
 mod checks;
 mod flags;
 mod frame;
+mod led;
 mod log;
 mod plan;
+mod resync;
 mod settings;
 mod stop;
 mod stream;
@@ -20,6 +22,8 @@ pub use flags::{flag_text, Flag};
 pub use log::FORCE_SERIES_POINTS;
 pub use settings::{MeasureSettings, Probes};
 
+use crate::physics::buckling::ForcePoint;
+use crate::recording::force_fit::Hum;
 use crate::recording::format::layout;
 use crate::recording::sync::{self, DaqEdge, SyncError, VideoEdge};
 use crate::recording::{self, Dataset, RecordingError};
@@ -100,6 +104,9 @@ pub struct RunMeasurement {
     pub video_edge: VideoEdge,
     /// DAQ time minus video time of the switch-on (s).
     pub sync_offset_s: f64,
+    /// How far off `sync_offset_s` may be (s, about 95 %): the video
+    /// edge's uncertainty and half a DAQ sample.
+    pub sync_uncertainty_s: f64,
     /// Mean load count before the switch-on (counts).
     pub tare_count: f64,
     /// Run time of the motor's stop (s).
@@ -129,6 +136,14 @@ pub struct RunMeasurement {
     /// equal count (so a 10-million-sample log keeps a few thousand points,
     /// finer than the buckling rule's smoothing over 1 % of the run).
     pub force_series: Vec<(f64, f64)>,
+    /// The force the estimator gives ([`crate::recording::force_fit`]),
+    /// from time zero to the stop: at every frame period, and finely about
+    /// its largest; the buckling rule reads it.
+    pub force_curve: Vec<ForcePoint>,
+    /// The load cell's noise (N per sample), mains hum removed.
+    pub force_noise_n: f64,
+    /// The mains hum removed from the load channel, if any was found.
+    pub hum: Option<Hum>,
     /// Run time of the DAQ log's last sample (s): a log that ends before
     /// the stop cannot say whether the run buckled.
     pub daq_end_s: f64,
@@ -183,6 +198,13 @@ pub fn measure_run_with(
                 source,
             }
         })?;
+    if video_edge.first_lit_frame < 2 {
+        return Err(RunError::Unusable(format!(
+            "{}: the LED is lit from frame {}: fewer than 2 frames before it to build the background from",
+            layout::frames(&files.dir).display(),
+            video_edge.first_lit_frame
+        )));
+    }
     // Frames from time zero on, those traced: their exposures' mean forces
     // in one more read of the log (and the motor's stop, if not looked for
     // before the frames).
@@ -191,7 +213,8 @@ pub fn measure_run_with(
         .map(|k| (k, k as f64 / fps - video_edge.time_s))
         .filter(|&(k, t)| t >= 0.0 && probes.traces(settings, k))
         .collect();
-    let (forces, force_stop_s) = log::read_forces(&daq, &times, setup, known_stop)?;
+    let forces = log::read_forces(&daq, &times, setup, known_stop)?;
+    let force_stop_s = forces.stop_s;
     if let Some(stop_s) = force_stop_s {
         let stop_s = stop_s - daq.edge.time_s;
         stream::trace_late_frames(&files, &mut streamed, &times, stop_s, settings);
@@ -204,13 +227,38 @@ pub fn measure_run_with(
             &corrupt[..corrupt.len().min(10)],
         ));
     }
-    let mut all = frame::frames_from_zero(streamed.traces, &times, forces, setup, settings);
+    let mut all =
+        frame::frames_from_zero(streamed.traces, &times, forces.at_frames, setup, settings);
     for f in all
         .iter_mut()
         .filter(|f| corrupt.binary_search(&f.index).is_ok())
     {
         f.flags.push(Flag::Corrupt);
         f.flags.sort();
+    }
+    let mut video_edge = video_edge;
+    if video_edge.in_gap {
+        // The frames place the switch-on within the dark gap; the force
+        // and the length place it inside it.
+        let half_gap_s = 0.5 * (1.0 / fps - setup.camera.exposure());
+        let extrusion = setup.wire.extrusion_length_mm;
+        let views = &setup.camera.view;
+        let mm_per_px = views.iter().map(|v| v.mm_per_px).sum::<f64>() / views.len() as f64;
+        if let Some((shift, uncertainty_s)) =
+            resync::clock_shift(&all, &forces.fit, extrusion, half_gap_s, mm_per_px)
+        {
+            video_edge.time_s -= shift;
+            video_edge.uncertainty_s = uncertainty_s;
+            for f in &mut all {
+                f.time_s += shift;
+                f.force_n = forces.fit.at(f.time_s).map(|x| x.force_n);
+                f.flags.retain(|&flag| flag != Flag::NoForce);
+                if f.force_n.is_none() {
+                    f.flags.push(Flag::NoForce);
+                    f.flags.sort();
+                }
+            }
+        }
     }
     let (stop_time_s, stop_source) =
         stop::find_stop(force_stop_s, &daq, &all, &files, setup, &mut warnings);
@@ -227,6 +275,7 @@ pub fn measure_run_with(
         .collect();
     warnings.extend(implausible.iter().cloned());
     let force_series = log::force_series(&daq, stop_time_s, setup.daq.load_n_per_count)?;
+    let force_curve = log::force_curve(&forces.fit, stop_time_s, 1.0 / fps);
     Ok(RunMeasurement {
         run_id: run_id.to_string(),
         nominal_speed_mm_s: files.settings.nominal_speed_mm_s,
@@ -234,6 +283,7 @@ pub fn measure_run_with(
         warnings,
         daq_edge: daq.edge,
         sync_offset_s: daq.edge.time_s - video_edge.time_s,
+        sync_uncertainty_s: video_edge.uncertainty_s + 0.5 / daq.file.summary.rate_hz(),
         video_edge,
         tare_count: daq.tare,
         stop_time_s,
@@ -250,6 +300,9 @@ pub fn measure_run_with(
             .chain([(layout::daq(&files.dir), daq.file.hash.clone())])
             .collect(),
         force_series,
+        force_curve,
+        force_noise_n: forces.fit.noise_n(),
+        hum: forces.fit.hum(),
         daq_end_s: daq.file.summary.last_s - daq.edge.time_s,
         implausible,
     })

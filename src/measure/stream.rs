@@ -9,6 +9,7 @@ use crate::recording::format::{layout, Roi, Setup};
 use crate::recording::{self, Dataset, Frame, FrameNote, RecordingError, RunFiles};
 use crate::vision::{self, BackgroundSum, ViewSpec, ViewTrace};
 
+use super::led::{led_mean, led_pixels, DarkLed};
 use super::plan::{DecodePlan, Extent};
 use super::{MeasureSettings, Probes, RunError};
 
@@ -32,23 +33,6 @@ struct Decoded {
     /// Its traces, if the background was known when it was decoded.
     traced: Option<Vec<ViewTrace>>,
 }
-
-/// Mean brightness of the LED's ROI.
-fn led_mean(frame: &Frame, roi: Roi) -> f64 {
-    let mut row = Vec::with_capacity(roi.width as usize);
-    let mut sum = 0.0;
-    for span in roi.row_spans(frame.width) {
-        row.clear();
-        frame.extend_grey(span.start, span.len(), &mut row);
-        sum += row.iter().map(|&p| f64::from(p)).sum::<f64>();
-    }
-    sum / roi.area() as f64
-}
-
-/// How much brighter than the dark LED a frame must be to count as lit
-/// while streaming (grey levels); the exact switch-on comes afterwards
-/// from all frames.
-const LIT_STEP: f64 = 3.0;
 
 /// Trace the frames at `times` (frame, run time s) up to the stop
 /// (`stop_s`, run time) that were decoded only for their LED, because the
@@ -125,6 +109,8 @@ pub(super) struct Streamed {
 /// The streaming's state between chunks.
 struct Stream<'a> {
     specs: Vec<ViewSpec>,
+    /// Where the LED shows.
+    led_roi: Roi,
     settings: &'a MeasureSettings,
     probes: &'a Probes,
     /// Which rows of which frames are decoded.
@@ -133,8 +119,8 @@ struct Stream<'a> {
     /// The background, once the LED has lit.
     ready: Option<Vec<vision::Background>>,
     led_means: Vec<f64>,
-    /// LED brightness of the frames before it lit (grey levels).
-    dark_means: Vec<f64>,
+    /// The LED in the frames before it lit.
+    dark: DarkLed,
     traces: Vec<Option<Vec<ViewTrace>>>,
     /// Frame 0's size (px), which every frame must have.
     size: Option<(u32, u32)>,
@@ -168,6 +154,7 @@ pub(super) fn stream_frames(
         .map(|v| ViewSpec::new(v, setup.camera.led.roi))
         .collect();
     let mut st = Stream {
+        led_roi: setup.camera.led.roi,
         background: BackgroundSum::with_method(&specs, settings.background),
         specs,
         settings,
@@ -175,7 +162,7 @@ pub(super) fn stream_frames(
         plan,
         ready: None,
         led_means: Vec::with_capacity(files.frame_count),
-        dark_means: Vec::new(),
+        dark: DarkLed::default(),
         traces: vec![None; files.frame_count],
         size: None,
         colour_warned: false,
@@ -414,10 +401,9 @@ impl Stream<'_> {
         let mut to_trace = Vec::new();
         for (k, frame) in frames {
             if self.ready.is_none() {
-                let dark = crate::stats::median(&self.dark_means);
-                let lit = !self.dark_means.is_empty() && self.led_means[k] > dark + LIT_STEP;
-                if !lit {
-                    self.dark_means.push(self.led_means[k]);
+                if !self.dark.is_lit(self.led_means[k]) {
+                    let pixels = led_pixels(&frame, self.led_roi);
+                    self.dark.add(self.led_means[k], pixels);
                     self.background.add(&frame, &self.specs);
                     continue;
                 }

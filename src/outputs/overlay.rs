@@ -10,7 +10,7 @@ use image::{GrayImage, Luma};
 use super::plot::{self, PlotError};
 use crate::campaign::scaling::ScaledRun;
 use crate::physics::FrameResult;
-use crate::recording::{self, Dataset};
+use crate::recording::{self, Dataset, Frame};
 
 /// Upscaling of the frame's pixels.
 const SCALE: u32 = 2;
@@ -31,6 +31,28 @@ const FIT: u8 = GREYS as u8 + 1;
 fn grey_index(level: f32) -> u8 {
     let g = level.clamp(0.0, 255.0) as u32;
     ((g * (GREYS - 1) + 127) / 255) as u8
+}
+
+/// The factor a frame's greys are shown at: the largest power of two that
+/// keeps the brightest pixel of its views within 255, so that a frame
+/// filling a small part of its range (a 12-bit sensor written as 16-bit
+/// frames, a dim exposure) is seen as a full one is; 1 for a frame that
+/// fills half its range or more.
+fn display_gain(frame: &Frame, views: &[crate::recording::format::View]) -> f32 {
+    let mut row = Vec::new();
+    let mut white = 0.0f32;
+    for v in views {
+        for span in v.roi.row_spans(frame.width) {
+            row.clear();
+            frame.extend_grey(span.start, span.len(), &mut row);
+            white = row.iter().copied().fold(white, f32::max);
+        }
+    }
+    let mut gain = 1.0f32;
+    while white > 0.0 && 2.0 * gain * white <= 255.0 && gain < 256.0 {
+        gain *= 2.0;
+    }
+    gain
 }
 
 /// The palette, RGB triples: the greys evenly from 0 to 255, red, green.
@@ -84,6 +106,7 @@ pub(super) fn write_overlay(
         .unwrap_or(1);
     // Palette indices: the frame's greys and the two marks.
     let mut img = GrayImage::from_pixel(width, height, Luma([grey_index(255.0)]));
+    let gain = display_gain(&frame, views);
     let mut left = 0u32;
     for (v, view) in views.iter().enumerate() {
         let roi = view.roi;
@@ -101,7 +124,7 @@ pub(super) fn write_overlay(
             let row = top..top + pixels.len() * PX;
             let (cells, _) = raster[row.clone()].as_chunks_mut::<PX>();
             for (cell, &p) in cells.iter_mut().zip(&pixels) {
-                *cell = [grey_index(p); PX];
+                *cell = [grey_index(gain * p); PX];
             }
             for k in 1..SCALE as usize {
                 raster.copy_within(row.clone(), top + k * stride);

@@ -21,87 +21,74 @@ pub fn falls_after_peak(peak: f64, later_min: f64) -> bool {
 pub struct MeasuredPeak {
     /// Run time of the peak (s).
     pub time_s: f64,
-    /// The smoothed force at the peak (N).
+    /// The force at the peak (N).
     pub force_n: f64,
     /// Whether the force falls by [`DROP_FRACTION`] of the peak after it.
     pub buckles: bool,
-    /// The smoothed force's fall from the peak to its lowest after it, as a
+    /// The force's fall from the peak to its lowest after it, as a
     /// fraction of the peak (the run buckles at [`DROP_FRACTION`] or more).
     pub drop: f64,
-    /// Run times (s) between which the smoothed force stays within two of
-    /// its standard errors of the peak: where the peak may lie.
+    /// Run times (s) between which the force stays within two of the
+    /// peak's standard errors of it: where the peak may lie.
     pub time_interval_s: [f64; 2],
-    /// The smoothed force's standard error (N), from the raw force's scatter.
+    /// The force's standard error at the peak (N).
     pub force_se_n: f64,
 }
 
-/// The peak of a measured force `(run time (s), force (N))` at the DAQ's
-/// rate, smoothed over 1 % of the series (at least 11 samples): the 2 %
-/// fall that says the run buckled must not be the load cell's noise, which
-/// on a slow, long run is a few % of the force.
-pub fn measured_peak(force: &[(f64, f64)]) -> MeasuredPeak {
-    let f = force;
-    let half = ((f.len() as f64 / 200.0).round() as usize).max(5);
-    // A direct sum per window: the series holds a few thousand points at
-    // most (long logs are binned when measured), and a running sum's
-    // round-off would move the argmax along a flat peak.
-    let smooth: Vec<(f64, f64)> = (half..f.len().saturating_sub(half))
-        .map(|i| {
-            (
-                f[i].0,
-                f[i - half..=i + half].iter().map(|p| p.1).sum::<f64>() / (2 * half + 1) as f64,
-            )
-        })
-        .collect();
-    let (peak_i, peak) = smooth
+/// A point of a measured force curve.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ForcePoint {
+    /// Run time (s).
+    pub time_s: f64,
+    /// The force (N).
+    pub force_n: f64,
+    /// Its standard error (N).
+    pub se_n: f64,
+}
+
+/// The peak of a measured force curve (time order), the estimator's
+/// ([`crate::recording::force_fit`]): the largest point, whether the curve
+/// falls by [`DROP_FRACTION`] of it after it, and the times between which
+/// the curve stays within two of the peak's standard errors of it.
+pub fn measured_peak(curve: &[ForcePoint]) -> MeasuredPeak {
+    let Some((peak_i, peak)) = curve
         .iter()
         .enumerate()
-        .max_by(|a, b| a.1 .1.total_cmp(&b.1 .1))
-        .map(|(i, p)| (i, *p))
-        .unwrap_or((0, (0.0, 0.0)));
-    let after_min = smooth[peak_i.min(smooth.len().saturating_sub(1))..]
+        .max_by(|a, b| a.1.force_n.total_cmp(&b.1.force_n))
+    else {
+        return MeasuredPeak {
+            time_s: 0.0,
+            force_n: 0.0,
+            buckles: false,
+            drop: 0.0,
+            time_interval_s: [0.0; 2],
+            force_se_n: 0.0,
+        };
+    };
+    let after_min = curve[peak_i..]
         .iter()
-        .map(|p| p.1)
+        .map(|p| p.force_n)
         .fold(f64::INFINITY, f64::min);
-    let buckles =
-        !smooth.is_empty() && peak_i + 1 < smooth.len() && falls_after_peak(peak.1, after_min);
-    let drop = if peak.1 > 0.0 && after_min.is_finite() {
-        (peak.1 - after_min) / peak.1
+    let buckles = peak_i + 1 < curve.len() && falls_after_peak(peak.force_n, after_min);
+    let drop = if peak.force_n > 0.0 && after_min.is_finite() {
+        (peak.force_n - after_min) / peak.force_n
     } else {
         0.0
     };
-    // The smoothed force's standard error: the raw force's scatter about
-    // it, over the window's samples.
-    let window = (2 * half + 1) as f64;
-    let scatter: Vec<f64> = smooth
-        .iter()
-        .zip(&f[half..])
-        .map(|(s, raw)| raw.1 - s.1)
-        .collect();
-    let (_, sd) = crate::stats::mean_std(&scatter);
-    let band = 2.0 * sd.unwrap_or(0.0) / window.sqrt();
-    let near = |i: &usize| smooth[*i].1 >= peak.1 - band;
-    let first = (0..=peak_i.min(smooth.len().saturating_sub(1)))
-        .rev()
+    let band = 2.0 * peak.se_n;
+    let near = |i: &usize| curve[*i].force_n >= peak.force_n - band;
+    let first = (0..=peak_i).rev().take_while(near).last().unwrap_or(peak_i);
+    let last = (peak_i..curve.len())
         .take_while(near)
         .last()
         .unwrap_or(peak_i);
-    let last = (peak_i..smooth.len())
-        .take_while(near)
-        .last()
-        .unwrap_or(peak_i);
-    let time_interval_s = if smooth.is_empty() {
-        [peak.0; 2]
-    } else {
-        [smooth[first].0, smooth[last].0]
-    };
     MeasuredPeak {
-        time_s: peak.0,
-        force_n: peak.1,
+        time_s: peak.time_s,
+        force_n: peak.force_n,
         buckles,
         drop,
-        time_interval_s,
-        force_se_n: band / 2.0,
+        time_interval_s: [curve[first].time_s, curve[last].time_s],
+        force_se_n: peak.se_n,
     }
 }
 
@@ -214,16 +201,27 @@ mod tests {
             "{lc:?} {peak}"
         );
         assert_eq!(critical_length(&history(0.01)).0, None);
-        // Measured: a rise then a 3 % fall is buckling, a plateau is not.
-        let rise_fall: Vec<(f64, f64)> = (0..2000)
+        // Measured: a rise then a 3 % fall is buckling, a plateau is not;
+        // the peak's time interval is where the curve is within two of its
+        // standard errors of the peak.
+        let point = |t: f64, f: f64| ForcePoint {
+            time_s: t,
+            force_n: f,
+            se_n: 0.01,
+        };
+        let rise_fall: Vec<ForcePoint> = (0..2000)
             .map(|i| {
                 let t = i as f64 * 1e-3;
-                (t, if t < 1.5 { t } else { 1.5 - 0.09 * (t - 1.5) })
+                point(t, if t < 1.5 { t } else { 1.5 - 0.09 * (t - 1.5) })
             })
             .collect();
         let p = measured_peak(&rise_fall);
-        assert!(p.buckles && (p.time_s - 1.5).abs() < 0.02, "{p:?}");
-        let plateau: Vec<(f64, f64)> = (0..2000).map(|i| (i as f64 * 1e-3, 1.0)).collect();
+        assert!(p.buckles && (p.time_s - 1.5).abs() < 0.002, "{p:?}");
+        assert!((p.drop - 0.09 * 0.499 / 1.5).abs() < 1e-3, "{p:?}");
+        // Within 0.02 N: from 1.48 s on the rise, to 1.5 + 0.02 / 0.09 on the fall.
+        let [a, b] = p.time_interval_s;
+        assert!((a - 1.48).abs() < 2e-3 && (b - 1.722).abs() < 2e-3, "{p:?}");
+        let plateau: Vec<ForcePoint> = (0..2000).map(|i| point(i as f64 * 1e-3, 1.0)).collect();
         assert!(!measured_peak(&plateau).buckles);
     }
 }

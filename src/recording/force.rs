@@ -15,16 +15,43 @@ pub fn tare(log: &DaqLog, switch_on_s: f64) -> Option<f64> {
 
 /// [`tare`] of a log read as a stream: it reads only the baseline.
 pub fn tare_in(src: &dyn DaqSamples, switch_on_s: f64) -> Result<Option<f64>, RecordingError> {
+    Ok(baseline_in(src, switch_on_s)?.map(|b| b.tare_count))
+}
+
+/// The load channel before the switch-on, when the force is nought.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Baseline {
+    /// The mean load count (counts): the tare.
+    pub tare_count: f64,
+    /// The counts' standard deviation (counts): the channel's noise, mains
+    /// hum included.
+    pub sd_count: f64,
+}
+
+/// The baseline of a log read as a stream, every sample up to a
+/// millisecond before the LED's switch-on: `None` with fewer than 10.
+pub fn baseline_in(
+    src: &dyn DaqSamples,
+    switch_on_s: f64,
+) -> Result<Option<Baseline>, RecordingError> {
     let (mut sum, mut n) = (-0.0f64, 0usize);
+    // Welford's running variance.
+    let (mut mean, mut m2) = (0.0f64, 0.0f64);
     src.for_each_sample(&mut |s| {
         if s.time_s >= switch_on_s - 1e-3 {
             return ControlFlow::Break(());
         }
         sum += s.load;
         n += 1;
+        let d = s.load - mean;
+        mean += d / n as f64;
+        m2 += d * (s.load - mean);
         ControlFlow::Continue(())
     })?;
-    Ok((n >= 10).then(|| sum / n as f64))
+    Ok((n >= 10).then(|| Baseline {
+        tare_count: sum / n as f64,
+        sd_count: (m2 / (n - 1) as f64).sqrt(),
+    }))
 }
 
 /// Mean force (N) over the DAQ-time window `[from_s, to_s]`; where no

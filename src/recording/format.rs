@@ -51,7 +51,8 @@ pub struct Camera {
     /// Absent means 1 / fps.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub exposure_s: Option<f64>,
-    /// The views, front first by convention (the file names them).
+    /// The views, each known by its `name`: listed in setup.toml in either
+    /// order, the front first once read.
     pub view: Vec<View>,
     /// The sync LED.
     pub led: Led,

@@ -35,21 +35,36 @@ pub enum Samples {
 
 /// A frame's sample type.
 pub trait Grey: Copy + PartialOrd + Send + Sync + 'static {
+    /// One count of the file's samples, on the 8-bit scale (grey levels):
+    /// the finest step a frame of this depth can show.
+    const LSB: f32;
     /// Its grey level on the 8-bit scale (0 to 255; a 16-bit sample divided by 257).
     fn grey(self) -> f32;
+    /// The sample itself (counts).
+    fn count(self) -> u32;
 }
 
 impl Grey for u8 {
+    const LSB: f32 = 1.0;
     #[inline(always)]
     fn grey(self) -> f32 {
         f32::from(self)
     }
+    #[inline(always)]
+    fn count(self) -> u32 {
+        u32::from(self)
+    }
 }
 
 impl Grey for u16 {
+    const LSB: f32 = 1.0 / 257.0;
     #[inline(always)]
     fn grey(self) -> f32 {
         f32::from(self) / 257.0
+    }
+    #[inline(always)]
+    fn count(self) -> u32 {
+        u32::from(self)
     }
 }
 
@@ -78,12 +93,15 @@ impl Frame {
     }
 }
 
-/// A frame or a view whose grey levels span less than this is blank: all
-/// white or all black, a dropped or saturated frame (grey levels).
-pub const BLANK_SPAN: f32 = 2.0;
+/// A frame or a view whose samples span fewer counts than this is blank:
+/// all white or all black, a dropped or saturated frame. In the file's own
+/// counts, whatever its depth and however few of its bits the sensor
+/// fills: a frame that shows anything (a wire, a nozzle, the sensor's
+/// noise) spans more.
+pub const BLANK_SPAN_COUNTS: u32 = 2;
 
-/// Whether the samples of `rows` span less than [`BLANK_SPAN`] grey
-/// levels. A usable image shows its span within its first pixels, so the
+/// Whether the samples of `rows` span fewer than [`BLANK_SPAN_COUNTS`]
+/// counts. A usable image shows its span within its first pixels, so the
 /// scan stops at the first row that does.
 pub fn is_blank<'a, T: Grey>(rows: impl IntoIterator<Item = &'a [T]>) -> bool {
     let mut span: Option<(T, T)> = None;
@@ -93,7 +111,7 @@ pub fn is_blank<'a, T: Grey>(rows: impl IntoIterator<Item = &'a [T]>) -> bool {
             *lo = if p < *lo { p } else { *lo };
             *hi = if p > *hi { p } else { *hi };
         }
-        if span.is_some_and(|(lo, hi)| hi.grey() - lo.grey() >= BLANK_SPAN) {
+        if span.is_some_and(|(lo, hi)| hi.count() - lo.count() >= BLANK_SPAN_COUNTS) {
             return false;
         }
     }
@@ -408,7 +426,7 @@ mod tests {
     }
 
     #[test]
-    fn blank_is_a_grey_span_under_two_levels_anywhere_in_the_frame() {
+    fn blank_is_a_span_under_two_counts_anywhere_in_the_frame() {
         let eight = |p: Vec<u8>| Frame::eight(p.len() as u32, 1, p);
         let mut pixels = vec![100u8; 5000];
         assert!(eight(pixels.clone()).is_blank());
@@ -418,16 +436,17 @@ mod tests {
         pixels[4321] = 98;
         assert!(!eight(pixels).is_blank());
         assert!(eight(Vec::new()).is_blank());
-        // 16-bit: 257 a grey level. 1.9 levels are blank, 2.02 are not.
+        // 16-bit, counts alike: a saturated 12-bit sensor (4095), then one
+        // count off; then two counts off, which is not blank.
         let sixteen = |p: Vec<u16>| Frame {
             width: p.len() as u32,
             height: 1,
             samples: Samples::Sixteen(p),
         };
-        let mut deep = vec![25_700u16; 5000];
-        deep[4000] = 25_700 + 488;
+        let mut deep = vec![4095u16; 5000];
+        deep[4000] = 4094;
         assert!(sixteen(deep.clone()).is_blank());
-        deep[4001] = 25_700 - 30;
+        deep[4001] = 4093;
         assert!(!sixteen(deep).is_blank());
     }
 

@@ -10,6 +10,7 @@
 pub mod daq;
 pub mod dataset;
 pub mod force;
+pub mod force_fit;
 pub mod format;
 pub mod frames;
 pub mod provenance;

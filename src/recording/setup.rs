@@ -126,6 +126,9 @@ pub(super) fn validate_setup(
             format!("`camera.view`: expected a `front` and a `mirror` view, found {names:?}"),
         ));
     }
+    // Each view is known by its name: from here on the front comes first,
+    // whichever order setup.toml lists them in.
+    s.camera.view.sort_by_key(|v| v.name != "front");
     for v in &s.camera.view {
         if !(v.mm_per_px.is_finite() && v.mm_per_px > 0.0) {
             return Err(invalid(

@@ -12,11 +12,13 @@ use crate::recording::{DaqLog, DaqSamples, RecordingError};
 /// Why the LED cannot be found.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SyncError {
-    #[error("daq.csv: the LED never switches on (led_count spans only {span} counts)")]
+    #[error("daq.csv: the LED never switches on (led_count spans only {span} counts, {sigmas:.1} of its noise sigmas before the switch, where a switch-on spans {DAQ_LED_SIGMAS} or more and {DAQ_LED_MIN_COUNTS} counts)")]
     /// The LED channel never rises.
     DaqNeverOn {
         /// Its span (counts).
         span: f64,
+        /// Its span over the noise of its first samples.
+        sigmas: f64,
     },
     /// The LED is on at the first sample.
     #[error("daq.csv: the LED is already on at the first sample (line 2): no baseline before the switch-on")]
@@ -32,12 +34,16 @@ pub enum SyncError {
         lines: Vec<usize>,
     },
     #[error(
-        "frames: no frame shows the LED on (its ROI brightens by {span:.1} grey levels at most)"
+        "frames: no frame shows the LED on: its ROI brightens by {sigmas:.1} noise sigmas at most ({span:.3} grey levels, its noise {noise:.3}), where a switch-on shows {VIDEO_LED_SIGMAS} or more"
     )]
     /// No frame shows the LED on.
     VideoNeverOn {
         /// The LED ROI's brightening at most (grey levels).
         span: f64,
+        /// The ROI mean's noise from frame to frame (grey levels).
+        noise: f64,
+        /// `span` over `noise`.
+        sigmas: f64,
     },
     /// The LED is on in frame 0.
     #[error("frames: the LED is already on in frame 0: the video must start before the switch-on")]
@@ -101,9 +107,41 @@ pub fn daq_edge(time_s: &[f64], led_count: &[f64]) -> Result<DaqEdge, SyncError>
         load_count: vec![0.0; time_s.len()],
         led_count: led_count.to_vec(),
     };
-    let levels = levels(led_count, DAQ_HEAD);
+    let (dark, lit) = levels(led_count, DAQ_HEAD);
+    let levels = Levels {
+        dark,
+        lit,
+        noise: head_noise(led_count),
+    };
     // A log in memory reads without I/O errors.
-    daq_edge_in(&log, levels).unwrap_or(Err(SyncError::DaqNeverOn { span: f64::NAN }))
+    daq_edge_in(&log, levels).unwrap_or(Err(SyncError::DaqNeverOn {
+        span: f64::NAN,
+        sigmas: f64::NAN,
+    }))
+}
+
+/// The LED channel's levels in a DAQ log (counts).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Levels {
+    /// Its dark level: the median of the first [`DAQ_HEAD`] samples.
+    pub dark: f64,
+    /// Its lit level: the 95th percentile of every sample.
+    pub lit: f64,
+    /// Its noise before the switch: 1.4826 median absolute deviations of
+    /// the first samples, at least half a count (the counts are whole).
+    pub noise: f64,
+}
+
+/// A switch-on in the DAQ log spans at least this many of the LED
+/// channel's noise sigmas...
+pub const DAQ_LED_SIGMAS: f64 = 10.0;
+/// ...and this many counts (a quiet channel's whole counts).
+pub const DAQ_LED_MIN_COUNTS: f64 = 10.0;
+
+/// The noise of the first [`DAQ_HEAD`] values (counts), at least half a count.
+fn head_noise(values: &[f64]) -> f64 {
+    let head = &values[..values.len().min(DAQ_HEAD)];
+    crate::stats::robust_sigma(head).max(0.5)
 }
 
 /// Samples at the start of a log whose median is the LED's dark level.
@@ -151,9 +189,19 @@ impl LedLevels {
         self.n += 1;
     }
 
-    /// The dark and the lit level (counts); `src` is read again only when
-    /// the 95th percentile's bin holds more than one possible value.
-    pub fn levels(&self, src: &dyn DaqSamples) -> Result<(f64, f64), RecordingError> {
+    /// The dark and the lit level (counts) and the noise before the
+    /// switch; `src` is read again only when the 95th percentile's bin
+    /// holds more than one possible value.
+    pub fn levels(&self, src: &dyn DaqSamples) -> Result<Levels, RecordingError> {
+        let (lo, hi) = self.dark_and_lit(src)?;
+        Ok(Levels {
+            dark: lo,
+            lit: hi,
+            noise: head_noise(&self.head),
+        })
+    }
+
+    fn dark_and_lit(&self, src: &dyn DaqSamples) -> Result<(f64, f64), RecordingError> {
         let (lo, _) = levels(&self.head, DAQ_HEAD);
         if self.n == 0 {
             return Ok((lo, f64::NAN));
@@ -182,17 +230,20 @@ impl LedLevels {
     }
 }
 
-/// Find the switch-on in a DAQ log read as a stream, its LED's `(dark,
-/// lit)` levels known. The outer error is the log's reading, the inner
-/// one what is wrong with its LED.
+/// Find the switch-on in a DAQ log read as a stream, its LED's levels
+/// known. The outer error is the log's reading, the inner one what is
+/// wrong with its LED.
 pub fn daq_edge_in(
     src: &dyn DaqSamples,
-    (lo, hi): (f64, f64),
+    levels: Levels,
 ) -> Result<Result<DaqEdge, SyncError>, RecordingError> {
+    let (lo, hi) = (levels.dark, levels.lit);
     let span = hi - lo;
-    // Whole counts and a little noise: a real switch spans tens of counts.
-    if span.is_nan() || span < 10.0 {
-        return Ok(Err(SyncError::DaqNeverOn { span }));
+    let sigmas = span / levels.noise;
+    let never_on = SyncError::DaqNeverOn { span, sigmas };
+    // The switch against the channel's own noise, whatever the DAQ's depth.
+    if span.is_nan() || span < DAQ_LED_MIN_COUNTS || sigmas < DAQ_LED_SIGMAS {
+        return Ok(Err(never_on));
     }
     let mid = 0.5 * (lo + hi);
     let band = 0.25 * span;
@@ -237,7 +288,7 @@ pub fn daq_edge_in(
     }
     // A signal that is low at the start and never rises through half way
     // after being clearly low (noise around one level) never switches on.
-    Ok(first.ok_or(SyncError::DaqNeverOn { span }))
+    Ok(first.ok_or(never_on))
 }
 
 /// The LED's switch-on in the video.
@@ -254,6 +305,10 @@ pub struct VideoEdge {
     pub in_gap: bool,
     /// LED ROI brightness off and on (grey levels).
     pub levels: (f64, f64),
+    /// How far off `time_s` may be (s, about 95 %): half the gap when the
+    /// switch fell in one; inside an exposure, two of the lit fraction's
+    /// standard errors (the LED's noise over its step) of the exposure.
+    pub uncertainty_s: f64,
 }
 
 /// A frame counts as dark (or fully lit) when its lit fraction is within
@@ -269,13 +324,34 @@ const DARK_SIGMAS: f64 = 4.0;
 /// the worst sync error beyond its limit 0.039 frame, against 0.010).
 const DARK_FRACTION_RANGE: [f64; 2] = [0.002, 0.02];
 
+/// A switch-on in the video brightens the LED's ROI by at least this many
+/// of its frame-to-frame noise sigmas.
+pub const VIDEO_LED_SIGMAS: f64 = 10.0;
+
+/// The frame-to-frame noise of a series of means (same unit): 1.4826
+/// median absolute successive differences over the square root of 2, which
+/// the one step of a switch-on (an outlier among the differences) leaves
+/// alone.
+fn frame_to_frame_noise(means: &[f64]) -> f64 {
+    let diffs: Vec<f64> = means.windows(2).map(|w| (w[1] - w[0]).abs()).collect();
+    1.4826 * crate::stats::median(&diffs) / std::f64::consts::SQRT_2
+}
+
 /// Find the switch-on from the LED ROI's mean brightness per frame, frame
 /// k's exposure being centred on k / fps and lasting `exposure_s`.
 pub fn video_edge(means: &[f64], fps: f64, exposure_s: f64) -> Result<VideoEdge, SyncError> {
     let (lo, hi) = levels(means, 2);
     let span = hi - lo;
-    if span.is_nan() || span < 5.0 || means.len() < 2 {
-        return Err(SyncError::VideoNeverOn { span });
+    let noise = frame_to_frame_noise(means);
+    let never_on = SyncError::VideoNeverOn {
+        span,
+        noise,
+        sigmas: span / noise,
+    };
+    // The LED's step against its own noise, at any depth and exposure (a
+    // noiseless ROI resolves any step).
+    if span.is_nan() || noise.is_nan() || span <= VIDEO_LED_SIGMAS * noise || means.len() < 2 {
+        return Err(never_on);
     }
     let mid = 0.5 * (lo + hi);
     let up = rises(means, mid, 0.25 * span);
@@ -289,7 +365,7 @@ pub fn video_edge(means: &[f64], fps: f64, exposure_s: f64) -> Result<VideoEdge,
         });
     }
     let Some(&k) = up.first().filter(|&&k| k > 0) else {
-        return Err(SyncError::VideoNeverOn { span });
+        return Err(never_on);
     };
     // Dark and lit levels from the frames clear of the switch.
     let median = crate::stats::median;
@@ -334,12 +410,18 @@ pub fn video_edge(means: &[f64], fps: f64, exposure_s: f64) -> Result<VideoEdge,
     } else {
         centre(frame) + half - f * exposure_s
     };
+    let uncertainty_s = if in_gap {
+        0.5 * (period - exposure_s)
+    } else {
+        2.0 * dark_sigma.max(lit_sigma) / (lit - dark) * exposure_s
+    };
     Ok(VideoEdge {
         time_s,
         first_lit_frame: frame,
         lit_fraction: if in_gap { 1.0 } else { f },
         in_gap,
         levels: (dark, lit),
+        uncertainty_s,
     })
 }
 
@@ -487,7 +569,7 @@ mod tests {
                 let got = streamed.levels(&log).unwrap();
                 let want = levels(&led, DAQ_HEAD);
                 assert_eq!(
-                    (got.0.to_bits(), got.1.to_bits()),
+                    (got.dark.to_bits(), got.lit.to_bits()),
                     (want.0.to_bits(), want.1.to_bits()),
                     "{bits} bits, whole {whole}, seed {seed}: {got:?} against {want:?}"
                 );

@@ -173,9 +173,22 @@ pub struct RenderConfig {
     pub nozzle_diameter_mm: f64,
     /// Grey levels the lit LED adds at its centre.
     pub led_peak: f64,
-    /// Bits per pixel of the frames written: 8, or 16 (the same light on
-    /// the 8-bit scale times 257, rounded to 16 bits).
+    /// Bits per pixel of the frames written: 8, or 16.
     pub bit_depth: u32,
+    /// Significant bits of the sensor (8 to `bit_depth`; absent: all of
+    /// them): the light, on the 8-bit scale, times (2^bits - 1) / 255,
+    /// rounded (a 12-bit sensor written as 16-bit frames: 0 to 4095).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub significant_bits: Option<u32>,
+    /// Grey level of the frame outside every view (8-bit scale).
+    pub outside: f64,
+}
+
+impl RenderConfig {
+    /// The sensor's significant bits.
+    pub fn sensor_bits(&self) -> u32 {
+        self.significant_bits.unwrap_or(self.bit_depth)
+    }
 }
 
 impl Default for RenderConfig {
@@ -191,6 +204,8 @@ impl Default for RenderConfig {
             nozzle_diameter_mm: 1.6,
             led_peak: 180.0,
             bit_depth: 8,
+            significant_bits: None,
+            outside: 20.0,
         }
     }
 }
@@ -217,6 +232,11 @@ pub struct DaqConfig {
     pub baseline_s_range: [f64; 2],
     /// Log after the motor stops (s).
     pub post_s: f64,
+    /// Mains hum on the load channel: its amplitude (counts; 0: none), at
+    /// `hum_hz`, its phase drawn per run.
+    pub hum_counts: f64,
+    /// The hum's frequency (Hz): 50 or 60 where mains are.
+    pub hum_hz: f64,
 }
 
 impl Default for DaqConfig {
@@ -231,6 +251,8 @@ impl Default for DaqConfig {
             led_rise_s: 0.0002,
             baseline_s_range: [0.4, 0.8],
             post_s: 0.3,
+            hum_counts: 0.0,
+            hum_hz: 50.0,
         }
     }
 }
@@ -400,8 +422,25 @@ impl SynthConfig {
                 self.camera.led_roi
             ));
         }
-        if !(1..=16).contains(&self.daq.bits) {
-            return Err(format!("daq.bits = {}: must be 1 to 16", self.daq.bits));
+        if !(1..=24).contains(&self.daq.bits) {
+            return Err(format!("daq.bits = {}: must be 1 to 24", self.daq.bits));
+        }
+        let sensor = self.render.sensor_bits();
+        if !(8..=self.render.bit_depth).contains(&sensor) {
+            return Err(format!(
+                "render.significant_bits = {sensor}: must be 8 to render.bit_depth = {}",
+                self.render.bit_depth
+            ));
+        }
+        let hum_ok = self.daq.hum_counts.is_finite()
+            && self.daq.hum_counts >= 0.0
+            && self.daq.hum_hz.is_finite()
+            && self.daq.hum_hz > 0.0;
+        if !hum_ok {
+            return Err(format!(
+                "daq.hum_counts = {} and daq.hum_hz = {}: an amplitude of 0 or more, a positive frequency",
+                self.daq.hum_counts, self.daq.hum_hz
+            ));
         }
         Ok(())
     }

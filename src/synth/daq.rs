@@ -27,6 +27,13 @@ pub struct DaqLook {
     pub led_daq_time_s: f64,
     /// Length of the log (s), from DAQ time 0.
     pub duration_s: f64,
+    /// Mains hum on the load channel: amplitude (counts), frequency (Hz)
+    /// and phase at DAQ time 0 (rad).
+    pub hum_counts: f64,
+    /// The hum's frequency (Hz).
+    pub hum_hz: f64,
+    /// The hum's phase at DAQ time 0 (rad).
+    pub hum_phase_rad: f64,
 }
 
 /// One DAQ sample: time on the DAQ clock (s), load count, LED count.
@@ -36,14 +43,21 @@ pub type DaqRow = (f64, i64, i64);
 pub fn daq_log(motion: &WireMotion, look: &DaqLook, rng: &mut impl Rng) -> Vec<DaqRow> {
     let max = f64::from((1u32 << look.bits) - 1);
     let noise = Normal::new(0.0, look.load_noise_counts).expect("finite noise");
-    let led_noise = Normal::new(0.0, 0.5).expect("finite noise");
+    // The LED drive's noise: half a count of a 10-bit DAQ, the same
+    // fraction of the range on a deeper one.
+    let led_sigma = 0.5 * (f64::from(1u32 << look.bits) / 1024.0).max(1.0);
+    let led_noise = Normal::new(0.0, led_sigma).expect("finite noise");
+    let omega = std::f64::consts::TAU * look.hum_hz;
     let n = (look.duration_s * look.rate_hz).floor() as usize;
     (0..=n)
         .map(|i| {
             let time = i as f64 / look.rate_hz;
             let t = time - look.led_daq_time_s;
-            let load =
-                look.tare_count + motion.force_n(t) / look.load_n_per_count + noise.sample(rng);
+            let hum = look.hum_counts * (omega * time + look.hum_phase_rad).sin();
+            let load = look.tare_count
+                + motion.force_n(t) / look.load_n_per_count
+                + hum
+                + noise.sample(rng);
             let [off, on] = look.led_counts;
             let lit = if t <= 0.0 {
                 0.0

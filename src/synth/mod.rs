@@ -109,10 +109,9 @@ fn scene(cfg: &SynthConfig, plan: &RunPlan) -> Scene {
         .view
         .iter()
         .zip(&plan.views)
-        .enumerate()
-        .map(|(i, (v, p))| ViewLook {
+        .map(|(v, p)| ViewLook {
             view: v.clone(),
-            lateral_axis: lateral_axis(i),
+            lateral_axis: lateral_axis(v),
             sigma_px: p.sigma_px,
             wire_width_px: cfg.rig.diameter_mm / v.mm_per_px,
             brightness: cfg.render.brightness,
@@ -123,14 +122,14 @@ fn scene(cfg: &SynthConfig, plan: &RunPlan) -> Scene {
         })
         .collect();
     Scene::new(
-        cfg.camera.width,
-        cfg.camera.height,
+        (cfg.camera.width, cfg.camera.height),
         views,
         LedLook {
             roi: cfg.camera.led_roi,
             peak: cfg.render.led_peak,
         },
         plan.noise_sigma,
+        cfg.render.outside,
     )
 }
 
@@ -215,18 +214,17 @@ fn frame(
     let gain =
         1.0 + cfg.render.flicker * Normal::new(0.0, 1.0).expect("unit normal").sample(&mut rng);
     let light = scene.render_light(&shapes, led_fraction, gain, &mut rng);
-    let pixels = Pixels::quantise(&light, cfg.render.bit_depth);
+    let pixels = Pixels::quantise(&light, cfg.render.bit_depth, cfg.render.sensor_bits());
 
     let centre = tilted(motion.centreline(t, ds), cfg.rig.nozzle_tilt_deg);
     let views = cfg
         .camera
         .view
         .iter()
-        .enumerate()
-        .map(|(i, v)| {
+        .map(|v| {
             let pts: Vec<[f64; 2]> = centre
                 .iter()
-                .map(|p| [v.col(p[lateral_axis(i)]), v.row(p[0])])
+                .map(|p| [v.col(p[lateral_axis(v)]), v.row(p[0])])
                 .collect();
             let mut truth = ViewTruth::from_projection(&pts, v.nozzle_px[1]);
             for c in truth.cols.iter_mut().flatten() {
@@ -392,6 +390,9 @@ fn write_run(
         led_rise_s: cfg.daq.led_rise_s,
         led_daq_time_s: plan.led_daq_time_s,
         duration_s: plan.led_daq_time_s + motion.stop_time_s + cfg.daq.post_s,
+        hum_counts: cfg.daq.hum_counts,
+        hum_hz: cfg.daq.hum_hz,
+        hum_phase_rad: plan.hum_phase_rad,
     };
     let rows = daq::daq_log(motion, &look, &mut stream(seed, plan.index, DAQ));
     // Microseconds, or finer for a DAQ faster than 100 kHz, so that every
@@ -446,15 +447,18 @@ enum Pixels {
 }
 
 impl Pixels {
-    /// Light on the 8-bit scale (grey levels, noise included) rounded to
-    /// `bits` bits: 8, or 16 with the scale times 257 (so that the
-    /// pipeline's division by 257 gives the same light, less rounded).
-    fn quantise(light: &[f64], bits: u32) -> Self {
+    /// Light on the 8-bit scale (grey levels, noise included) as a
+    /// `sensor`-bit sensor records it, written in `bits`-bit samples: 8, or
+    /// 16 with the scale times (2^sensor - 1) / 255 (257 for a 16-bit
+    /// sensor), rounded and clipped to the sensor's range.
+    fn quantise(light: &[f64], bits: u32, sensor: u32) -> Self {
         if bits == 16 {
+            let full = f64::from((1u32 << sensor) - 1);
+            let scale = full / 255.0;
             Pixels::Sixteen(
                 light
                     .iter()
-                    .map(|&l| (l * 257.0).round().clamp(0.0, 65535.0) as u16)
+                    .map(|&l| (l * scale).round().clamp(0.0, full) as u16)
                     .collect(),
             )
         } else {

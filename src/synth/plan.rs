@@ -40,6 +40,8 @@ pub struct RunPlan {
     pub noise_sigma: f64,
     /// Per view: blur (px), illumination, tank edge, dust.
     pub views: Vec<ViewPlan>,
+    /// Phase of the mains hum on the load channel at DAQ time 0 (rad).
+    pub hum_phase_rad: f64,
 }
 
 /// One view's random look in one run.
@@ -124,6 +126,9 @@ pub fn plan_runs(cfg: &SynthConfig, seed: u64) -> Vec<RunPlan> {
                 tare_count: uniform(&mut rng, cfg.daq.tare_count_range),
                 noise_sigma: uniform(&mut rng, cfg.render.noise_sigma_range),
                 views,
+                // Drawn last: the draws before it are those of campaigns
+                // made before the hum was.
+                hum_phase_rad: uniform(&mut rng, [0.0, std::f64::consts::TAU]),
             });
         }
     }
@@ -171,6 +176,10 @@ pub(super) fn plan_view(cfg: &SynthConfig, view: &View, rng: &mut impl Rng) -> V
 }
 
 /// Which centreline component a view shows: y for the front, z for the mirror.
-pub(super) fn lateral_axis(view_index: usize) -> usize {
-    1 + view_index.min(1)
+pub(super) fn lateral_axis(view: &View) -> usize {
+    if view.name == "mirror" {
+        2
+    } else {
+        1
+    }
 }

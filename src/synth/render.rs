@@ -143,21 +143,20 @@ pub struct Scene {
     phi: PhiTable,
 }
 
-/// Grey level of the frame outside every view.
-const OUTSIDE: f64 = 20.0;
-
 impl Scene {
-    /// Precompute what every frame of a run shares.
+    /// Precompute what every frame of a run shares: a `width x height`
+    /// frame (px), its views, its LED, its sensor noise and the grey level
+    /// outside every view (both on the 8-bit scale).
     pub fn new(
-        width: u32,
-        height: u32,
+        (width, height): (u32, u32),
         views: Vec<ViewLook>,
         led: LedLook,
         noise_sigma: f64,
+        outside: f64,
     ) -> Self {
         let table = PhiTable::new();
         let (w, h) = (width as usize, height as usize);
-        let mut base = vec![OUTSIDE as f32; w * h];
+        let mut base = vec![outside as f32; w * h];
         for look in &views {
             let [c0, r0, vw, vh]: [u32; 4] = look.view.roi.into();
             for r in r0..(r0 + vh).min(height) {
@@ -396,14 +395,14 @@ mod tests {
         // by the pixel integration.
         let sigma = 1.0;
         let scene = Scene::new(
-            40,
-            60,
+            (40, 60),
             vec![look(sigma)],
             LedLook {
                 roi: [0, 0, 0, 0].into(),
                 peak: 0.0,
             },
             1.0,
+            20.0,
         );
         let shape: Vec<[f64; 3]> = (0..=200).map(|i| [i as f64 * 0.1, 1.35, 0.0]).collect();
         let dark = scene.wire_darkening(&scene.views[0], &[shape]);
@@ -428,14 +427,14 @@ mod tests {
     #[test]
     fn rendering_is_deterministic_for_a_seed() {
         let scene = Scene::new(
-            40,
-            60,
+            (40, 60),
             vec![look(0.9)],
             LedLook {
                 roi: [30, 50, 8, 8].into(),
                 peak: 150.0,
             },
             2.5,
+            20.0,
         );
         let shape: Vec<[f64; 3]> = (0..=100).map(|i| [i as f64 * 0.2, 0.0, 0.0]).collect();
         let a = scene.render(

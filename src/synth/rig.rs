@@ -4,17 +4,21 @@
 //!
 //! Drawn, independently: B 5-60 N mm^2, d 0.1-0.5 mm, 0.2-1.0 mm/px (the
 //! mirror view 0-8 % coarser), an exposure of 0.2-1.0 of the frame period,
-//! a DAQ of 500-10 000 Hz and 10-16 bits, kappa0 within 1e-4 to 0.5 /l,
-//! 1-3 repeats, the LED anywhere beside the wire's path, noise 1-4 grey
-//! levels, illumination slopes and blur, 8- or 16-bit frames. Derived so that the campaign can
+//! a DAQ of 500-10 000 Hz and 10-24 bits with mains hum of 0-2 noise sigmas
+//! at 50 or 60 Hz, kappa0 within 1e-4 to 0.5 /l, 1-3 repeats; the camera
+//! 8-bit, or 16-bit files with 8 to 16 significant bits, its background 30
+//! grey levels (of 255) to near saturation, its noise 1-4 grey levels at a
+//! bright exposure (less at a dim one), illumination slopes and blur; the
+//! mirror view left or right of the front, the views listed in either
+//! order, the LED beside the wire's path in a view, between the views or
+//! below them. Derived so that the campaign can
 //! be measured and is small enough to test: the views are 250-400 px tall
 //! and the extrusion fills them; the slowest run extrudes about 6 of its
 //! bending lengths (so its friction window, 1 to 5, has room), the fastest
 //! about 9.5 (so it buckles before the stop, whatever kappa0); the speeds
 //! are U, 2 U and 4 U with U 20-150 mm/s, which sets zeta; the frame rate
 //! (25-500 fps) gives the slowest run 80-150 frames.
-//! Frames are 8- or 16-bit, one rig in two; the nozzle is tilted by up to
-//! 3 degrees toward each view.
+//! The nozzle is tilted by up to 3 degrees toward each view.
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -31,6 +35,107 @@ fn uniform(rng: &mut impl Rng, lo: f64, hi: f64) -> f64 {
 
 fn log_uniform(rng: &mut impl Rng, lo: f64, hi: f64) -> f64 {
     uniform(rng, lo.ln(), hi.ln()).exp()
+}
+
+/// The depth of a wire's shadow at its centre, as a fraction of the light,
+/// per pixel of its width (a blur of about a pixel).
+const WIRE_SHADOW: f64 = 0.4;
+/// The wire's shadow is at least this many noise sigmas deep.
+const MIN_WIRE_CONTRAST: f64 = 5.0;
+
+/// How a rig's camera sees: its depth and exposure.
+struct Look {
+    /// The file's bits per sample: 8 or 16.
+    bit_depth: u32,
+    /// The sensor's significant bits: 8, or 8 to 16 in a 16-bit file.
+    sensor_bits: u32,
+    /// The background at a view's centre (8-bit scale): 30 to near
+    /// saturation, its brightest corner below 97 % of the range.
+    brightness: f64,
+    /// The illumination's slope across and down a view (fraction).
+    slope: f64,
+}
+
+fn draw_look(rng: &mut impl Rng) -> Look {
+    let bit_depth = if rng.random::<bool>() { 16 } else { 8 };
+    let sensor_bits = if bit_depth == 16 {
+        rng.random_range(8..=16u32)
+    } else {
+        8
+    };
+    let slope = uniform(rng, 0.02, 0.2);
+    // The brightest corner: the slopes across and down, 1.3 times the
+    // lower one at most, each over half a view.
+    let brightest = 1.0 + 1.3 * slope;
+    let brightness = log_uniform(rng, 30.0, 0.97 * 255.0 / brightest);
+    Look {
+        bit_depth,
+        sensor_bits,
+        brightness,
+        slope,
+    }
+}
+
+/// The frame's layout: the two views side by side, the mirror left or
+/// right, listed in setup.toml in either order, and the LED inside a view
+/// beside the wire's path, between the views or below them.
+fn layout(cfg: &mut SynthConfig, rng: &mut impl Rng, height: u32, mm_per_px: f64) {
+    let view_w = (0.4 * f64::from(height)).round() as u32;
+    let mirror_scale = mm_per_px * uniform(rng, 1.0, 1.08);
+    let led = 12;
+    let place = rng.random_range(0..3u8);
+    let gap = if place == 1 { led + 8 } else { 0 };
+    let strip = if place == 2 { led + 6 } else { 0 };
+    let mirror_left = rng.random::<bool>();
+    let (front_c0, mirror_c0) = if mirror_left {
+        (view_w + gap, 0)
+    } else {
+        (0, view_w + gap)
+    };
+    let mut nozzle = |c0: u32| {
+        [
+            f64::from(c0) + f64::from(view_w) / 2.0 + uniform(rng, -3.0, 3.0),
+            uniform(rng, 5.0, 12.0),
+        ]
+    };
+    let (front_nozzle, mirror_nozzle) = (nozzle(front_c0), nozzle(mirror_c0));
+    cfg.camera.width = 2 * view_w + gap;
+    cfg.camera.height = height + strip;
+    let front = View {
+        name: "front".into(),
+        roi: [front_c0, 0, view_w, height].into(),
+        nozzle_px: front_nozzle,
+        mm_per_px,
+        mirrored: false,
+    };
+    let mirror = View {
+        name: "mirror".into(),
+        roi: [mirror_c0, 0, view_w, height].into(),
+        nozzle_px: mirror_nozzle,
+        mm_per_px: mirror_scale,
+        mirrored: true,
+    };
+    cfg.camera.view = if rng.random::<bool>() {
+        vec![mirror, front]
+    } else {
+        vec![front, mirror]
+    };
+    let (led_col, led_row) = match place {
+        // Beside the wire's path, in the outer strip of either view.
+        0 => (
+            if rng.random::<bool>() {
+                rng.random_range(2..view_w / 4)
+            } else {
+                rng.random_range(2 * view_w - view_w / 4..2 * view_w - led - 2)
+            },
+            rng.random_range(2..height - led - 2),
+        ),
+        // Between the views.
+        1 => (view_w + 4, rng.random_range(2..height - led - 2)),
+        // Below them.
+        _ => (rng.random_range(2..2 * view_w - led - 2), height + 3),
+    };
+    cfg.camera.led_roi = [led_col, led_row, led, led].into();
 }
 
 /// A random rig and campaign, the same for the same `seed`.
@@ -69,58 +174,38 @@ pub fn random_rig(seed: u64) -> SynthConfig {
     cfg.camera.exposure_s = uniform(&mut rng, 0.2, 1.0) / fps;
     cfg.camera.pre_roll_s_range = [10.0 / fps, 16.0 / fps];
     cfg.camera.post_roll_s_range = [3.0 / fps, 5.0 / fps];
-    // Two views side by side, the LED beside the wire's path in either.
-    let view_w = (0.4 * f64::from(height)).round() as u32;
-    let mirror_scale = mm_per_px * uniform(&mut rng, 1.0, 1.08);
-    let nozzle = |rng: &mut ChaCha8Rng, c0: u32| {
-        [
-            f64::from(c0) + f64::from(view_w) / 2.0 + uniform(rng, -3.0, 3.0),
-            uniform(rng, 5.0, 12.0),
-        ]
-    };
-    let front_nozzle = nozzle(&mut rng, 0);
-    let mirror_nozzle = nozzle(&mut rng, view_w);
-    cfg.camera.width = 2 * view_w;
-    cfg.camera.height = height;
-    cfg.camera.view = vec![
-        View {
-            name: "front".into(),
-            roi: [0, 0, view_w, height].into(),
-            nozzle_px: front_nozzle,
-            mm_per_px,
-            mirrored: false,
-        },
-        View {
-            name: "mirror".into(),
-            roi: [view_w, 0, view_w, height].into(),
-            nozzle_px: mirror_nozzle,
-            mm_per_px: mirror_scale,
-            mirrored: true,
-        },
-    ];
-    let led = 12;
-    let led_col = if rng.random::<bool>() {
-        rng.random_range(2..view_w / 4)
-    } else {
-        rng.random_range(2 * view_w - view_w / 4..2 * view_w - led - 2)
-    };
-    let led_row = rng.random_range(2..height - led - 2);
-    cfg.camera.led_roi = [led_col, led_row, led, led].into();
+    let mut look = draw_look(&mut rng);
+    layout(&mut cfg, &mut rng, height, mm_per_px);
+    // Sensor noise: 1-4 grey levels at a bright exposure, less at a dim
+    // one (shot noise grows as the light's square root). A lab films the
+    // wire with a contrast it can see: its shadow's depth at least
+    // `MIN_WIRE_CONTRAST` times the noise, the exposure raised (then the
+    // noise lowered) where the draw gave less.
+    let n0 = uniform(&mut rng, 1.0, 4.0) * 1.2;
+    let w_px = cfg.rig.diameter_mm / (mm_per_px * 1.08);
+    let contrast = |b: f64, n0: f64| WIRE_SHADOW * w_px * b / (n0 * (b / 200.0).sqrt());
+    let bright_cap = 0.97 * 255.0 / (1.0 + 1.3 * look.slope);
+    let needed = 200.0 * (MIN_WIRE_CONTRAST * n0 / (WIRE_SHADOW * w_px * 200.0)).powi(2);
+    look.brightness = look.brightness.max(needed).min(bright_cap);
+    let n0 = n0.min(n0 * contrast(look.brightness, n0) / MIN_WIRE_CONTRAST);
     cfg.render.noise_sigma_range = {
-        let n = uniform(&mut rng, 1.0, 4.0);
+        let n = n0 / 1.2 * (look.brightness / 200.0).sqrt();
         [n, n * 1.2]
     };
     cfg.render.blur_sigma_px_range = {
         let s = uniform(&mut rng, 0.6, 1.3);
         [s, s * 1.1]
     };
-    cfg.render.illumination_slope_range = {
-        let s = uniform(&mut rng, 0.02, 0.2);
-        [s, s * 1.3]
-    };
-    cfg.render.brightness = uniform(&mut rng, 150.0, 230.0);
+    cfg.render.illumination_slope_range = [look.slope, look.slope * 1.3];
+    cfg.render.brightness = look.brightness;
+    cfg.render.bit_depth = look.bit_depth;
+    cfg.render.significant_bits = Some(look.sensor_bits);
+    // The LED: a light of its own, as bright as it can be without
+    // saturating over its housing (a third of the background).
+    cfg.render.led_peak = 0.7 * (255.0 - 0.3 * look.brightness);
+    cfg.render.outside = 0.093 * look.brightness;
     // The DAQ: its counts span about twice the largest force.
-    let bits = rng.random_range(10..=16u32);
+    let bits = rng.random_range(10..=24u32);
     let full = f64::from(1u32 << bits);
     let f_max = zeta_pa_s * 1e-6 * 4.0 * u_slow * extrusion * 1.6;
     cfg.daq.bits = bits;
@@ -129,8 +214,9 @@ pub fn random_rig(seed: u64) -> SynthConfig {
     cfg.daq.tare_count_range = [0.1 * full, 0.2 * full];
     cfg.daq.load_noise_counts = uniform(&mut rng, 0.5, 2.0) * (full / 1024.0).sqrt();
     cfg.daq.led_counts = [0.03 * full, 0.86 * full];
-    // Drawn last, so that the draws above stay those of earlier rigs.
-    cfg.render.bit_depth = if rng.random::<bool>() { 16 } else { 8 };
+    // Mains hum of 0 to 2 noise sigmas, at 50 or 60 Hz.
+    cfg.daq.hum_counts = uniform(&mut rng, 0.0, 2.0) * cfg.daq.load_noise_counts;
+    cfg.daq.hum_hz = if rng.random::<bool>() { 50.0 } else { 60.0 };
     cfg.rig.nozzle_tilt_deg = [uniform(&mut rng, -3.0, 3.0), uniform(&mut rng, -3.0, 3.0)];
     cfg
 }
@@ -141,13 +227,51 @@ mod tests {
 
     #[test]
     fn random_rigs_are_valid_and_within_their_ranges() {
-        let sixteen = (0..200)
-            .filter(|&s| random_rig(s).render.bit_depth == 16)
-            .count();
+        let rigs: Vec<SynthConfig> = (0..200).map(random_rig).collect();
+        let count = |f: &dyn Fn(&SynthConfig) -> bool| rigs.iter().filter(|c| f(c)).count();
+        let sixteen = count(&|c| c.render.bit_depth == 16);
         assert!(
             (70..=130).contains(&sixteen),
             "{sixteen} of 200 rigs 16-bit"
         );
+        // Every kind the ranges name is drawn, many times.
+        let mirror = |c: &SynthConfig| c.camera.view.iter().find(|v| v.name == "mirror").cloned();
+        let kinds: [(&str, usize); 8] = [
+            (
+                "12 bits or fewer in 16",
+                count(&|c| c.render.bit_depth == 16 && c.render.sensor_bits() <= 12),
+            ),
+            (
+                "dim, under 50 of 255",
+                count(&|c| c.render.brightness < 50.0),
+            ),
+            ("bright, over 180", count(&|c| c.render.brightness > 180.0)),
+            (
+                "mirror on the left",
+                count(&|c| mirror(c).unwrap().roi.col == 0),
+            ),
+            (
+                "mirror listed first",
+                count(&|c| c.camera.view[0].name == "mirror"),
+            ),
+            (
+                "LED between the views",
+                count(&|c| {
+                    let m = mirror(c).unwrap().roi;
+                    let led = c.camera.led_roi;
+                    c.camera
+                        .view
+                        .iter()
+                        .all(|v| !v.roi.contains(f64::from(led.col), f64::from(led.row)))
+                        && led.row < m.height
+                }),
+            ),
+            ("a DAQ over 20 bits", count(&|c| c.daq.bits > 20)),
+            ("60 Hz hum", count(&|c| c.daq.hum_hz == 60.0)),
+        ];
+        for (kind, n) in kinds {
+            assert!(n >= 15, "{kind}: {n} of 200 rigs");
+        }
         for seed in 0..200 {
             let c = random_rig(seed);
             c.validate("random").unwrap();
@@ -158,7 +282,15 @@ mod tests {
             let e = c.camera.exposure_s * c.camera.fps;
             assert!((0.2..=1.0).contains(&e));
             assert!((500.0..=10_000.0).contains(&c.daq.rate_hz));
-            assert!((10..=16).contains(&c.daq.bits));
+            assert!((10..=24).contains(&c.daq.bits));
+            let sensor = c.render.sensor_bits();
+            assert!((8..=c.render.bit_depth).contains(&sensor));
+            assert!((30.0..=0.97 * 255.0).contains(&c.render.brightness));
+            assert!(c.daq.hum_counts <= 2.0 * c.daq.load_noise_counts);
+            assert!([50.0, 60.0].contains(&c.daq.hum_hz));
+            let front = c.camera.view.iter().find(|v| v.name == "front").unwrap();
+            let mirror = c.camera.view.iter().find(|v| v.name == "mirror").unwrap();
+            assert_ne!(front.roi.col, mirror.roi.col);
             assert!(c.rig.nozzle_tilt_deg.iter().all(|a| a.abs() <= 3.0));
             assert!(c.campaign.kappa0_range[0] >= 1e-4 && c.campaign.kappa0_range[1] <= 0.5);
             // The fastest run extrudes ~9.5 of its bending lengths.

@@ -45,6 +45,8 @@ pub struct BackgroundSum {
     /// Median only: the last frames' crops, per frame per view.
     kept: std::collections::VecDeque<Vec<Vec<f32>>>,
     count: usize,
+    /// One count of the frames added (grey levels): the background's floor.
+    lsb: f32,
 }
 
 /// One view's sums of its pixels over the frames added.
@@ -75,10 +77,14 @@ impl BackgroundSum {
             rois,
             kept: std::collections::VecDeque::new(),
             count: 0,
+            lsb: <u8 as Grey>::LSB,
         }
     }
     /// Add a frame known to hold no wire.
     pub fn add(&mut self, frame: &Frame, views: &[ViewSpec]) {
+        if let Samples::Sixteen(_) = frame.samples {
+            self.lsb = self.lsb.min(<u16 as Grey>::LSB);
+        }
         match self.method {
             BackgroundMethod::Mean => {
                 for (sum, v) in self.sums.iter_mut().zip(views) {
@@ -99,7 +105,8 @@ impl BackgroundSum {
     pub fn count(&self) -> usize {
         self.count
     }
-    /// The background, per view, floored at one grey level.
+    /// The background, per view, floored at one count of the frames (a
+    /// pixel black in every frame would divide by zero).
     pub fn background(&self) -> Vec<Background> {
         let means: Vec<Vec<f32>> = match self.method {
             BackgroundMethod::Mean => {
@@ -129,7 +136,7 @@ impl BackgroundSum {
             .into_iter()
             .zip(&self.rois)
             .map(|(m, roi)| {
-                let grey: Vec<f32> = m.into_iter().map(|v| v.max(1.0)).collect();
+                let grey: Vec<f32> = m.into_iter().map(|v| v.max(self.lsb)).collect();
                 let inverse: Vec<f32> = grey.iter().map(|g| 1.0 / g).collect();
                 let (w, h) = (roi.width as usize, roi.height as usize);
                 let mut gain_inverse = Vec::new();

@@ -1,0 +1,74 @@
+//! The switch-on placed by the physics when the LED leaves it in a dark
+//! gap. A switch-on between two exposures shows only in the frame after
+//! the gap, fully lit: the frames place it within the gap, at its middle,
+//! up to half a gap off. But the motor starts with the LED, and before the
+//! wire buckles both the load cell's force (on the DAQ's clock, whose edge
+//! is exact to a sample) and the wire's length (on the video's) are
+//! proportional to the extruded length, C0 = zeta U L. So the straight
+//! lines through each against time, over the same frames, cross zero at the
+//! same time when the clocks agree, whatever zeta, the speed and the
+//! motor's ramp; the difference of their zero crossings is the video
+//! clock's error. It is taken within the gap (the LED's verdict stands),
+//! and only there: inside an exposure the LED's own resolution is finer
+//! than a length's bias (a fraction of a pixel) over the speed.
+
+use crate::recording::force_fit::ForceFit;
+use crate::stats::line_fit;
+
+use super::FrameMeasurement;
+
+/// The frames the lines are fitted over: lengths between these fractions
+/// of the extrusion (well past the motor's ramp, during which the force,
+/// zeta v L, lags the length more; before any wire buckles).
+const LENGTH_RANGE: [f64; 2] = [0.2, 0.5];
+
+/// A measured length's bias: up to about this many pixels (where the tip
+/// sits in its blur), so that the length's zero crossing is this over the
+/// speed off.
+const LENGTH_BIAS_PX: f64 = 0.5;
+
+/// The fewest frames the lines are fitted over.
+const MIN_FRAMES: usize = 4;
+
+/// How much later (s) the frames' run times are than they should be, and
+/// how far off that may be (s, two standard errors): the
+/// force and the length's estimate (limited to `half_gap_s` (s) either
+/// way) weighed against the gap's, a switch-on anywhere in it (a variance
+/// of its width squared over 12), by their variances, the length's from a
+/// bias of [`LENGTH_BIAS_PX`] at `mm_per_px` (mm/px); `None` with too few
+/// frames in [`LENGTH_RANGE`] of `extrusion_mm`.
+pub(super) fn clock_shift(
+    frames: &[FrameMeasurement],
+    fit: &ForceFit,
+    extrusion_mm: f64,
+    half_gap_s: f64,
+    mm_per_px: f64,
+) -> Option<(f64, f64)> {
+    let [lo, hi] = LENGTH_RANGE.map(|f| f * extrusion_mm);
+    let (mut lengths, mut forces) = (Vec::new(), Vec::new());
+    for f in frames {
+        let Some(l) = f.length_mm.filter(|l| (lo..=hi).contains(l)) else {
+            continue;
+        };
+        let Some(force) = fit.at(f.time_s) else {
+            continue;
+        };
+        lengths.push((f.time_s, l));
+        forces.push((f.time_s, force.force_n));
+    }
+    if lengths.len() < MIN_FRAMES {
+        return None;
+    }
+    let (length, force) = (line_fit(&lengths)?, line_fit(&forces)?);
+    if !(length.slope > 0.0 && force.slope > 0.0) {
+        return None;
+    }
+    let shift = force.x_at(0.0) - length.x_at(0.0);
+    let var_gap = (2.0 * half_gap_s).powi(2) / 12.0;
+    let var_physics = (LENGTH_BIAS_PX * mm_per_px / length.slope).powi(2);
+    let weight = var_gap / (var_gap + var_physics);
+    let se = (weight * var_physics).sqrt();
+    shift
+        .is_finite()
+        .then(|| (weight * shift.clamp(-half_gap_s, half_gap_s), 2.0 * se))
+}
