@@ -10,6 +10,13 @@
 //! default by the Bayesian information criterion on the effective number
 //! of independent rows ([`ModeChoice::Bic`]); generalised cross-validation,
 //! `GCV(N) = m RSS / (m - N)^2`, or a fixed count on request.
+//!
+//! By BIC, the modes alone compete with a uniform-curvature term `(x /
+//! x_T)^2` beside them: it too is clamped (no deflection or slope at the
+//! nozzle), but it keeps its curvature at the tip, where every
+//! clamped-free mode has none, as a naturally curved wire's moment-free
+//! tip does. It is kept when BIC prefers it and its amplitude stands
+//! [`MODE_T_MIN`] standard errors out of the noise, like the highest mode.
 
 use nalgebra::{DMatrix, DVector};
 
@@ -22,6 +29,14 @@ pub struct ModeFit {
     pub x_tip_mm: f64,
     /// Mode amplitudes (mm).
     pub amplitudes: Vec<f64>,
+    /// The uniform-curvature term's amplitude (mm): `arc_mm h(x) / x_T^2`
+    /// with [`arc_shape`]'s `h`, the projection of a circular arc of
+    /// curvature `arc_kappa_per_mm` leaving the nozzle straight (a
+    /// naturally curved wire's free end, moment-free, keeps its curvature,
+    /// which no clamped-free mode has); 0 when the fit has none.
+    pub arc_mm: f64,
+    /// The arc's curvature (1/mm), 0 for a parabola.
+    pub arc_kappa_per_mm: f64,
     modes: Vec<Mode>,
     /// RMS residual (mm).
     pub rms_mm: f64,
@@ -31,6 +46,31 @@ pub struct ModeFit {
     /// measured (NaN for an exact fit): the tracer's noise where the modes
     /// follow the shape, more where they cannot.
     pub residual_correlation: f64,
+}
+
+/// A circular arc of curvature `kappa` (1/mm) leaving the nozzle along the
+/// axis, seen in a plane holding the axis: `h(x) = 2 (1 - sqrt(1 - (kappa
+/// x)^2)) / kappa^2`, and its first two derivatives (mm, 1, 1/mm); `x^2`
+/// for `kappa = 0`. Its projection on any view's plane is a multiple of
+/// it, so one column fits either view; its second derivative at the nozzle
+/// is 2.
+pub fn arc_shape(x_mm: f64, kappa: f64) -> [f64; 3] {
+    let u = kappa * x_mm;
+    if u.abs() < 1e-4 {
+        // The series, free of cancellation: x^2 (1 + u^2 / 4 + ...).
+        let x2 = x_mm * x_mm;
+        return [
+            x2 * (1.0 + 0.25 * u * u),
+            2.0 * x_mm * (1.0 + 0.5 * u * u),
+            2.0 * (1.0 + 1.5 * u * u),
+        ];
+    }
+    let c = (1.0 - u * u).max(1e-12).sqrt();
+    [
+        2.0 * (1.0 - c) / (kappa * kappa),
+        2.0 * x_mm / c,
+        2.0 / (c * c * c),
+    ]
 }
 
 /// Rows of data per mode a fit needs.
@@ -65,7 +105,9 @@ impl ModeFit {
         let mut values = [[0.0; 3]; MAX_MODES];
         let values = &mut values[..self.modes.len()];
         modes::eval_all(&self.modes, xi, values);
-        let mut out = [0.0; 3];
+        let h = arc_shape(x_mm, self.arc_kappa_per_mm);
+        let scale = self.arc_mm / self.x_tip_mm.powi(2);
+        let mut out = [scale * h[0], scale * h[1], scale * h[2]];
         for (a, [p, d, c]) in self.amplitudes.iter().zip(values.iter()) {
             out[0] += a * p;
             out[1] += a * d / self.x_tip_mm;
@@ -87,6 +129,24 @@ struct NestedFits {
 }
 
 impl NestedFits {
+    /// Whether the first amplitude of the fit on the first
+    /// `amplitudes.len()` columns stands `t_min` standard errors out of
+    /// the noise, `unit_se` (mm) being the standard error of a column whose
+    /// pivot is 1: its standard error is that times the norm of the first
+    /// row of the inverse of the leading triangle of R.
+    fn first_stands_out(&self, amplitudes: &[f64], unit_se: f64, t_min: f64) -> bool {
+        let n = amplitudes.len();
+        // The first row of R^-1: solve z^T R = e1^T, forward along the columns.
+        let mut z = vec![0.0; n];
+        for j in 0..n {
+            let e = if j == 0 { 1.0 } else { 0.0 };
+            let s: f64 = (0..j).map(|i| z[i] * self.r[(i, j)]).sum();
+            z[j] = (e - s) / self.r[(j, j)];
+        }
+        let norm = z.iter().map(|v| v * v).sum::<f64>().sqrt();
+        amplitudes[0].abs() >= t_min * unit_se * norm
+    }
+
     fn new(design: DMatrix<f64>, w: &DVector<f64>) -> Self {
         let n = design.ncols();
         let qr = design.qr();
@@ -157,7 +217,41 @@ pub fn fit_modes_correlated(
     choice: ModeChoice,
     rho_floor: f64,
 ) -> Option<ModeFit> {
-    fit_significant(points, x_tip_mm, max_modes, choice, rho_floor, MODE_T_MIN)
+    fit_modes_arc(points, x_tip_mm, (max_modes, choice), rho_floor, 0.0)
+}
+
+/// [`fit_modes_correlated`], the arc beside the modes (by BIC) of
+/// curvature `arc_kappa` (1/mm; 0: a parabola, the small-slope arc). The
+/// arc's curvature is the wire's, the same in both views: the run fits a
+/// frame's views, takes it from their arcs' amplitudes, and fits them again
+/// with it.
+pub fn fit_modes_arc(
+    points: &[[f64; 2]],
+    x_tip_mm: f64,
+    (max_modes, choice): (usize, ModeChoice),
+    rho_floor: f64,
+    arc_kappa: f64,
+) -> Option<ModeFit> {
+    fit_families(points, x_tip_mm, (max_modes, choice), rho_floor, arc_kappa)?.best()
+}
+
+/// Both families of [`fit_modes_arc`]: a frame's views choose one
+/// together.
+pub fn fit_families(
+    points: &[[f64; 2]],
+    x_tip_mm: f64,
+    (max_modes, choice): (usize, ModeChoice),
+    rho_floor: f64,
+    arc_kappa: f64,
+) -> Option<Families> {
+    fit_significant(
+        points,
+        x_tip_mm,
+        max_modes,
+        choice,
+        (rho_floor, MODE_T_MIN),
+        arc_kappa,
+    )
 }
 
 /// By BIC, the highest mode is kept only when its amplitude is at least
@@ -177,9 +271,9 @@ fn fit_significant(
     x_tip_mm: f64,
     max_modes: usize,
     choice: ModeChoice,
-    rho_floor: f64,
-    t_min: f64,
-) -> Option<ModeFit> {
+    (rho_floor, t_min): (f64, f64),
+    arc_kappa: f64,
+) -> Option<Families> {
     let data: Vec<[f64; 2]> = points
         .iter()
         .copied()
@@ -191,27 +285,114 @@ fn fit_significant(
         return None;
     }
     let all = &modes::first_modes()[..most];
-    let mut design = DMatrix::zeros(m, most);
-    let mut values = [0.0; MAX_MODES];
-    for (i, p) in data.iter().enumerate() {
-        modes::values_all(p[0] / x_tip_mm, &mut values[..most]);
-        for (j, &v) in values[..most].iter().enumerate() {
-            design[(i, j)] = v;
+    let w = DVector::from_iterator(m, data.iter().map(|p| p[1]));
+    let design = |arc: Option<f64>, columns: usize| {
+        let mut design = DMatrix::zeros(m, columns);
+        let mut values = [0.0; MAX_MODES];
+        let first = usize::from(arc.is_some());
+        for (i, p) in data.iter().enumerate() {
+            let xi = p[0] / x_tip_mm;
+            modes::values_all(xi, &mut values[..columns - first]);
+            if let Some(kappa) = arc {
+                design[(i, 0)] = arc_shape(p[0], kappa)[0] / (x_tip_mm * x_tip_mm);
+            }
+            for (j, &v) in values[..columns - first].iter().enumerate() {
+                design[(i, first + j)] = v;
+            }
+        }
+        design
+    };
+    let settings = (choice, rho_floor, t_min);
+    let plain = Candidates::choose(design(None, most), &w, settings, false, None);
+    // The modes alone, or by BIC the arc beside them (as many columns in
+    // all, the frame's rows support as many).
+    let arc_columns = most.min(ARC_MAX_COLUMNS);
+    let arc = (choice == ModeChoice::Bic)
+        .then(|| {
+            // Scored on the modes' own count of effective rows.
+            let effective = plain.as_ref().map(|p| (p.m_eff, p.measured_correlation));
+            Candidates::choose(
+                design(Some(arc_kappa), arc_columns),
+                &w,
+                settings,
+                true,
+                effective,
+            )
+        })
+        .flatten();
+    let into_fit = |c: Candidates| {
+        let (arc_mm, amplitudes) = if c.arc {
+            (c.amplitudes[0], c.amplitudes[1..].to_vec())
+        } else {
+            (0.0, c.amplitudes)
+        };
+        let n = amplitudes.len();
+        let fit = ModeFit {
+            x_tip_mm,
+            amplitudes,
+            arc_mm,
+            arc_kappa_per_mm: if c.arc { arc_kappa } else { 0.0 },
+            modes: all[..n].to_vec(),
+            rms_mm: (c.rss / m as f64).sqrt(),
+            points: m,
+            residual_correlation: c.measured_correlation,
+        };
+        (fit, c.score)
+    };
+    // The arc alone, whose amplitude measures the wire's curvature (beside
+    // modes it trades amplitude with the first).
+    let arc_alone_mm = (choice == ModeChoice::Bic)
+        .then(|| NestedFits::new(design(Some(arc_kappa), 1), &w).solve(1))
+        .flatten()
+        .map(|(a, _)| a[0]);
+    Some(Families {
+        plain: plain.map(into_fit),
+        arc: arc.map(into_fit),
+        arc_alone_mm,
+        x_tip_mm,
+    })
+}
+
+/// A view's best fit of each family, with its score (lower is better; the
+/// two families' scores compare, and, by BIC, a frame's views' sum).
+#[derive(Debug, Clone)]
+pub struct Families {
+    /// The modes alone.
+    pub plain: Option<(ModeFit, f64)>,
+    /// The arc beside them (by BIC only).
+    pub arc: Option<(ModeFit, f64)>,
+    /// The amplitude (mm) of the arc fitted alone (by BIC only).
+    pub arc_alone_mm: Option<f64>,
+    /// The view's visible length (mm).
+    pub x_tip_mm: f64,
+}
+
+impl Families {
+    /// The better of the two.
+    pub fn best(self) -> Option<ModeFit> {
+        match (self.plain, self.arc) {
+            (Some(p), Some(a)) => Some(if a.1 < p.1 { a.0 } else { p.0 }),
+            (p, a) => p.or(a).map(|x| x.0),
         }
     }
-    let w = DVector::from_iterator(m, data.iter().map(|p| p[1]));
-    let candidates: Vec<usize> = match choice {
-        ModeChoice::Gcv | ModeChoice::Bic => (1..=most).collect(),
-        ModeChoice::Fixed => vec![most],
-    };
-    let fits = NestedFits::new(design.clone(), &w);
-    // Effective sample size from the largest fit's residuals (their
-    // correlation measured for any choice: the run compares it across
-    // frames).
+}
+
+/// The effective number of independent rows and the measured lag-one
+/// correlation of the residuals of the fit on every column of `design`
+/// (NaN for an exact fit): `m (1 - rho) / (1 + rho)` by BIC, with `rho` at
+/// least `rho_floor`; `m` otherwise.
+fn effective_rows(
+    design: &DMatrix<f64>,
+    w: &DVector<f64>,
+    fits: &NestedFits,
+    choice: ModeChoice,
+    rho_floor: f64,
+) -> (f64, f64) {
+    let (m, most) = design.shape();
     let mut measured = f64::NAN;
     let m_eff = match fits.solve(most) {
         Some((amps, _)) => {
-            let r = &w - &design * DVector::from_column_slice(&amps);
+            let r = w - design * DVector::from_column_slice(&amps);
             let num: f64 = r.as_slice().windows(2).map(|p| p[0] * p[1]).sum();
             let den: f64 = r.norm_squared();
             let rho = if den > 0.0 {
@@ -228,47 +409,108 @@ fn fit_significant(
         }
         None => m as f64,
     };
-    let mut best: Option<(f64, Vec<f64>, f64)> = None;
-    for n in candidates {
-        let Some((amps, rss)) = fits.solve(n) else {
-            continue;
+    (m_eff, measured)
+}
+
+/// The arc comes with at most this many columns in all (it and two
+/// modes): the shape of a wire short enough for its tip's curvature to
+/// matter; beside more modes it and the first ones trade large amplitudes
+/// of opposite signs, their curvature noise.
+const ARC_MAX_COLUMNS: usize = 3;
+
+/// The best of the nested fits on the first columns of a design.
+struct Candidates {
+    /// Whether the first column is the arc.
+    arc: bool,
+    /// The score it was chosen by (BIC or GCV).
+    score: f64,
+    /// The columns' amplitudes (mm).
+    amplitudes: Vec<f64>,
+    /// The residual sum of squares (mm^2).
+    rss: f64,
+    /// The largest fit's residuals' lag-one correlation (NaN for an exact fit).
+    measured_correlation: f64,
+    /// The effective number of independent rows the score counted.
+    m_eff: f64,
+}
+
+impl Candidates {
+    /// The nested fits of `w` on the first columns of `design` (the first
+    /// the arc when `arc`), scored by `choice`; by BIC, the last column
+    /// must stand `t_min` standard errors out of the noise (the residual's
+    /// variance, inflated by the rows' correlation, at least `rho_floor`),
+    /// and so must the arc beside modes. `effective`: the rows' effective
+    /// number and measured correlation, when another design's largest fit
+    /// gave them (so that both designs' scores compare).
+    fn choose(
+        design: DMatrix<f64>,
+        w: &DVector<f64>,
+        (choice, rho_floor, t_min): (ModeChoice, f64, f64),
+        arc: bool,
+        effective: Option<(f64, f64)>,
+    ) -> Option<Self> {
+        let (m, most) = design.shape();
+        let candidates: Vec<usize> = match choice {
+            ModeChoice::Gcv | ModeChoice::Bic => (1..=most).collect(),
+            ModeChoice::Fixed => vec![most],
         };
-        let score = match choice {
+        let fits = NestedFits::new(design.clone(), w);
+        let (m_eff, measured) =
+            effective.unwrap_or_else(|| effective_rows(&design, w, &fits, choice, rho_floor));
+        let score = |n: usize, rss: f64| match choice {
             ModeChoice::Bic => m_eff * (rss.max(1e-300) / m as f64).ln() + n as f64 * m_eff.ln(),
             _ => m as f64 * rss / ((m - n) as f64).powi(2),
         };
-        if best.as_ref().is_none_or(|b| score < b.0) {
-            best = Some((score, amps, rss));
-        }
-    }
-    let (_, mut amplitudes, mut rss) = best?;
-    if choice == ModeChoice::Bic {
-        // The last mode must stand out of its own noise by `t_min` standard
-        // errors (the residual's variance, inflated by the rows'
-        // correlation, over the QR's last pivot squared), else it goes.
-        while amplitudes.len() > 1 {
-            let n = amplitudes.len();
-            let pivot = fits.r[(n - 1, n - 1)].abs();
-            let se = (rss / (m - n).max(1) as f64 * m as f64 / m_eff).sqrt() / pivot;
-            if amplitudes[n - 1].abs() >= t_min * se {
-                break;
-            }
-            let Some((a, r)) = fits.solve(n - 1) else {
-                break;
+        let mut best: Option<(f64, Vec<f64>, f64)> = None;
+        for n in candidates {
+            let Some((amps, rss)) = fits.solve(n) else {
+                continue;
             };
-            amplitudes = a;
-            rss = r;
+            let s = score(n, rss);
+            if best.as_ref().is_none_or(|b| s < b.0) {
+                best = Some((s, amps, rss));
+            }
         }
+        let (_, mut amplitudes, mut rss) = best?;
+        if choice == ModeChoice::Bic {
+            // The last column must stand out of its own noise by `t_min`
+            // standard errors (the residual's variance, inflated by the
+            // rows' correlation, over the QR's last pivot squared), else
+            // it goes.
+            let se = |n: usize, rss: f64, pivot: f64| {
+                (rss / (m - n).max(1) as f64 * m as f64 / m_eff).sqrt() / pivot
+            };
+            while amplitudes.len() > 1 {
+                let n = amplitudes.len();
+                if amplitudes[n - 1].abs() >= t_min * se(n, rss, fits.r[(n - 1, n - 1)].abs()) {
+                    break;
+                }
+                let Some((a, r)) = fits.solve(n - 1) else {
+                    break;
+                };
+                amplitudes = a;
+                rss = r;
+            }
+            // Beside modes, the arc must stand out too: it trades
+            // amplitude with the first mode, so modes go first. Alone it
+            // stays: the frame's views decide on it together.
+            while arc
+                && amplitudes.len() > 1
+                && !fits.first_stands_out(&amplitudes, se(amplitudes.len(), rss, 1.0), t_min)
+            {
+                (amplitudes, rss) = fits.solve(amplitudes.len() - 1)?;
+            }
+        }
+        let n = amplitudes.len();
+        Some(Self {
+            arc,
+            score: score(n, rss),
+            amplitudes,
+            rss,
+            measured_correlation: measured,
+            m_eff,
+        })
     }
-    let n = amplitudes.len();
-    Some(ModeFit {
-        x_tip_mm,
-        amplitudes,
-        modes: all[..n].to_vec(),
-        rms_mm: (rss / m as f64).sqrt(),
-        points: m,
-        residual_correlation: measured,
-    })
 }
 
 #[cfg(test)]
@@ -348,14 +590,23 @@ mod tests {
             // BIC alone (no significance test), without and with the floor;
             // then without the floor but with the significance test.
             let rho = smoothing_correlation(1.0);
-            let loose = fit_significant(&points, 60.0, 10, ModeChoice::Bic, 0.0, 0.0).unwrap();
-            let floored = fit_significant(&points, 60.0, 10, ModeChoice::Bic, rho, 0.0).unwrap();
+            let loose = fit_significant(&points, 60.0, 10, ModeChoice::Bic, (0.0, 0.0), 0.0)
+                .and_then(Families::best)
+                .unwrap();
+            let floored = fit_significant(&points, 60.0, 10, ModeChoice::Bic, (rho, 0.0), 0.0)
+                .and_then(Families::best)
+                .unwrap();
             let tested =
-                fit_significant(&points, 60.0, 10, ModeChoice::Bic, 0.0, MODE_T_MIN).unwrap();
-            loose_extra += loose.modes() - 1;
-            floored_extra += floored.modes() - 1;
-            floored_one += usize::from(floored.modes() == 1);
-            tested_extra += tested.modes() - 1;
+                fit_significant(&points, 60.0, 10, ModeChoice::Bic, (0.0, MODE_T_MIN), 0.0)
+                    .and_then(Families::best)
+                    .unwrap();
+            // The shape's parameters: its modes, and the arc's where it
+            // took one in their place.
+            let terms = |f: &ModeFit| f.modes() + usize::from(f.arc_mm != 0.0);
+            loose_extra += terms(&loose) - 1;
+            floored_extra += terms(&floored) - 1;
+            floored_one += usize::from(terms(&floored) == 1);
+            tested_extra += terms(&tested) - 1;
         }
         eprintln!(
             "noise modes over 20 wires by BIC: {loose_extra} without the floor, {floored_extra} with it; {tested_extra} without it but with the significance test"
@@ -371,7 +622,95 @@ mod tests {
         );
         assert!(
             floored_one >= 17,
-            "{floored_one} of 20 straight wires kept at one mode"
+            "{floored_one} of 20 straight wires kept at one term"
+        );
+    }
+
+    #[test]
+    fn the_arcs_shape_is_a_circle_and_its_derivatives_are_its_own() {
+        // h = 2 (1 - sqrt(1 - (k x)^2)) / k^2: its graph, scaled by k / 2,
+        // is the circle of radius 1 / k tangent to the axis at the origin.
+        let k = 0.02;
+        for x in [0.0, 5.0, 20.0, 45.0] {
+            let [h, d, c] = arc_shape(x, k);
+            let y = 0.5 * k * h;
+            assert!(
+                (x * x + (y - 1.0 / k).powi(2) - (1.0 / k).powi(2)).abs() < 1e-9,
+                "{x}"
+            );
+            let e = 1e-4;
+            let (hp, hm) = (arc_shape(x + e, k)[0], arc_shape((x - e).max(0.0), k)[0]);
+            if x > 0.0 {
+                assert!((d - (hp - hm) / (2.0 * e)).abs() < 1e-6, "{x}");
+                let (dp, dm) = (arc_shape(x + e, k)[1], arc_shape(x - e, k)[1]);
+                assert!((c - (dp - dm) / (2.0 * e)).abs() < 1e-5, "{x}");
+            }
+            // The plane curve's curvature (the graph's) is k everywhere.
+            let curvature = 0.5 * k * c / (1.0 + (0.5 * k * d).powi(2)).powf(1.5);
+            assert!((curvature - k).abs() < 1e-9 * k, "{x}: {curvature}");
+        }
+        assert_eq!(arc_shape(3.0, 0.0), [9.0, 6.0, 2.0]);
+    }
+
+    #[test]
+    fn a_naturally_curved_wire_is_fitted_by_the_arc_and_its_energy_is_the_arcs() {
+        // A circular arc of curvature k, seen in two orthogonal views at
+        // 35 degrees to its plane, traced every 0.5 mm with 0.01 mm of noise:
+        // the modes alone have no curvature at the tip and read the energy
+        // low; with the arc (its curvature from the views' amplitudes, then
+        // fitted again) it is the arc's, B/2 k^2 L.
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        let (k, length, b): (f64, f64, f64) = (0.012, 40.0, 22.0);
+        let (c, s) = (35f64.to_radians().cos(), 35f64.to_radians().sin());
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let noise = Normal::new(0.0, 0.01).unwrap();
+        let x_tip = (k * length).sin() / k;
+        let view = |scale: f64, rng: &mut rand_chacha::ChaCha8Rng| -> Vec<[f64; 2]> {
+            (1..=(x_tip / 0.5) as usize)
+                .map(|i| {
+                    let x = i as f64 * 0.5;
+                    [x, scale * 0.5 * k * arc_shape(x, k)[0] + noise.sample(rng)]
+                })
+                .collect()
+        };
+        let (front, mirror) = (view(c, &mut rng), view(s, &mut rng));
+        let truth = 0.5 * b * k * k * length;
+        let fit = |pts: &[[f64; 2]], kappa| {
+            fit_modes_arc(pts, x_tip, (10, ModeChoice::Bic), 0.0, kappa).unwrap()
+        };
+        let plain_energy = |pts: &[[f64; 2]]| {
+            fit_families(pts, x_tip, (10, ModeChoice::Bic), 0.0, 0.0)
+                .unwrap()
+                .plain
+                .unwrap()
+                .0
+        };
+        let modes_only =
+            crate::physics::energy::energies(&plain_energy(&front), &plain_energy(&mirror), b)
+                .energy_n_mm;
+        let alone = |pts: &[[f64; 2]], kappa| {
+            fit_families(pts, x_tip, (10, ModeChoice::Bic), 0.0, kappa)
+                .unwrap()
+                .arc_alone_mm
+                .unwrap()
+                / x_tip.powi(2)
+        };
+        let mut kappa = 0.0;
+        for _ in 0..3 {
+            kappa = 2.0 * alone(&front, kappa).hypot(alone(&mirror, kappa));
+        }
+        assert!((kappa / k - 1.0).abs() < 0.01, "{kappa}");
+        let (f, m) = (fit(&front, kappa), fit(&mirror, kappa));
+        assert!(f.arc_mm != 0.0 && m.arc_mm != 0.0, "{f:?}\n{m:?}");
+        let with_arc = crate::physics::energy::energies(&f, &m, b).energy_n_mm;
+        assert!(
+            (with_arc / truth - 1.0).abs() < 0.02,
+            "{with_arc} against {truth}"
+        );
+        assert!(
+            modes_only / truth - 1.0 < -0.04,
+            "modes alone: {modes_only} against {truth}"
         );
     }
 }

@@ -184,15 +184,49 @@ fn slope_at_nozzle(pts: &[[f64; 2]]) -> Option<f64> {
 }
 
 /// A view's traced rows as the fit takes them, `[x, w]` (mm, on the
-/// nozzle's axis: turned by the view's `tilt` (rad)), and its tip's x
-/// (mm); `None` without a tip.
+/// nozzle's axis: turned by the view's `tilt` (rad)), those before the
+/// tip's fall, and its tip's x (mm); `None` without a tip.
 fn view_points(t: &ViewTrace, v: &View, tilt: f64) -> Option<(Vec<[f64; 2]>, f64)> {
     let [col, row] = t.tip_px?;
     let mut tip = [[v.x_mm(row), v.lateral_mm(col)]];
     untilt(&mut tip, tilt);
-    let mut points = geometry::to_mm(v, &t.raw_points);
+    let fall = t.fall_row.unwrap_or(f64::INFINITY);
+    let rows: Vec<[f64; 2]> = t
+        .raw_points
+        .iter()
+        .copied()
+        .filter(|p| p[1] < fall)
+        .collect();
+    let mut points = geometry::to_mm(v, &rows);
     untilt(&mut points, tilt);
     Some((points, tip[0][0]))
+}
+
+/// A view's rows for the fit (mm), its tip's x (mm), its most modes and
+/// how they are chosen.
+type ViewRows = (Vec<[f64; 2]>, f64, usize, ModeChoice);
+
+/// How many times a frame's views are fitted again with the arc's
+/// curvature from the fit before (it converges as the arc's slope squared:
+/// three times holds it to a part in a thousand for a tip turned by a
+/// third of a radian).
+const ARC_ITERATIONS: usize = 3;
+
+/// The wire's curvature (1/mm) from its views' arcs fitted alone: each
+/// view sees the arc's projection on its plane, `c_v kappa / 2` in its
+/// amplitude over its length squared (`c_v` the cosine of the angle
+/// between the plane the wire bends in and the view's), and the views'
+/// planes are orthogonal, so `kappa = 2 sqrt(sum_v (a_v / x_T,v^2)^2)`;
+/// at most a turn of 0.95 rad over the longest view (a quarter turn is
+/// where the arc stops being a function of x).
+fn arc_curvature(families: &[Option<fit::Families>]) -> f64 {
+    let views = families.iter().flatten();
+    let sq: f64 = views
+        .clone()
+        .filter_map(|f| Some((f.arc_alone_mm? / f.x_tip_mm.powi(2)).powi(2)))
+        .sum();
+    let longest = views.map(|f| f.x_tip_mm).fold(0.0, f64::max);
+    (2.0 * sq.sqrt()).min(0.95 / longest)
 }
 
 /// [`frame_physics`] with at most `caps[v]` modes in view `v`, and all of
@@ -213,7 +247,8 @@ fn frame_physics_capped(
         // The fit takes the rows as traced, before smoothing along the wire:
         // the modes do that smoothing, and their number is chosen on
         // independent errors.
-        f.traces
+        let views: Vec<Option<ViewRows>> = f
+            .traces
             .iter()
             .zip(&setup.camera.view)
             .zip(caps.iter().zip(all_modes))
@@ -222,9 +257,57 @@ fn frame_physics_capped(
                 let (points, tip_x) = view_points(t, v, tilt)?;
                 let most = cap.min(modes.max_modes).max(1);
                 let choice = if all { ModeChoice::Fixed } else { modes.choice };
-                fit::fit_modes_correlated(&points, tip_x, most, choice, rho_floor)
+                Some((points, tip_x, most, choice))
             })
-            .collect()
+            .collect();
+        // The frame's views take the arc together or neither does (both
+        // see one wire): by the sum of their scores.
+        let fit_all = |kappa: f64| -> (Vec<Option<ModeFit>>, f64) {
+            let families: Vec<Option<fit::Families>> = views
+                .iter()
+                .map(|v| {
+                    let (points, tip_x, most, choice) = v.as_ref()?;
+                    fit::fit_families(points, *tip_x, (*most, *choice), rho_floor, kappa)
+                })
+                .collect();
+            let total = |arc: bool| -> f64 {
+                families
+                    .iter()
+                    .flatten()
+                    .filter_map(|f| {
+                        let own = if arc {
+                            f.arc.as_ref().or(f.plain.as_ref())
+                        } else {
+                            f.plain.as_ref()
+                        };
+                        own.map(|x| x.1)
+                    })
+                    .sum()
+            };
+            let arc =
+                families.iter().flatten().any(|f| f.arc.is_some()) && total(true) < total(false);
+            let next = arc_curvature(&families);
+            let fits = families
+                .into_iter()
+                .map(|f| {
+                    let f = f?;
+                    let own = if arc { f.arc.or(f.plain) } else { f.plain };
+                    own.map(|x| x.0)
+                })
+                .collect();
+            (fits, next)
+        };
+        // The views' arcs are projections of one: their curvature from
+        // both views' amplitudes of the arc alone, and the views fitted
+        // again with it.
+        let (mut fits, mut kappa) = fit_all(0.0);
+        for _ in 0..ARC_ITERATIONS {
+            if kappa == 0.0 || !fits.iter().flatten().any(|f| f.arc_mm != 0.0) {
+                break;
+            }
+            (fits, kappa) = fit_all(kappa);
+        }
+        fits
     };
     let front = setup.camera.front_view();
     let energies = match (fits.get(front), fits.get(1 - front)) {

@@ -148,6 +148,12 @@ pub struct ViewTrace {
     pub raw_points: Vec<[f64; 2]>,
     /// `[col, row]` of the tip (px), when found.
     pub tip_px: Option<[f64; 2]>,
+    /// The row (px, full frame) where the darkness starts to fall toward
+    /// the tip, when found: the rows from there on saw the wire for part of
+    /// the exposure only, and their darkest pixel leans toward the wire
+    /// upstream (a curved tip looks straighter), so the mode fit stops
+    /// before them.
+    pub fall_row: Option<f64>,
     /// Some row is crossed twice by the wire.
     pub overhang: bool,
     /// Some row crosses the wire too obliquely to trace (wider than `max_run_px`).
@@ -231,15 +237,18 @@ fn trace_samples<T: Grey>(
     let (mut trace, peaks, last_row) = trace_rows(&mut smooth, &wire, first, settings);
     let offset = |[c, r]: [f64; 2]| [c + f64::from(c0), r + f64::from(r0)];
     trace.points = trace.points.into_iter().map(offset).collect();
-    trace.tip_px = tip::tip(&mut smooth, &peaks, last_row).map(offset);
+    let found = tip::tip(&mut smooth, &peaks, last_row);
+    trace.tip_px = found.map(|(px, _)| offset(px));
     trace.raw_points = trace.points.clone();
     if settings.fit_half_rows > 0 {
         trace.points = local_quadratic(&trace.points, settings.fit_half_rows);
     }
     // Rows past the tip hold only its blur.
-    if let Some([_, tip_row]) = trace.tip_px {
+    if let Some(([_, tip_row], fall_row)) = found {
+        let tip_row = tip_row + f64::from(r0);
         trace.points.retain(|p| p[1] <= tip_row);
         trace.raw_points.retain(|p| p[1] <= tip_row);
+        trace.fall_row = Some((fall_row + f64::from(r0)).min(tip_row));
     }
     trace
 }

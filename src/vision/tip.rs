@@ -7,12 +7,15 @@ use super::smooth::{self, Smoothed};
 /// The tip: where the darkness along the wire's last rows falls to half
 /// its level upstream (a blurred line ends at its half level). The level
 /// is taken far enough up the wire to be clear of the blur of a tip that
-/// ran along its own axis during the exposure.
+/// ran along its own axis during the exposure. Returns `[col, row]` and
+/// the first row of the fall (where the darkness is below 80 % of the
+/// level): the rows from there on saw the wire for part of the exposure
+/// only, and their darkest pixel leans toward the wire upstream.
 pub(super) fn tip(
     smooth: &mut Smoothed<impl smooth::Rows>,
     peaks: &[(usize, f32, f64)],
     last_row: usize,
-) -> Option<[f64; 2]> {
+) -> Option<([f64; 2], f64)> {
     let n = peaks.len();
     if n < 8 {
         return None;
@@ -61,7 +64,7 @@ pub(super) fn tip(
         if let Some(line) = crate::stats::line_fit(&ramp).filter(|l| l.slope < 0.0) {
             let crossing = line.x_at(f64::from(half));
             if (crossing - r as f64).abs() <= 2.0 {
-                return Some([c_last, crossing]);
+                return Some(([c_last, crossing], a as f64));
             }
         }
     }
@@ -71,7 +74,7 @@ pub(super) fn tip(
     } else {
         0.0
     };
-    Some([c_last, r as f64 + frac])
+    Some(([c_last, r as f64 + frac], a as f64))
 }
 
 /// The tip's level comes from the rows this far (from..to) above the last.
