@@ -2,16 +2,15 @@
 //! wires, syrups, cameras, exposures, DAQs, naturally curved wires), each
 //! scored against its truth. Seeds 1..=8, whatever they draw.
 //!
-//! Every rig: never silently wrong. A run measured without a word of doubt
-//! meets the targets: sync within the physical limit + 0.1 frame (0.05
-//! frame inside an exposure, half the dark gap in it), a buckling neither
-//! missed nor invented unless its message says it was borderline. A
-//! campaign that reports nothing wrong (every run measured, no
-//! campaign-level problem) also has zeta within 1 % and its critical
-//! lengths within 0.3 l, the energy after buckling at the fastest speed
-//! within 5 % RMS. What the pipeline cannot measure (a wire far thinner than
-//! a pixel) it must say: a failed run or a campaign-level problem.
-//! Spurious energy before buckling is printed, not held to its target.
+//! Every rig meets the targets: every run measured, zeta within 0.5 %, the
+//! sync within its physical limit + 0.05 frame (0.05 frame inside an
+//! exposure, half the dark gap in it), the length within 0.5 % RMS, the
+//! force within 1 % RMS of the run's RMS force where the DAQ logs 10
+//! samples a frame period or more, the energy after buckling at the
+//! fastest speed within 5 % RMS, the critical length within 0.1 l, no
+//! buckling missed or invented, and the 95 % intervals holding the truth
+//! as often as they should. Spurious energy before buckling is printed,
+//! not held to its target.
 
 use spaghetti::bench::robustness::{score_rig, RigScore};
 use spaghetti::bench::table;
@@ -196,45 +195,75 @@ fn a_full_period_exposure_keeps_the_energy_after_buckling() {
 }
 
 #[test]
-fn random_rigs_meet_the_targets_or_say_why_not() {
+fn random_rigs_meet_the_targets() {
+    // Eight random rigs, whatever they draw: cameras of 8 to 16 significant
+    // bits, dim to bright, the views either way round, the LED anywhere,
+    // DAQs of 10 to 24 bits with mains hum. Every run measured, and every
+    // figure within its target; the intervals hold the truth as often as
+    // their 95 % says.
     let dir = tempfile::tempdir().unwrap();
     eprintln!("{}", table::header::<RigScore>());
-    let mut clean = 0;
-    for seed in 1..=8 {
+    let (mut zeta_covered, mut critical) = (0, [0usize, 0usize]);
+    let rigs = 8;
+    for seed in 1..=rigs {
         let s = score_rig(seed, dir.path()).unwrap();
         eprintln!("{}", table::line(&s));
-        let says_so = s.runs_ok < s.runs || !s.problems.is_empty();
+        assert_eq!(s.runs_ok, s.runs, "rig {seed}: runs lost: {:?}", s.problems);
         assert!(
-            s.sync_err_frames <= s.sync_limit_frames + 0.1,
-            "rig {seed}: sync off by {:.3} frames (limit {:.3})",
-            s.sync_err_frames,
-            s.sync_limit_frames
-        );
-        assert_eq!(
-            s.critical_wrong, s.critical_wrong_flagged,
-            "rig {seed}: a buckling missed or invented without a word"
-        );
-        if says_so {
-            continue;
-        }
-        clean += 1;
-        assert!(
-            s.zeta_rel_err.abs() < 0.01,
+            s.zeta_rel_err.abs() < 0.005,
             "rig {seed}: zeta off by {:.3} %",
             100.0 * s.zeta_rel_err
         );
         assert!(
-            s.critical_err.is_nan() || s.critical_err < 0.3,
-            "rig {seed}: critical length off by {:.3} l",
-            s.critical_err
+            s.sync_err_frames <= s.sync_limit_frames + 0.05,
+            "rig {seed}: sync off by {:.3} frames (limit {:.3})",
+            s.sync_err_frames,
+            s.sync_limit_frames
         );
+        assert!(
+            s.length_err_rel < 0.005,
+            "rig {seed}: length {:.2} % RMS",
+            100.0 * s.length_err_rel
+        );
+        if s.samples_per_frame >= 10.0 {
+            assert!(
+                s.force_err_rel < 0.01,
+                "rig {seed}: force {:.2} % RMS (floor {:.2} %)",
+                100.0 * s.force_err_rel,
+                100.0 * s.force_floor_rel
+            );
+        }
         assert!(
             s.energy_after_rms.is_nan() || s.energy_after_rms < 0.05,
             "rig {seed}: energy after buckling {:.1} % RMS",
             100.0 * s.energy_after_rms
         );
+        assert!(
+            s.critical_err.is_nan() || s.critical_err < 0.1,
+            "rig {seed}: critical length off by {:.3} l",
+            s.critical_err
+        );
+        assert_eq!(
+            s.critical_wrong, 0,
+            "rig {seed}: a buckling missed or invented"
+        );
+        zeta_covered += usize::from(s.zeta_covered);
+        critical = [
+            critical[0] + s.critical_covered[0],
+            critical[1] + s.critical_covered[1],
+        ];
         let _ = std::fs::remove_dir_all(dir.path().join(format!("rig{seed}")));
     }
-    // The targets bind: most random rigs are measured without doubt.
-    assert!(clean >= 6, "only {clean} of 8 rigs measured without doubt");
+    // 95 % intervals: on 8 rigs, 7 hold the truth or it is a 1-in-20 draw;
+    // of the critical lengths' (a dozen or more), nine in ten.
+    assert!(
+        zeta_covered >= 7,
+        "zeta's interval held the truth on {zeta_covered} of {rigs} rigs"
+    );
+    assert!(
+        10 * critical[0] >= 9 * critical[1] && critical[1] >= 10,
+        "critical lengths' intervals held the truth {} of {} times",
+        critical[0],
+        critical[1]
+    );
 }

@@ -94,7 +94,7 @@ pub(super) fn run_figures(
                             p.run.measurement.force_series.clone(),
                         ),
                         series(
-                            Some("mean over each frame's exposure".into()),
+                            Some("force_n at each frame's time".into()),
                             BLUE,
                             2,
                             p.force(),

@@ -43,6 +43,9 @@ const MIN_BINS: usize = 6;
 /// above the noise (searched over a few hundred frequencies: a false hum
 /// at this level has odds of about one in a million).
 pub const HUM_SIGMAS: f64 = 6.0;
+/// Samples less their running mean further than this many robust sigmas
+/// from nought are the force's kinks, not hum or noise.
+const SPIKE_SIGMAS: f64 = 5.0;
 /// The mains frequencies looked for (Hz), each within a hertz.
 pub const MAINS_HZ: [f64; 2] = [50.0, 60.0];
 
@@ -364,7 +367,15 @@ fn find_hum(b: &Bins, noise: f64) -> Option<(Hum, [f64; 2])> {
     let se = noise * (2.0 / total).sqrt();
     let mut best: Option<(Hum, [f64; 2])> = None;
     for f0 in MAINS_HZ {
-        let r = less_running_mean(b, 1.0 / f0);
+        let mut r = less_running_mean(b, 1.0 / f0);
+        // The force's kinks (the motor's start, its stop's drop) leave
+        // spikes of many noise sigmas in the samples less their running
+        // mean, whose broad spectrum would pull the sinusoid: left out.
+        let kept: Vec<f64> = r.iter().copied().filter(|x| !x.is_nan()).collect();
+        let spread = crate::stats::robust_sigma(&kept);
+        for x in r.iter_mut().filter(|x| x.abs() > SPIKE_SIGMAS * spread) {
+            *x = f64::NAN;
+        }
         let power = |f: f64| sinusoid(b, &r, f).map_or(0.0, |[a, c]| a * a + c * c);
         // A scan finer than the spectrum's resolution, 1 / span, then a
         // golden-section search about the best.
