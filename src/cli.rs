@@ -42,8 +42,19 @@ pub enum SchemeArg {
 #[derive(Subcommand)]
 pub enum Command {
     /// Process a campaign: friction, scaling, master curves, model, report.
+    #[command(after_help = "\
+Exit status:
+  0  everything was made: every run measured, zeta, the master curves, the model, the report
+  2  something was made: a run failed, or a campaign-level result could not be made
+     (summary.csv and the closing lines say which and why)
+  1  nothing was made: a wrong configuration or dataset (refused before any output), or no run measured
+A run's warnings (corrupt frames flagged, a doubtful buckling, the nominal speed used, ...) do not
+change the status: they are listed in the closing lines and in summary.csv's `message`.
+
+The closing summary goes to stdout; progress, notes and errors to stderr.")]
     Run {
-        /// Pipeline settings (TOML).
+        /// Pipeline settings (TOML); when it is the default and missing,
+        /// every setting at its built-in default (said on stderr).
         #[arg(long, default_value = "pipeline.toml")]
         config: PathBuf,
         /// The campaign (overrides the config's `data`).
@@ -53,21 +64,30 @@ pub enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
-    /// The paper's trichocyst estimate: bending rigidity from a critical
-    /// length, or the critical length from a rigidity.
+    /// The paper's trichocyst estimate: the bending rigidity from a critical
+    /// length, or the critical length from a rigidity. Give exactly one of
+    /// --critical-length-um and --rigidity-n-um2, and --zeta-u-n-per-um; the
+    /// answer carries the range of L_cr / l = 7 +/- 1.
+    #[command(group(clap::ArgGroup::new("given").required(true).multiple(false)
+        .args(["critical_length_um", "rigidity_n_um2"])))]
     Predict {
-        /// Critical length (um).
-        #[arg(long)]
+        /// Critical length (um): the rigidity is worked out from it.
+        #[arg(long, value_parser = positive)]
         critical_length_um: Option<f64>,
-        /// Bending rigidity (N um^2), for the inverse.
-        #[arg(long)]
+        /// Bending rigidity (N um^2): the critical length is worked out from it.
+        #[arg(long, value_parser = positive)]
         rigidity_n_um2: Option<f64>,
-        /// zeta U (N/um).
-        #[arg(long)]
+        /// zeta U, the friction per length times the speed (N/um).
+        #[arg(long, value_parser = positive)]
         zeta_u_n_per_um: f64,
-        /// L_cr / l: the paper's measured 7.
-        #[arg(long, default_value_t = 7.0)]
+        /// L_cr / l, the critical length in bending lengths: the paper's
+        /// measured 7.
+        #[arg(long, default_value_t = 7.0, value_parser = positive)]
         critical_ratio: f64,
+        /// The spread of L_cr / l the answer's range spans, either side:
+        /// the paper's +/- 1.
+        #[arg(long, default_value_t = 1.0, value_parser = non_negative)]
+        critical_ratio_spread: f64,
     },
     /// Write a synthetic campaign, in the recording format, with its truth.
     Synth {
@@ -80,7 +100,8 @@ pub enum Command {
         /// Rig and campaign parameters (TOML); the defaults are the paper's rig.
         #[arg(long, conflicts_with = "random_rig")]
         config: Option<PathBuf>,
-        /// A random rig drawn from the documented ranges (`synth::rig`), by the seed.
+        /// A random rig (camera, exposure, bit depth, DAQ, wire, syrup, speeds),
+        /// drawn by the seed from the ranges docs/pipeline.md lists.
         #[arg(long)]
         random_rig: bool,
     },
@@ -92,7 +113,7 @@ pub enum Command {
         /// Folder for the CSV tables and plots.
         #[arg(long, default_value = "bench")]
         out: PathBuf,
-        /// A synthetic campaign with its truth.json (vision and pipeline).
+        /// A synthetic campaign with its truth.json (vision, pipeline and run).
         #[arg(long, default_value = "data-samples")]
         data: PathBuf,
         /// Random rigs to try (robustness), seeds 1..=N.
@@ -128,7 +149,7 @@ pub struct SimulateArgs {
     /// Mesh nodes per bending length.
     #[arg(long, default_value_t = simulate::DEFAULT_RESOLUTION)]
     pub resolution: f64,
-    /// The rule on the mesh's intervals [default: the library's].
+    /// The rule on the mesh's intervals [default: hermite-simpson].
     #[arg(long, value_enum)]
     pub space: Option<SpaceArg>,
     /// zeta_perp / zeta_par.
@@ -142,6 +163,30 @@ pub struct SimulateArgs {
     /// time_star,s_star,x_star,y_star,kappa_star.
     #[arg(long)]
     pub shapes: Option<PathBuf>,
+}
+
+/// A positive, finite number, or why not.
+fn positive(text: &str) -> Result<f64, String> {
+    let v: f64 = text
+        .parse()
+        .map_err(|_| format!("`{text}` is not a number"))?;
+    if v.is_finite() && v > 0.0 {
+        Ok(v)
+    } else {
+        Err("must be a positive number".into())
+    }
+}
+
+/// Zero or a positive, finite number, or why not.
+fn non_negative(text: &str) -> Result<f64, String> {
+    let v: f64 = text
+        .parse()
+        .map_err(|_| format!("`{text}` is not a number"))?;
+    if v.is_finite() && v >= 0.0 {
+        Ok(v)
+    } else {
+        Err("must be zero or more".into())
+    }
 }
 
 impl SimulateArgs {

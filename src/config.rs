@@ -176,9 +176,9 @@ impl PipelineConfig {
             path: path.to_path_buf(),
             message: e.to_string(),
         })?;
-        let mut cfg: Self = toml::from_str(&text).map_err(|e| ConfigError::Invalid {
+        let mut cfg: Self = crate::toml_file::parse(&text).map_err(|e| ConfigError::Invalid {
             path: path.to_path_buf(),
-            message: e.to_string().trim_end().replace('\n', " "),
+            message: e.to_string(),
         })?;
         let base = path.parent().unwrap_or(Path::new(""));
         for p in [&mut cfg.data, &mut cfg.out] {

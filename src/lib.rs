@@ -33,4 +33,5 @@ pub mod simd;
 pub mod simulate;
 pub mod stats;
 pub mod synth;
+pub mod toml_file;
 pub mod vision;

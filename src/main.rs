@@ -14,7 +14,20 @@ use spaghetti::simulate::{self, SimParams};
 
 fn main() -> ExitCode {
     keep_freed_memory();
-    match run(Cli::parse()) {
+    // clap's own exit status for a bad command line is 2, which here means
+    // "some outputs made": a command line that cannot be run is 1.
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => {
+            let _ = e.print();
+            return if e.use_stderr() {
+                ExitCode::FAILURE
+            } else {
+                ExitCode::SUCCESS
+            };
+        }
+    };
+    match run(cli) {
         Ok(code) => code,
         Err(e) => {
             eprintln!("error: {}", error_chain(&e));
@@ -48,11 +61,13 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             rigidity_n_um2,
             zeta_u_n_per_um,
             critical_ratio,
+            critical_ratio_spread,
         } => predict(
             critical_length_um,
             rigidity_n_um2,
             zeta_u_n_per_um,
             critical_ratio,
+            critical_ratio_spread,
         ),
         Command::Synth {
             out,
@@ -82,7 +97,17 @@ fn run_campaign(
     let mut cfg = if config.exists() || config != Path::new("pipeline.toml") {
         PipelineConfig::load(config)?
     } else {
-        PipelineConfig::default()
+        // The default config looked for and not there: run on the defaults,
+        // saying so (a user who meant their own file sees it was not read).
+        let d = PipelineConfig::default();
+        eprintln!(
+            "note: no pipeline.toml in this folder: every setting at its built-in default \
+             (data = \"{}\", out = \"{}\", the rest as README's pipeline.toml lists them); \
+             --config names another file",
+            d.data.display(),
+            d.out.display()
+        );
+        d
     };
     if let Some(d) = data {
         cfg.data = d;
@@ -96,10 +121,12 @@ fn run_campaign(
         spaghetti::pipeline::run_into(&cfg, &progress, &mut spaghetti::outputs::Output::new())?;
     progress.finish();
     let Counts { ok, failed } = campaign.counts();
+    // The results on stdout, the progress and diagnostics on stderr:
+    // `spaghetti run > log.txt` keeps the summary.
     for line in
         spaghetti::outputs::terminal::summary_lines(&campaign, start.elapsed().as_secs_f64())
     {
-        eprintln!("{line}");
+        println!("{line}");
     }
     // 0: everything made; 2: some run failed or a campaign-level result
     // could not be made; 1: nothing (a wrong configuration is an error above).
@@ -112,23 +139,47 @@ fn run_campaign(
     })
 }
 
-/// `spaghetti predict`: the paper's trichocyst estimate, either way.
+/// `spaghetti predict`: the paper's trichocyst estimate, either way, with
+/// the range of L_cr / l = `ratio` +/- `spread` (clap has refused
+/// non-positive inputs and asked for exactly one of the two).
 fn predict(
     critical_length_um: Option<f64>,
     rigidity_n_um2: Option<f64>,
-    zeta_u_n_per_um: f64,
-    critical_ratio: f64,
+    zeta_u: f64,
+    ratio: f64,
+    spread: f64,
 ) -> anyhow::Result<ExitCode> {
     use spaghetti::model;
+    if spread >= ratio {
+        anyhow::bail!(
+            "--critical-ratio-spread {spread} is not below --critical-ratio {ratio}: \
+             the range's low end would be no length at all"
+        );
+    }
+    let (lo, hi) = (ratio - spread, ratio + spread);
     match (critical_length_um, rigidity_n_um2) {
-        (Some(l), None) => println!(
-            "bending rigidity B = (L / c)^3 zeta U = {:.4e} N um^2  (L = {l} um, c = {critical_ratio}, zeta U = {zeta_u_n_per_um:e} N/um)",
-            model::rigidity_for(l, zeta_u_n_per_um, critical_ratio)
-        ),
-        (None, Some(b)) => println!(
-            "critical length L = c (B / (zeta U))^(1/3) = {:.4} um  (B = {b:e} N um^2, c = {critical_ratio}, zeta U = {zeta_u_n_per_um:e} N/um)",
-            model::critical_length_for(b, zeta_u_n_per_um, critical_ratio)
-        ),
+        (Some(l), None) => {
+            // A longer critical ratio means a longer bending length for the
+            // same L_cr: a softer wire.
+            let b = |c| model::rigidity_for(l, zeta_u, c);
+            println!(
+                "bending rigidity B = (L / c)^3 zeta U = {:.4e} N um^2, {:.4e} to {:.4e} for c = {lo} to {hi}  \
+                 (L = {l} um, c = L_cr / l = {ratio} +/- {spread}, zeta U = {zeta_u:e} N/um)",
+                b(ratio),
+                b(hi),
+                b(lo)
+            );
+        }
+        (None, Some(b)) => {
+            let l = |c| model::critical_length_for(b, zeta_u, c);
+            println!(
+                "critical length L = c (B / (zeta U))^(1/3) = {:.4} um, {:.4} to {:.4} for c = {lo} to {hi}  \
+                 (B = {b:e} N um^2, c = L_cr / l = {ratio} +/- {spread}, zeta U = {zeta_u:e} N/um)",
+                l(ratio),
+                l(lo),
+                l(hi)
+            );
+        }
         _ => anyhow::bail!("give exactly one of --critical-length-um and --rigidity-n-um2"),
     }
     Ok(ExitCode::SUCCESS)
@@ -153,7 +204,7 @@ fn synth(
     let truth = synth::write_campaign(&cfg, seed, &format!("spaghetti {command}"), out, &progress)?;
     progress.finish();
     let frames: usize = truth.runs.iter().map(|r| r.frames.len()).sum();
-    eprintln!(
+    println!(
         "wrote {} runs ({frames} frames) to {} in {:.1} s",
         truth.runs.len(),
         out.display(),
@@ -183,7 +234,7 @@ fn simulate_to(params: &SimParams, out: &Path, shapes: Option<&Path>) -> anyhow:
     let steps: u32 = records.iter().map(|r| r.substeps).sum();
     let (peak_time, peak_force) = spaghetti::physics::buckling::force_peak(&records)
         .context("the simulation wrote no step")?;
-    eprintln!(
+    println!(
         "simulated t* = 1 to {} in {:.3} s ({steps} implicit steps, {iterations} Newton iterations); \
          peak force* {peak_force:.4} at t* {peak_time:.3}; wrote {}",
         params.t_end,

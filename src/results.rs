@@ -9,7 +9,7 @@ use serde::Serialize;
 
 use crate::campaign::friction::{FrictionError, FrictionReport};
 use crate::campaign::master::MasterCurves;
-use crate::campaign::scaling::{Scaled, ScaledRun};
+use crate::campaign::scaling::{Scaled, ScaledRun, SpeedSource};
 use crate::config::PipelineConfig;
 use crate::model::ModelComparison;
 use crate::physics::RunResult;
@@ -67,6 +67,23 @@ impl RunOutcome {
             } => Some(ScaledRun { run, scaled: s }),
             _ => None,
         }
+    }
+
+    /// What is odd but usable about a measured run, in words, as
+    /// summary.csv's `message` gives them (empty for a failed run, whose
+    /// message is why it failed).
+    pub fn warnings(&self) -> Vec<String> {
+        let RunOutcome::Ok { run, scaled } = self else {
+            return Vec::new();
+        };
+        let mut warnings = run.measurement.warnings.clone();
+        let s = scaled.as_ref();
+        if s.is_some_and(|s| s.speed_source == SpeedSource::Nominal) {
+            warnings.push("the speed could not be measured: the nominal speed is used".into());
+        }
+        warnings.extend(s.and_then(|s| s.undecided.clone()));
+        warnings.extend(s.and_then(|s| s.note.clone()));
+        warnings
     }
 }
 

@@ -9,69 +9,7 @@ use std::process::Command;
 use spaghetti::synth::{self, SynthConfig};
 
 mod common;
-use common::{copy_dir, template};
-
-struct Outcome {
-    code: i32,
-    stderr: String,
-    out: PathBuf,
-    _dir: tempfile::TempDir,
-}
-
-impl Outcome {
-    /// `(status, message)` of run `id` in summary.csv.
-    fn row(&self, id: &str) -> (String, String) {
-        let mut r = csv::Reader::from_path(self.out.join("summary.csv")).unwrap();
-        r.records()
-            .map(|x| x.unwrap())
-            .find(|x| &x[0] == id)
-            .map(|x| (x[1].to_string(), x[2].to_string()))
-            .unwrap_or_else(|| panic!("no row for {id}"))
-    }
-    fn has_timeseries(&self, id: &str) -> bool {
-        self.out
-            .join("runs")
-            .join(id)
-            .join("timeseries.csv")
-            .is_file()
-    }
-}
-
-/// Copy the campaign, damage it, run `spaghetti run` on it.
-fn run_damaged(damage: impl FnOnce(&Path), extra: &[&str]) -> Outcome {
-    let dir = tempfile::tempdir().unwrap();
-    let data = dir.path().join("data");
-    copy_dir(template(), &data);
-    damage(&data);
-    let out = dir.path().join("out");
-    let output = Command::new(env!("CARGO_BIN_EXE_spaghetti"))
-        .args(["run", "--config", &pipeline_toml(dir.path(), extra)])
-        .arg("--data")
-        .arg(&data)
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&output.stderr).into_owned();
-    Outcome {
-        code: output.status.code().unwrap_or(-1),
-        stderr,
-        out,
-        _dir: dir,
-    }
-}
-
-/// A pipeline.toml with the defaults plus `extra` lines, in `dir`.
-fn pipeline_toml(dir: &Path, extra: &[&str]) -> String {
-    let path = dir.join("pipeline.toml");
-    std::fs::write(&path, extra.join("\n")).unwrap();
-    path.display().to_string()
-}
-
-fn edit(path: &Path, f: impl FnOnce(String) -> String) {
-    let text = std::fs::read_to_string(path).unwrap();
-    std::fs::write(path, f(text)).unwrap();
-}
+use common::{copy_dir, edit, pipeline_toml, run_damaged, template, Outcome};
 
 const SLOW: &str = "u090_r01";
 const FAST: &str = "u360_r01";
@@ -112,25 +50,42 @@ fn pipeline_toml_typo_is_refused() {
 }
 
 #[test]
-fn unknown_keys_in_setup_and_run_are_warnings() {
+fn unknown_keys_in_setup_and_run_are_refused_with_the_nearest_known_one() {
+    // setup.toml is the rig's: a misspelt key is refused before any work.
     let o = run_damaged(
         |d| {
             edit(&d.join("setup.toml"), |t| {
-                format!("lab_note = \"tank 2\"\n{t}")
-            });
-            edit(&d.join("runs").join(FAST).join("run.toml"), |t| {
-                format!("{t}operator = \"A. B.\"\n")
-            });
+                t.replace("exposure_s =", "exposur_s =")
+            })
         },
         &[],
     );
-    assert_eq!(o.code, 0, "{}", o.stderr);
-    let (status, message) = o.row(FAST);
-    assert_eq!(status, "ok");
+    assert_eq!(o.code, 1, "{}", o.stderr);
     assert!(
-        message.contains("lab_note") && message.contains("operator"),
+        o.stderr.contains("setup.toml")
+            && o.stderr.contains("unknown key `exposur_s` in [camera]")
+            && o.stderr.contains("did you mean `exposure_s`?"),
+        "{}",
+        o.stderr
+    );
+    assert!(!o.out.exists(), "nothing written: {}", o.out.display());
+    // run.toml is one run's: that run fails, naming the file and the key.
+    let o = run_damaged(
+        |d| {
+            edit(&d.join("runs").join(FAST).join("run.toml"), |t| {
+                format!("{t}operator = \"A. B.\"\n")
+            })
+        },
+        &[],
+    );
+    assert_eq!(o.code, 2, "{}", o.stderr);
+    let (status, message) = o.row(FAST);
+    assert_eq!(status, "failed");
+    assert!(
+        message.contains("run.toml") && message.contains("unknown key `operator`"),
         "{message}"
     );
+    assert_eq!(o.row(SLOW).0, "ok");
 }
 
 #[test]
@@ -393,11 +348,7 @@ fn frames_fail(damage: impl FnOnce(&Path), needle: &str) {
 }
 
 #[test]
-fn frames_missing_or_resized_fail_their_run() {
-    frames_fail(
-        |d| std::fs::remove_file(frame(d, FAST, 5)).unwrap(),
-        "frame 5",
-    );
+fn a_resized_frame_fails_its_run() {
     frames_fail(
         |d| {
             let img = image::GrayImage::from_pixel(100, 100, image::Luma([200]));
@@ -586,6 +537,7 @@ fn fast_sample_run(damage: impl FnOnce(&Path)) -> Outcome {
         .unwrap();
     Outcome {
         code: output.status.code().unwrap_or(-1),
+        stdout: String::from_utf8_lossy(&output.stdout).into_owned(),
         stderr: String::from_utf8_lossy(&output.stderr).into_owned(),
         out,
         _dir: dir,
@@ -614,7 +566,7 @@ fn without_zeta_every_run_keeps_its_dimensional_results_and_the_exit_says_so() {
     // No run named in friction.runs exists: zeta cannot be fitted.
     let o = run_damaged(|_| {}, &["[friction]", "runs = [\"nope\"]"]);
     assert_eq!(o.code, 2, "{}", o.stderr);
-    assert!(o.stderr.contains("zeta"), "{}", o.stderr);
+    assert!(o.stdout.contains("zeta: not fitted"), "{}", o.stdout);
     let mut r = csv::Reader::from_path(o.out.join("summary.csv")).unwrap();
     let header = r.headers().unwrap().clone();
     let col = |name: &str| header.iter().position(|h| h == name).unwrap();
@@ -674,7 +626,7 @@ fn a_slow_run_that_buckles_is_fitted_below_five_bending_lengths_and_before_its_p
     // 7 frames: the fit is made, and called doubtful (exit 2).
     let o = fast_sample_run(|_| {});
     assert_eq!(o.code, 2, "{}", o.stderr);
-    assert!(o.stderr.contains("doubtful"), "{}", o.stderr);
+    assert!(o.stdout.contains("DOUBTFUL"), "{}", o.stdout);
     let f: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(o.out.join("friction.json")).unwrap())
             .unwrap();

@@ -298,11 +298,12 @@ fn a_run_file_that_cannot_be_written_leaves_the_campaign_s_files_and_exit_2() {
     std::fs::write(out.join("runs").join("u360_r01"), "in the way").unwrap();
     let o = run(&data, &out);
     let stderr = String::from_utf8_lossy(&o.stderr);
+    let stdout = String::from_utf8_lossy(&o.stdout);
     assert_eq!(o.status.code(), Some(2), "{stderr}");
     let blocked = out.join("runs").join("u360_r01");
     assert!(
-        stderr.contains(&format!("cannot write {}", blocked.display())),
-        "{stderr}"
+        stdout.contains(&format!("not made: cannot write {}", blocked.display())),
+        "{stdout}"
     );
     // What was measured is not lost: the campaign's files and the other
     // run's, and the report says what was not written.
@@ -370,8 +371,9 @@ fn the_terminal_ends_with_the_results_and_names_what_failed() {
     let o = run(&data, &out);
     assert_eq!(o.status.code(), Some(2));
     let stderr = String::from_utf8_lossy(&o.stderr);
+    let stdout = String::from_utf8_lossy(&o.stdout);
     let lines: Vec<&str> = stderr.lines().collect();
-    // Not a terminal: one plain line per stage, no bar.
+    // Not a terminal: one plain line per stage, no bar, on stderr.
     for stage in [
         "measuring: ",
         "friction fit",
@@ -383,6 +385,9 @@ fn the_terminal_ends_with_the_results_and_names_what_failed() {
             "{stage}: {stderr}"
         );
     }
+    // The closing summary on stdout, all of it.
+    let lines: Vec<&str> = stdout.lines().collect();
+    assert_eq!(lines.len(), 6, "{stdout}");
     let tail = &lines[lines.len() - 6..];
     assert!(tail[0].starts_with("1 of 2 runs processed"), "{tail:?}");
     assert!(

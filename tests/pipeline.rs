@@ -215,15 +215,16 @@ fn the_overlay_shows_its_frame_and_the_trace_on_it() {
     )
     .unwrap()
     .to_luma8();
-    // Two views of 96 x 322 px side by side at twice their size, 8 px apart.
-    assert_eq!(overlay.dimensions(), (2 * 96 * 2 + 8, 2 * 322));
+    // Two views of 96 x 322 px side by side at twice their size, 8 px
+    // apart, and the key's 40 px strip below.
+    assert_eq!(overlay.dimensions(), (2 * 96 * 2 + 8, 2 * 322 + 40));
     let (mut grey, mut red, mut green) = (0, 0, 0);
     for (x, y, p) in overlay.enumerate_pixels() {
         let [r, g, b] = p.0;
         match (r, g, b) {
             (220, 0, 0) => red += 1,
             (0, 170, 0) => green += 1,
-            _ if x < 2 * 96 => {
+            _ if x < 2 * 96 && y < 2 * 322 => {
                 // The front view (ROI at the frame's origin): each frame pixel
                 // as 2 x 2 grey pixels, within one grey level of it.
                 assert!(r == g && g == b, "({x}, {y}) {:?}", p.0);
@@ -238,11 +239,29 @@ fn the_overlay_shows_its_frame_and_the_trace_on_it() {
         }
     }
     // A wire a few hundred rows long in each view: a red point a traced row,
-    // a green line along the fit.
+    // green dashes along the fit, either side of it.
     assert!(
         grey > 100_000 && red > 200 && green > 200,
         "{grey} {red} {green}"
     );
+    // The two told apart: on each row of the views, the red dots lie
+    // between the green rails, and no rail pixel is covered by a dot.
+    let mut between = 0;
+    for y in 0..2 * 322 {
+        let row: Vec<[u8; 3]> = (0..2 * 96).map(|x| overlay.get_pixel(x, y).0).collect();
+        let reds: Vec<usize> = (0..row.len()).filter(|&x| row[x] == [220, 0, 0]).collect();
+        let greens: Vec<usize> = (0..row.len()).filter(|&x| row[x] == [0, 170, 0]).collect();
+        if let (Some(r), Some(&g0), Some(&g1)) = (reds.first(), greens.first(), greens.last()) {
+            if g1 > g0 + 4 {
+                assert!(
+                    g0 < *r && *reds.last().unwrap() < g1,
+                    "row {y}: {reds:?} {greens:?}"
+                );
+                between += 1;
+            }
+        }
+    }
+    assert!(between > 100, "{between} rows with both rails and dots");
 }
 
 #[test]

@@ -6,7 +6,6 @@ use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 // Only its copy_dir here.
-#[allow(dead_code)]
 mod common;
 
 use spaghetti::measure::{self, Flag, MeasureSettings, Probes, RunMeasurement};

@@ -19,17 +19,21 @@ use std::path::Path;
 /// What `spaghetti bench` measures.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Target {
-    /// The simulator: scheme, dt and resolution against the converged reference.
+    /// The simulator: scheme, dt and resolution against the converged
+    /// reference (about 40 s on 2 cores).
     Sim,
-    /// Frames per second: decoding alone against decoding and the vision stage, 1 and 2 threads.
+    /// Frames per second: decoding alone against decoding and the vision
+    /// stage, 1 and 2 threads (about 10 s).
     Vision,
-    /// The pipeline's settings against the campaign's truth.
+    /// The pipeline's settings against the campaign's truth (about 15 s).
     Pipeline,
-    /// The pipeline on random rigs, each against its truth.
+    /// The pipeline on random rigs, each against its truth (about 10 s a
+    /// rig: 3 to 4 min for the default 20).
     Robustness,
-    /// The whole `run` against decoding its frames alone, 1 and 2 threads.
+    /// The whole `run` against decoding its frames alone, 1 and 2 threads
+    /// (about 5 s).
     Run,
-    /// All of them.
+    /// All of them (about 5 min).
     All,
 }
 

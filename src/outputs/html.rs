@@ -279,7 +279,7 @@ fn figures_and_settings(h: &mut String, page: &Page) {
     h.push_str("</table>\n<table><tr><th>pipeline settings</th><th>value</th></tr>\n");
     // The paths are on the stamp line.
     h.push_str(&key_rows(page.config, &["data", "out"]));
-    h.push_str("</table>\n<h2>Per run</h2>\n<p>Force: grey, every load-cell sample; blue, force_n at each frame's time (mains hum removed, a local quadratic over the samples around it, its window as wide as the noise and the force's curvature allow). Markers: the friction window (green), the force peak (red), the motor's stop (black). Shapes: the traced centreline every few frames, at true aspect (a mm across is a mm down). Frame: the raw frame nearest the peak at twice its size, the traced centreline in red, the mode fit in green.</p>\n");
+    h.push_str("</table>\n<h2>Per run</h2>\n<p>Force: grey, every load-cell sample; blue, force_n at each frame's time (mains hum removed, a local quadratic over the samples around it, its window as wide as the noise and the force's curvature allow). Markers: the friction window (green), the force peak (red), the motor's stop (black). Shapes: the traced centreline every few frames, at true aspect (a mm across is a mm down). Frame: the raw frame nearest the peak at twice its size, the traced centreline in red dots (one per row), the mode fit midway between the two green dashed rails either side of it (so that the two can be told apart where they agree), and a key below.</p>\n");
     for (p, shown) in page.runs.iter().zip(page.overlays) {
         let id = &p.run.measurement.run_id;
         h.push_str(&format!("<h3>{id}</h3><p><img src=\"runs/{id}/force_energy.png\"></p><p><img src=\"runs/{id}/shapes.png\" style=\"max-width:820px\">"));

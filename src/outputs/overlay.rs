@@ -1,7 +1,9 @@
 //! `runs/<id>/frame_overlay.png`: one raw frame of a run near its force
 //! peak (or its last measured frame), both views side by side at twice
 //! their size, with the traced centreline (red dots, one per row) and the
-//! mode fit (green line) drawn on the pixels: what the numbers rest on.
+//! mode fit (green dashed rails either side of it, so that the dots stay
+//! in sight where the two agree) on the pixels, and a key below: what the
+//! numbers rest on.
 
 use std::path::Path;
 
@@ -16,6 +18,19 @@ use crate::recording::{self, Dataset, Frame};
 const SCALE: u32 = 2;
 /// Pixels between the two views.
 const GAP: u32 = 8;
+/// The key's strip below the views (px): two lines of text.
+const KEY_HEIGHT: u32 = 40;
+/// The key's text size (px).
+const KEY_TEXT_PX: f32 = 14.0;
+/// The fit is drawn as two dashed rails this far either side of it
+/// (overlay px), so that the trace between them stays in sight: on the
+/// fit itself the two marks hid each other.
+const RAIL_PX: f32 = 4.0;
+/// The rails' dashes: drawn for this many px of its length, then left out
+/// for [`DASH_OFF`] px.
+const DASH_ON: f32 = 6.0;
+/// See [`DASH_ON`].
+const DASH_OFF: f32 = 5.0;
 
 /// The overlay is drawn in palette indices (an indexed PNG, a byte a
 /// pixel: a third of the RGB image's bytes to filter and pack):
@@ -99,11 +114,12 @@ pub(super) fn write_overlay(
     };
     let views = &dataset.setup.camera.view;
     let width: u32 = views.iter().map(|v| v.roi.width * SCALE + GAP).sum::<u32>() - GAP;
-    let height = views
+    let views_height = views
         .iter()
         .map(|v| v.roi.height * SCALE)
         .max()
         .unwrap_or(1);
+    let height = views_height + KEY_HEIGHT;
     // Palette indices: the frame's greys and the two marks.
     let mut img = GrayImage::from_pixel(width, height, Luma([grey_index(255.0)]));
     let gain = display_gain(&frame, views);
@@ -148,25 +164,136 @@ pub(super) fn write_overlay(
                 })
                 .collect();
             crate::physics::tilt(&mut pts, tilt_rad);
-            for w in pts.windows(2) {
-                let a = to_img(view.col(w[0][1]), view.row(w[0][0]));
-                let b = to_img(view.col(w[1][1]), view.row(w[1][0]));
-                imageproc::drawing::draw_line_segment_mut(&mut img, a, b, Luma([FIT]));
+            let line: Vec<(f32, f32)> = pts
+                .iter()
+                .map(|p| to_img(view.col(p[1]), view.row(p[0])))
+                .collect();
+            for side in [-1.0, 1.0] {
+                draw_dashed(&mut img, &beside(&line, side * RAIL_PX), views_height, FIT);
             }
         }
         if let Some(trace) = f.measurement.traces.get(v) {
             for &[col, row] in &trace.raw_points {
+                // A frame pixel's 2 x 2 cell, centred on the point.
                 let (x, y) = to_img(col, row);
-                let (x, y) = (x.round() as i32, y.round() as i32);
-                if x >= 0 && y >= 0 && (x as u32) < width && (y as u32) < height {
-                    img.put_pixel(x as u32, y as u32, Luma([TRACE]));
-                }
+                let half = SCALE as f32 / 2.0;
+                fill_cell(
+                    &mut img,
+                    (x - half).round() as i64,
+                    (y - half).round() as i64,
+                    views_height,
+                    TRACE,
+                );
             }
         }
         left += roi.width * SCALE + GAP;
     }
+    draw_key(&mut img, views_height);
     plot::write_indexed_png_to(dest, path, &img, &palette())?;
     Ok(Some((k, f.measurement.time_s)))
+}
+
+/// Set the `SCALE` x `SCALE` cell from (`x`, `y`) to palette index `mark`,
+/// where it lies above row `bottom`.
+fn fill_cell(img: &mut GrayImage, x: i64, y: i64, bottom: u32, mark: u8) {
+    for dy in 0..SCALE as i64 {
+        for dx in 0..SCALE as i64 {
+            let (px, py) = (x + dx, y + dy);
+            if px >= 0 && py >= 0 && (px as u32) < img.width() && (py as u32) < bottom {
+                img.put_pixel(px as u32, py as u32, Luma([mark]));
+            }
+        }
+    }
+}
+
+/// The polyline `line` moved `offset` px along its normal (to the right of
+/// its direction for a positive offset).
+fn beside(line: &[(f32, f32)], offset: f32) -> Vec<(f32, f32)> {
+    (0..line.len())
+        .map(|i| {
+            let (a, b) = (line[i.saturating_sub(1)], line[(i + 1).min(line.len() - 1)]);
+            let (dx, dy) = (b.0 - a.0, b.1 - a.1);
+            let norm = dx.hypot(dy);
+            if norm == 0.0 {
+                return line[i];
+            }
+            (
+                line[i].0 - offset * dy / norm,
+                line[i].1 + offset * dx / norm,
+            )
+        })
+        .collect()
+}
+
+/// The polyline `line` (overlay px) in dashes of index `mark`, above row
+/// `bottom`: each segment cut into pieces of at most a pixel, those in the
+/// "on" part of the pattern drawn, the pattern running on along the line.
+fn draw_dashed(img: &mut GrayImage, line: &[(f32, f32)], bottom: u32, mark: u8) {
+    let period = DASH_ON + DASH_OFF;
+    let mut along = 0.0f32;
+    for w in line.windows(2) {
+        let ((x0, y0), (x1, y1)) = (w[0], w[1]);
+        let length = (x1 - x0).hypot(y1 - y0);
+        let pieces = length.ceil().max(1.0) as usize;
+        for i in 0..pieces {
+            let t = (i as f32 + 0.5) / pieces as f32;
+            if (along + t * length) % period < DASH_ON {
+                let (x, y) = (x0 + t * (x1 - x0), y0 + t * (y1 - y0));
+                if x >= 0.0 && y >= 0.0 && (x as u32) < img.width() && (y as u32) < bottom {
+                    img.put_pixel(x as u32, y as u32, Luma([mark]));
+                }
+            }
+        }
+        along += length;
+    }
+}
+
+/// The key in the strip from row `top`: red dots and "traced
+/// centreline", the green rails and "mode fit". The text is drawn into a
+/// coverage mask and shown as greys on the white strip (the overlay is in
+/// palette indices, which cannot be blended).
+fn draw_key(img: &mut GrayImage, top: u32) {
+    let font =
+        ab_glyph::FontRef::try_from_slice(plot::FONT_BYTES).expect("the built-in font parses");
+    let mut mask = GrayImage::new(img.width(), KEY_HEIGHT);
+    let line_px = KEY_HEIGHT / 2;
+    let text_x = 28;
+    for (i, label) in [
+        "traced centreline, a dot per row",
+        "mode fit, midway between the dashes",
+    ]
+    .iter()
+    .enumerate()
+    {
+        let y = (i as u32 * line_px + (line_px - KEY_TEXT_PX as u32) / 2) as i32;
+        imageproc::drawing::draw_text_mut(
+            &mut mask,
+            Luma([255]),
+            text_x,
+            y,
+            KEY_TEXT_PX,
+            &font,
+            label,
+        );
+    }
+    for (x, y, m) in mask.enumerate_pixels() {
+        if m.0[0] > 0 {
+            img.put_pixel(x, top + y, Luma([grey_index(255.0 - f32::from(m.0[0]))]));
+        }
+    }
+    let middle = |i: u32| top + i * line_px + line_px / 2;
+    for dx in (4..20).step_by(5) {
+        fill_cell(img, dx, i64::from(middle(0)) - 1, top + KEY_HEIGHT, TRACE);
+    }
+    let dashes = [(4.0, middle(1) as f32), (22.0, middle(1) as f32)];
+    for side in [-1.0, 1.0] {
+        draw_dashed(
+            img,
+            &beside(&dashes, side * RAIL_PX / 2.0),
+            top + KEY_HEIGHT,
+            FIT,
+        );
+    }
 }
 
 #[cfg(test)]

@@ -8,7 +8,7 @@ use serde::Serialize;
 
 use super::{num, opt, Dest, OutputError};
 use crate::campaign::master::{Collapse, MasterCurves, CURVE_NAMES};
-use crate::campaign::scaling::{Scaled, ScaledRun, Scales, SpeedSource};
+use crate::campaign::scaling::{Scaled, ScaledRun, Scales};
 use crate::config::PipelineConfig;
 use crate::model::Comparison;
 use crate::recording::InputFile;
@@ -127,17 +127,8 @@ pub(super) fn write_summary(
         }
         RunOutcome::Ok { run, scaled } => {
             let m = &run.measurement;
-            let mut warnings = m.warnings.clone();
+            let mut warnings = o.warnings();
             let s = scaled.as_ref();
-            if s.is_some_and(|s| s.speed_source == SpeedSource::Nominal) {
-                warnings.push("the speed could not be measured: the nominal speed is used".into());
-            }
-            if let Some(why) = s.and_then(|s| s.undecided.clone()) {
-                warnings.push(why);
-            }
-            if let Some(note) = s.and_then(|s| s.note.clone()) {
-                warnings.push(note);
-            }
             if s.is_none_or(|s| s.scales.is_none()) && !campaign_note.is_empty() {
                 warnings.push(campaign_note.to_string());
             }

@@ -64,6 +64,7 @@ pub fn summary_lines(campaign: &Campaign, elapsed_s: f64) -> Vec<String> {
             pair(c.energy_dimensional, c.energy_dimensionless)
         ));
     }
+    lines.extend(warning_lines(&campaign.outcomes));
     for o in &campaign.outcomes {
         if let RunOutcome::Failed { run_id, message } = o {
             lines.push(format!("FAILED {run_id}: {message}"));
@@ -79,6 +80,61 @@ pub fn summary_lines(campaign: &Campaign, elapsed_s: f64) -> Vec<String> {
         lines.push(format!(
             "outputs: {}",
             absolute(&campaign.config.out).display()
+        ));
+    }
+    lines
+}
+
+/// At most this many of a run's warnings on its line; the rest counted
+/// (all of them are in summary.csv).
+const WARNINGS_SHOWN: usize = 3;
+
+/// The measured runs' warnings: those every measured run shares (the
+/// rig's, from setup.toml) once, then a line per run with its own, the
+/// count beyond [`WARNINGS_SHOWN`]. A warning does not change the exit
+/// status: the run was measured, and summary.csv says what to doubt.
+fn warning_lines(outcomes: &[RunOutcome]) -> Vec<String> {
+    let measured: Vec<(&str, Vec<String>)> = outcomes
+        .iter()
+        .filter(|o| matches!(o, RunOutcome::Ok { .. }))
+        .map(|o| (o.run_id(), o.warnings()))
+        .collect();
+    let shared: Vec<String> = match measured.split_first() {
+        Some((first, rest)) if !rest.is_empty() => first
+            .1
+            .iter()
+            .filter(|w| rest.iter().all(|r| r.1.contains(w)))
+            .cloned()
+            .collect(),
+        _ => Vec::new(),
+    };
+    let mut lines: Vec<String> = shared
+        .iter()
+        .map(|w| format!("warning, every run: {w}"))
+        .collect();
+    for (id, warnings) in &measured {
+        let own: Vec<&String> = warnings.iter().filter(|w| !shared.contains(w)).collect();
+        if own.is_empty() {
+            continue;
+        }
+        let shown: Vec<&str> = own
+            .iter()
+            .take(WARNINGS_SHOWN)
+            .map(|w| w.as_str())
+            .collect();
+        let more = match own.len().saturating_sub(WARNINGS_SHOWN) {
+            0 => String::new(),
+            n => format!("; and {n} more (summary.csv)"),
+        };
+        let noun = if own.len() == 1 {
+            "warning"
+        } else {
+            "warnings"
+        };
+        lines.push(format!(
+            "{} {noun} {id}: {}{more}",
+            own.len(),
+            shown.join("; ")
         ));
     }
     lines

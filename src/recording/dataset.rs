@@ -26,6 +26,7 @@ pub struct Dataset {
 impl Dataset {
     /// Read `setup.toml` and list `runs/`.
     pub fn open(root: &Path) -> Result<Self, RecordingError> {
+        check_layout(root)?;
         let setup_path = layout::setup(root);
         let (mut setup, mut setup_warnings): (Setup, _) = read_toml(&setup_path)?;
         validate_setup(&setup_path, &mut setup, &mut setup_warnings)?;
@@ -87,6 +88,40 @@ pub fn check_rois_on_first_frame(dataset: &Dataset) -> Result<(), RecordingError
     Ok(())
 }
 
+/// The campaign folder's own layout, before anything in it is read: the
+/// folder, its setup.toml and its runs/, each named when missing.
+fn check_layout(root: &Path) -> Result<(), RecordingError> {
+    if !root.exists() {
+        return Err(invalid(
+            root,
+            "no such folder: `--data` (or pipeline.toml's `data`) names the campaign's folder, \
+             the one holding setup.toml and runs/",
+        ));
+    }
+    if !root.is_dir() {
+        return Err(invalid(
+            root,
+            "not a folder: `--data` names the campaign's folder, the one holding setup.toml and runs/",
+        ));
+    }
+    let setup = layout::setup(root);
+    if !setup.is_file() {
+        return Err(invalid(
+            &setup,
+            "missing: a campaign's folder holds setup.toml, the rig (camera, views, wire, DAQ; \
+             docs/recording-format.md)",
+        ));
+    }
+    let runs = layout::runs(root);
+    if !runs.is_dir() {
+        return Err(invalid(
+            &runs,
+            "missing: a campaign's folder holds runs/, a folder per run (run.toml, frames/, daq.csv)",
+        ));
+    }
+    Ok(())
+}
+
 /// A run's settings and files.
 #[derive(Debug, Clone)]
 pub struct RunFiles {
@@ -96,7 +131,8 @@ pub struct RunFiles {
     pub dir: PathBuf,
     /// run.toml.
     pub settings: RunSettings,
-    /// Number of frames, numbered 0..count without gaps.
+    /// Number of frames, numbered 0..count (one missing in between is
+    /// read as an undecodable frame).
     pub frame_count: usize,
     /// The frames' extension (`png`, `tif` or `tiff`), one per run.
     pub frame_ext: String,
@@ -119,6 +155,14 @@ pub fn open_run(dataset: &Dataset, id: &str) -> Result<RunFiles, RecordingError>
         return Err(invalid(&dir, "a symlink to nothing: not a run folder"));
     }
     let path = layout::run_settings(&dir);
+    if !path.exists() {
+        return Err(invalid(
+            &path,
+            "missing: every run folder holds a run.toml, its motor's speed and its repeat \
+             at that speed (`nominal_speed_mm_s = 90.0`, in mm/s, and `repeat = 1`), \
+             notes optional (`notes = \"...\"`; docs/recording-format.md)",
+        ));
+    }
     let (settings, warnings): (RunSettings, _) = read_toml(&path)?;
     if !(settings.nominal_speed_mm_s.is_finite() && settings.nominal_speed_mm_s > 0.0) {
         return Err(invalid(
@@ -163,20 +207,23 @@ pub fn open_run(dataset: &Dataset, id: &str) -> Result<RunFiles, RecordingError>
         ));
     }
     let frame_ext = extensions.remove(0);
-    let path_of = |k: usize| layout::frame(&dir, k, &frame_ext);
-    if let Some(missing) = indices
-        .iter()
-        .enumerate()
-        .find(|(i, k)| i != *k)
-        .map(|(i, _)| i)
-    {
+    // A frame missing between others is a frame that cannot be read, as a
+    // truncated one is (flagged and named when its run is measured); more
+    // missing than present is a folder that is not one run's frames.
+    let last = indices.last().copied().unwrap_or(0);
+    let missing = last + 1 - indices.len();
+    if missing > indices.len() {
+        let first_gap = indices
+            .iter()
+            .enumerate()
+            .find(|(i, k)| i != *k)
+            .map_or(0, |(i, _)| i);
         return Err(RecordingError::Frame {
-            path: path_of(missing),
-            frame: missing,
+            path: layout::frame(&dir, first_gap, &frame_ext),
+            frame: first_gap,
             message: format!(
-                "missing: frames must be numbered from 000000 without gaps ({} found, last {})",
+                "missing, with {missing} others: frames must be numbered from 000000 without gaps ({} found, last {last})",
                 indices.len(),
-                indices.last().copied().unwrap_or(0)
             ),
         });
     }
@@ -184,7 +231,7 @@ pub fn open_run(dataset: &Dataset, id: &str) -> Result<RunFiles, RecordingError>
         id: id.to_string(),
         dir,
         settings,
-        frame_count: indices.len(),
+        frame_count: last + 1,
         frame_ext,
         warnings,
     })

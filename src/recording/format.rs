@@ -11,6 +11,7 @@ use serde::{Deserialize, Serialize};
 
 /// `setup.toml`: the rig constants shared by every run of a campaign.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Setup {
     /// `[wire]`.
     pub wire: Wire,
@@ -24,6 +25,7 @@ pub struct Setup {
 
 /// `[wire]`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Wire {
     /// Wire diameter (mm).
     pub diameter_mm: f64,
@@ -35,6 +37,7 @@ pub struct Wire {
 
 /// `[fluid]`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Fluid {
     /// Dynamic viscosity (Pa s).
     pub viscosity_pa_s: f64,
@@ -44,6 +47,7 @@ pub struct Fluid {
 
 /// `[camera]`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Camera {
     /// Frames per second (1/s); frame k's exposure is centred on video time k / fps.
     pub fps: f64,
@@ -75,6 +79,7 @@ impl Camera {
 
 /// `[[camera.view]]`: one view of the wire, a rectangle of the frame.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct View {
     /// `front` (the x-y plane) or `mirror` (the x-z plane).
     pub name: String,
@@ -193,6 +198,7 @@ impl Roi {
 
 /// `[camera.led]`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Led {
     /// `[col, row, width, height]` of the LED's spot in the full frame (px).
     pub roi: Roi,
@@ -200,6 +206,7 @@ pub struct Led {
 
 /// `[daq]`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Daq {
     /// Sample rate (1/s).
     pub rate_hz: f64,
@@ -211,6 +218,7 @@ pub struct Daq {
 
 /// `run.toml`: one run's settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct RunSettings {
     /// The speed the motor was set to (mm/s).
     pub nominal_speed_mm_s: f64,

@@ -245,7 +245,19 @@ pub fn decode_frame_top(
 /// A frame file's path and bytes.
 fn frame_bytes(files: &RunFiles, index: usize) -> Result<(PathBuf, Vec<u8>), RecordingError> {
     let path = files.frame_path(index);
-    let meta = std::fs::metadata(&path).map_err(io(&path))?;
+    let meta = match std::fs::metadata(&path) {
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            return Err(RecordingError::Frame {
+                path,
+                frame: index,
+                message: format!(
+                    "missing: no such file, while frames before and after it are there (they are numbered from 000000 to {} without gaps)",
+                    files.frame_count - 1
+                ),
+            })
+        }
+        m => m.map_err(io(&path))?,
+    };
     if !meta.is_file() {
         return Err(RecordingError::Frame {
             path,

@@ -10,8 +10,9 @@ use serde::de::DeserializeOwned;
 use super::format::{RunSettings, Setup};
 use super::{invalid, io, RecordingError};
 
-/// Parse a TOML file into `T`; keys `T` does not know are returned as
-/// warnings (labs add their own notes), not refused.
+/// Parse a TOML file into `T`, whose structs refuse keys they do not know:
+/// every mistake is refused with its line, its key and how to put it
+/// right ([`crate::toml_file`]). The vector is for warnings (none today).
 pub(super) fn read_toml<T: DeserializeOwned>(
     path: &Path,
 ) -> Result<(T, Vec<String>), RecordingError> {
@@ -24,19 +25,8 @@ fn parse_toml<T: DeserializeOwned>(
     text: &str,
     path: &Path,
 ) -> Result<(T, Vec<String>), RecordingError> {
-    let mut unknown = Vec::new();
-    let value = serde_ignored::deserialize(toml::Deserializer::new(text), |key| {
-        unknown.push(key.to_string())
-    })
-    .map_err(|e: toml::de::Error| invalid(path, e.to_string().trim_end().replace('\n', " ")))?;
-    let name = path
-        .file_name()
-        .map_or_else(String::new, |n| n.to_string_lossy().into_owned());
-    let warnings = unknown
-        .into_iter()
-        .map(|key| format!("{name}: unknown key `{key}` ignored"))
-        .collect();
-    Ok((value, warnings))
+    let value = crate::toml_file::parse(text).map_err(|e| invalid(path, e.to_string()))?;
+    Ok((value, Vec::new()))
 }
 
 /// An exposure longer than the frame period by at most this fraction is a

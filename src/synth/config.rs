@@ -280,7 +280,7 @@ impl SynthConfig {
     /// Read `synth.toml`; errors name the file, line and key.
     pub fn load(path: &Path) -> Result<Self, SynthError> {
         let text = std::fs::read_to_string(path).map_err(io_error(path))?;
-        let config: Self = toml::from_str(&text).map_err(|e| SynthError::Config {
+        let config: Self = crate::toml_file::parse(&text).map_err(|e| SynthError::Config {
             path: path.display().to_string(),
             message: e.to_string(),
         })?;

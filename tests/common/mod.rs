@@ -1,5 +1,7 @@
 //! What several test files share: a small synthetic campaign made once per
-//! test binary, and a folder copy.
+//! test binary, a folder copy, and the binary run on a damaged copy.
+
+#![allow(dead_code)] // Each test binary uses a part of it.
 
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
@@ -33,4 +35,72 @@ pub fn copy_dir(from: &Path, to: &Path) {
             std::fs::copy(e.path(), target).unwrap();
         }
     }
+}
+
+/// What `spaghetti run` did on a campaign: its exit status, what it
+/// printed, and where its outputs are (the temporary folder kept with it).
+pub struct Outcome {
+    pub code: i32,
+    pub stdout: String,
+    pub stderr: String,
+    pub out: PathBuf,
+    pub _dir: tempfile::TempDir,
+}
+
+impl Outcome {
+    /// `(status, message)` of run `id` in summary.csv.
+    pub fn row(&self, id: &str) -> (String, String) {
+        let mut r = csv::Reader::from_path(self.out.join("summary.csv")).unwrap();
+        r.records()
+            .map(|x| x.unwrap())
+            .find(|x| &x[0] == id)
+            .map(|x| (x[1].to_string(), x[2].to_string()))
+            .unwrap_or_else(|| panic!("no row for {id}"))
+    }
+
+    pub fn has_timeseries(&self, id: &str) -> bool {
+        self.out
+            .join("runs")
+            .join(id)
+            .join("timeseries.csv")
+            .is_file()
+    }
+}
+
+/// Copy the template campaign, damage it, run `spaghetti run` on it with a
+/// pipeline.toml of `extra` lines.
+pub fn run_damaged(damage: impl FnOnce(&Path), extra: &[&str]) -> Outcome {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    copy_dir(template(), &data);
+    damage(&data);
+    let out = dir.path().join("out");
+    let output = std::process::Command::new(env!("CARGO_BIN_EXE_spaghetti"))
+        .args(["run", "--config", &pipeline_toml(dir.path(), extra)])
+        .arg("--data")
+        .arg(&data)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    Outcome {
+        code: output.status.code().unwrap_or(-1),
+        stdout: String::from_utf8_lossy(&output.stdout).into_owned(),
+        stderr: String::from_utf8_lossy(&output.stderr).into_owned(),
+        out,
+        _dir: dir,
+    }
+}
+
+/// A pipeline.toml with the defaults plus `extra` lines, in `dir`.
+pub fn pipeline_toml(dir: &Path, extra: &[&str]) -> String {
+    let path = dir.join("pipeline.toml");
+    std::fs::write(&path, extra.join("\n")).unwrap();
+    path.display().to_string()
+}
+
+/// Rewrite the text file at `path` through `f`.
+pub fn edit(path: &Path, f: impl FnOnce(String) -> String) {
+    let text = std::fs::read_to_string(path).unwrap();
+    std::fs::write(path, f(text)).unwrap();
 }

@@ -11,6 +11,7 @@ use crate::outputs::Dest;
 use plotters::prelude::*;
 
 mod raster;
+pub(crate) use raster::FONT_BYTES;
 
 /// Why a figure could not be made.
 #[derive(Debug, thiserror::Error)]

@@ -34,7 +34,7 @@ use plotters_backend::{
 pub(super) const FAMILY: &str = "sans-serif";
 
 /// The built-in font's file (DejaVu Sans).
-pub(super) const FONT_BYTES: &[u8] = include_bytes!("DejaVuSans.ttf");
+pub(crate) const FONT_BYTES: &[u8] = include_bytes!("DejaVuSans.ttf");
 
 static FONT_REF: LazyLock<FontRef<'static>> =
     LazyLock::new(|| FontRef::try_from_slice(FONT_BYTES).expect("the built-in font parses"));
