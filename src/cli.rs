@@ -120,6 +120,34 @@ The closing summary goes to stdout; progress, notes and errors to stderr.")]
         #[arg(long, default_value_t = 20)]
         campaigns: u64,
     },
+    /// Your rig's own error bars: a synthetic twin of a campaign (its camera,
+    /// ROIs, scales, fps, exposure, DAQ, speeds and repeats; the noise, light,
+    /// blur and shadow of its own frames; zeta and kappa0 from a first run of
+    /// the pipeline), run through the pipeline and scored against its truth.
+    #[command(after_help = "\
+Prints the error to expect on this rig of zeta, lengths, force, energy, critical length and sync
+(median and worst over the twins), writes it to OUT/validate.csv and keeps the twins in
+OUT/twin-<seed>. About 10 s a twin for a campaign of the sample's size.
+
+Exit status: 0 every twin scored; 2 some twin could not be; 1 nothing (the campaign could not be
+run, or a wrong configuration).")]
+    Validate {
+        /// The campaign (the folder holding setup.toml and runs/).
+        data: PathBuf,
+        /// Where the table and the twins go (never inside the campaign).
+        #[arg(long, default_value = "validate")]
+        out: PathBuf,
+        /// Pipeline settings (TOML), used on the campaign and its twins
+        /// alike; when it is the default and missing, the built-in defaults.
+        #[arg(long, default_value = "pipeline.toml")]
+        config: PathBuf,
+        /// How many twins (each its own random draws).
+        #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u64).range(1..=100))]
+        twins: u64,
+        /// The first twin's seed (the others follow).
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
     /// Simulate the lengthening elastica in dimensionless units, from t* = 1.
     Simulate(SimulateArgs),
 }

@@ -34,4 +34,5 @@ pub mod simulate;
 pub mod stats;
 pub mod synth;
 pub mod toml_file;
+pub mod validate;
 pub mod vision;

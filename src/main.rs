@@ -84,8 +84,57 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             spaghetti::bench::command(target, &data, &out, campaigns)?;
             Ok(ExitCode::SUCCESS)
         }
+        Command::Validate {
+            data,
+            out,
+            config,
+            twins,
+            seed,
+        } => validate(&config, data, &out, twins, seed),
         Command::Simulate(args) => simulate_to(&args.params(), &args.out, args.shapes.as_deref()),
     }
+}
+
+/// `pipeline.toml` at `config`; the built-in defaults, said on stderr, when
+/// `config` is the default file and it is not there.
+fn load_config(config: &Path) -> anyhow::Result<PipelineConfig> {
+    if config.exists() || config != Path::new("pipeline.toml") {
+        return Ok(PipelineConfig::load(config)?);
+    }
+    // The default config looked for and not there: run on the defaults,
+    // saying so (a user who meant their own file sees it was not read).
+    let d = PipelineConfig::default();
+    eprintln!(
+        "note: no pipeline.toml in this folder: every setting at its built-in default \
+         (data = \"{}\", out = \"{}\", the rest as README's pipeline.toml lists them); \
+         --config names another file",
+        d.data.display(),
+        d.out.display()
+    );
+    Ok(d)
+}
+
+/// `spaghetti validate`: the campaign's twins scored, the table printed.
+fn validate(
+    config: &Path,
+    data: PathBuf,
+    out: &Path,
+    twins: u64,
+    seed: u64,
+) -> anyhow::Result<ExitCode> {
+    let mut cfg = load_config(config)?;
+    cfg.data = data;
+    let progress = Bar::new();
+    let v = spaghetti::validate::validate(&cfg, out, twins, seed, &progress)?;
+    progress.finish();
+    for line in spaghetti::validate::summary_lines(&v, out) {
+        println!("{line}");
+    }
+    Ok(if v.scores.iter().all(|s| s.1.is_ok()) {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(2)
+    })
 }
 
 /// `spaghetti run`: the pipeline, then its outputs.
@@ -94,21 +143,7 @@ fn run_campaign(
     data: Option<PathBuf>,
     out: Option<PathBuf>,
 ) -> anyhow::Result<ExitCode> {
-    let mut cfg = if config.exists() || config != Path::new("pipeline.toml") {
-        PipelineConfig::load(config)?
-    } else {
-        // The default config looked for and not there: run on the defaults,
-        // saying so (a user who meant their own file sees it was not read).
-        let d = PipelineConfig::default();
-        eprintln!(
-            "note: no pipeline.toml in this folder: every setting at its built-in default \
-             (data = \"{}\", out = \"{}\", the rest as README's pipeline.toml lists them); \
-             --config names another file",
-            d.data.display(),
-            d.out.display()
-        );
-        d
-    };
+    let mut cfg = load_config(config)?;
     if let Some(d) = data {
         cfg.data = d;
     }

@@ -11,7 +11,9 @@ use super::table::{self, Column, Shown, Table};
 use crate::config::PipelineConfig;
 use crate::pipeline::{self, RunOutcome};
 use crate::progress::Silent;
-use crate::synth::{self, rig};
+use crate::results::Campaign;
+use crate::synth::truth::Truth;
+use crate::synth::{self, rig, SynthConfig};
 
 /// One random rig's errors against its truth.
 #[derive(Debug, Clone)]
@@ -94,6 +96,17 @@ pub fn score_rig(seed: u64, dir: &Path) -> Result<RigScore, String> {
         ..PipelineConfig::default()
     };
     let campaign = pipeline::run(&pc, &Silent).map_err(|e| e.to_string())?;
+    score_campaign(seed, &cfg, &truth, &campaign)
+}
+
+/// The errors of `campaign`, the pipeline's results on the synthetic
+/// campaign `cfg` made with `seed`, against its `truth`.
+pub fn score_campaign(
+    seed: u64,
+    cfg: &SynthConfig,
+    truth: &Truth,
+    campaign: &Campaign,
+) -> Result<RigScore, String> {
     let period = 1.0 / cfg.camera.fps;
     let exposure_fraction = cfg.camera.exposure_s * cfg.camera.fps;
     let b = cfg.rig.bending_rigidity_n_mm2;
@@ -176,7 +189,7 @@ pub fn score_rig(seed: u64, dir: &Path) -> Result<RigScore, String> {
                 score.critical_covered[0] += usize::from(lo <= a && a <= hi);
             }
         }
-        let [force, floor, length] = run_errors(run, t, &cfg);
+        let [force, floor, length] = run_errors(run, t, cfg);
         score.force_err_rel = score.force_err_rel.max(force);
         score.force_floor_rel = score.force_floor_rel.max(floor);
         score.length_err_rel = score.length_err_rel.max(length);

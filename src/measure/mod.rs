@@ -164,6 +164,30 @@ pub fn measure_run(
     measure_run_with(dataset, run_id, settings, &Probes::default(), progress)
 }
 
+/// Flag the frames numbered in `corrupt` (sorted) and say so in
+/// `warnings`, with the first one's cause (`why`: each frame's).
+fn flag_corrupt(
+    frames: &mut [FrameMeasurement],
+    corrupt: &[usize],
+    why: &[(usize, String)],
+    warnings: &mut Vec<String>,
+) {
+    if let Some((first, why)) = why.first() {
+        warnings.push(format!(
+            "{} frame(s) cannot be decoded, flagged corrupt_frame: {:?}; frame {first}: {why}",
+            corrupt.len(),
+            &corrupt[..corrupt.len().min(10)],
+        ));
+    }
+    for f in frames
+        .iter_mut()
+        .filter(|f| corrupt.binary_search(&f.index).is_ok())
+    {
+        f.flags.push(Flag::Corrupt);
+        f.flags.sort();
+    }
+}
+
 /// [`measure_run`], the frames taken as `probes` say (tests, benchmarks).
 pub fn measure_run_with(
     dataset: &Dataset,
@@ -220,45 +244,12 @@ pub fn measure_run_with(
         stream::trace_late_frames(&files, &mut streamed, &times, stop_s, settings);
     }
     let corrupt = checks::judge_corrupt(&streamed.corrupt, files.frame_count, &video_edge, &files)?;
-    if let Some((first, why)) = streamed.corrupt.first() {
-        warnings.push(format!(
-            "{} frame(s) cannot be decoded, flagged corrupt_frame: {:?}; frame {first}: {why}",
-            corrupt.len(),
-            &corrupt[..corrupt.len().min(10)],
-        ));
-    }
     let mut all =
         frame::frames_from_zero(streamed.traces, &times, forces.at_frames, setup, settings);
-    for f in all
-        .iter_mut()
-        .filter(|f| corrupt.binary_search(&f.index).is_ok())
-    {
-        f.flags.push(Flag::Corrupt);
-        f.flags.sort();
-    }
+    flag_corrupt(&mut all, &corrupt, &streamed.corrupt, &mut warnings);
     let mut video_edge = video_edge;
     if video_edge.in_gap {
-        // The frames place the switch-on within the dark gap; the force
-        // and the length place it inside it.
-        let half_gap_s = 0.5 * (1.0 / fps - setup.camera.exposure());
-        let extrusion = setup.wire.extrusion_length_mm;
-        let views = &setup.camera.view;
-        let mm_per_px = views.iter().map(|v| v.mm_per_px).sum::<f64>() / views.len() as f64;
-        if let Some((shift, uncertainty_s)) =
-            resync::clock_shift(&all, &forces.fit, extrusion, half_gap_s, mm_per_px)
-        {
-            video_edge.time_s -= shift;
-            video_edge.uncertainty_s = uncertainty_s;
-            for f in &mut all {
-                f.time_s += shift;
-                f.force_n = forces.fit.at(f.time_s).map(|x| x.force_n);
-                f.flags.retain(|&flag| flag != Flag::NoForce);
-                if f.force_n.is_none() {
-                    f.flags.push(Flag::NoForce);
-                    f.flags.sort();
-                }
-            }
-        }
+        resync::place_in_gap(&mut video_edge, &mut all, &forces.fit, setup);
     }
     let (stop_time_s, stop_source) =
         stop::find_stop(force_stop_s, &daq, &all, &files, setup, &mut warnings);

@@ -15,7 +15,40 @@
 use crate::recording::force_fit::ForceFit;
 use crate::stats::line_fit;
 
-use super::FrameMeasurement;
+use super::{Flag, FrameMeasurement};
+use crate::recording::format::Setup;
+use crate::recording::sync::VideoEdge;
+
+/// The switch-on the frames left in a dark gap (`edge.in_gap`) placed
+/// inside it by the force and the length ([`clock_shift`]): the edge, its
+/// uncertainty and every frame's time moved, each frame's force read again
+/// at its new time (flagged `no_force` where there is none).
+pub(super) fn place_in_gap(
+    edge: &mut VideoEdge,
+    frames: &mut [FrameMeasurement],
+    fit: &ForceFit,
+    setup: &Setup,
+) {
+    let half_gap_s = 0.5 * (1.0 / setup.camera.fps - setup.camera.exposure());
+    let extrusion = setup.wire.extrusion_length_mm;
+    let views = &setup.camera.view;
+    let mm_per_px = views.iter().map(|v| v.mm_per_px).sum::<f64>() / views.len() as f64;
+    let Some((shift, uncertainty_s)) = clock_shift(frames, fit, extrusion, half_gap_s, mm_per_px)
+    else {
+        return;
+    };
+    edge.time_s -= shift;
+    edge.uncertainty_s = uncertainty_s;
+    for f in frames {
+        f.time_s += shift;
+        f.force_n = fit.at(f.time_s).map(|x| x.force_n);
+        f.flags.retain(|&flag| flag != Flag::NoForce);
+        if f.force_n.is_none() {
+            f.flags.push(Flag::NoForce);
+            f.flags.sort();
+        }
+    }
+}
 
 /// The frames the lines are fitted over: lengths between these fractions
 /// of the extrusion (well past the motor's ramp, during which the force,
