@@ -218,14 +218,14 @@ pub fn measure_run_with(
     let video_edge =
         sync::video_edge(&means, setup.camera.fps, setup.camera.exposure()).map_err(|source| {
             RunError::Sync {
-                path: layout::frames(&files.dir),
+                path: files.frames_location(),
                 source,
             }
         })?;
     if video_edge.first_lit_frame < 2 {
         return Err(RunError::Unusable(format!(
             "{}: the LED is lit from frame {}: fewer than 2 frames before it to build the background from",
-            layout::frames(&files.dir).display(),
+            files.frames_location().display(),
             video_edge.first_lit_frame
         )));
     }

@@ -6,6 +6,7 @@
 use rayon::prelude::*;
 
 use crate::recording::format::{layout, Roi, Setup};
+use crate::recording::source::FrameSource;
 use crate::recording::{self, Dataset, Frame, FrameNote, RecordingError, RunFiles};
 use crate::vision::{self, BackgroundSum, ViewSpec, ViewTrace};
 
@@ -25,7 +26,9 @@ struct Decoded {
     /// Whether only its rows down to those the views need were.
     cropped: bool,
     note: FrameNote,
-    hash: recording::FileHash,
+    /// Its file's size and hash (frames in files; a stack or a video is
+    /// hashed whole).
+    hash: Option<recording::FileHash>,
     /// All white or all black.
     blank: bool,
     /// Mean brightness of the LED's ROI (grey levels); NaN if blank.
@@ -172,17 +175,38 @@ pub(super) fn stream_frames(
         led_only: 0,
         cropped: 0,
     };
+    let mut pictures = match &files.source {
+        FrameSource::Video(v) => Some(v.stream()?),
+        _ => None,
+    };
     let chunk = settings.chunk_frames.max(1);
-    for start in (0..files.frame_count).step_by(chunk) {
-        let end = (start + chunk).min(files.frame_count);
-        if st.ready.is_some() {
-            st.plan
-                .place_stop(&fill_blank_led_means(st.led_means.clone()), setup);
+    // A stack or a video is hashed whole beside the streaming, its file
+    // read once more by the hash alone.
+    let container = match &files.source {
+        FrameSource::Files { .. } => None,
+        FrameSource::Stack(_) | FrameSource::Video(_) => Some(files.frame_path(0)),
+    };
+    let hash = std::thread::scope(|scope| -> Result<_, RunError> {
+        let hashing = container
+            .as_ref()
+            .map(|path| scope.spawn(move || recording::provenance::hash_file(path)));
+        for start in (0..files.frame_count).step_by(chunk) {
+            let end = (start + chunk).min(files.frame_count);
+            if st.ready.is_some() {
+                st.plan
+                    .place_stop(&fill_blank_led_means(st.led_means.clone()), setup);
+            }
+            let decoded = decode_chunk(&st, files, setup, start..end, pictures.as_mut());
+            let untraced = st.sort_chunk(dataset, files, start, decoded, warnings)?;
+            st.trace_after_background(files, untraced)?;
+            progress(end - start);
         }
-        let decoded = decode_chunk(&st, files, setup, start..end);
-        let untraced = st.sort_chunk(dataset, files, start, decoded, warnings)?;
-        st.trace_after_background(files, untraced)?;
-        progress(end - start);
+        Ok(hashing.and_then(|h| h.join().ok()))
+    })?;
+    drop(pictures);
+    if let (Some(path), Some(Ok((bytes, blake3)))) = (container, hash) {
+        st.hashes
+            .push((path, recording::FileHash { bytes, blake3 }));
     }
     if !st.blank_frames.is_empty() {
         warnings.push(format!(
@@ -203,6 +227,47 @@ pub(super) fn stream_frames(
     })
 }
 
+/// A frame decoded whole: its size, note, blankness, not cropped, its hash.
+type Whole = (
+    Frame,
+    (u32, u32),
+    FrameNote,
+    bool,
+    bool,
+    Option<recording::FileHash>,
+);
+
+fn whole(frame: Frame, note: FrameNote, hash: Option<recording::FileHash>) -> Whole {
+    let blank = frame.is_blank();
+    let size = (frame.width, frame.height);
+    (frame, size, note, blank, false, hash)
+}
+
+/// Frame `k`'s file read and decoded as far as the plan says.
+fn decode_file(st: &Stream, files: &RunFiles, k: usize) -> Result<Whole, RecordingError> {
+    let (path, bytes, hash) = recording::read_frame_file(files, k)?;
+    // Rows that are blank leave whether the frame is blank to all of
+    // it, and a frame whose first rows cannot be decoded is decoded
+    // whole, which says why (the same message either way).
+    let top = match st.plan.extent(k, st.size.map(|(_, h)| h)) {
+        Extent::Rows(rows) => recording::decode_frame_top(&bytes, &path, k, rows)
+            .ok()
+            .flatten()
+            .filter(|(top, _)| !top.is_blank()),
+        Extent::Whole => None,
+    };
+    Ok(match top {
+        Some((top, height)) => {
+            let size = (top.width, height);
+            (top, size, FrameNote::Grey, false, true, Some(hash))
+        }
+        None => {
+            let (frame, note) = recording::decode_frame(&bytes, &path, k)?;
+            whole(frame, note, Some(hash))
+        }
+    })
+}
+
 /// Per frame, in parallel: decode, judge whether it is blank and how bright
 /// its LED is, and once the background is known trace it there and then
 /// (one pass, no wait between decoding and tracing).
@@ -211,37 +276,28 @@ fn decode_chunk(
     files: &RunFiles,
     setup: &Setup,
     frames: std::ops::Range<usize>,
+    pictures: Option<&mut recording::video::VideoStream>,
 ) -> Vec<Result<Decoded, RecordingError>> {
+    // A video's pictures come in order from its pipe; files and a stack's
+    // pages are read where they are decoded, in parallel.
+    let streamed: Vec<Option<Result<Frame, RecordingError>>> = match pictures {
+        Some(p) => frames.clone().map(|_| Some(p.next_frame())).collect(),
+        None => frames.clone().map(|_| None).collect(),
+    };
     frames
         .into_par_iter()
-        .map(|k| {
-            let (path, bytes, hash) = recording::read_frame_file(files, k)?;
+        .zip(streamed)
+        .map(|(k, streamed)| {
             let led_roi = setup.camera.led.roi;
             let past_stop = st.plan.past_stop(k);
-            // Rows that are blank leave whether the frame is blank to all of
-            // it, and a frame whose first rows cannot be decoded is decoded
-            // whole, which says why (the same message either way).
-            let top = match st.plan.extent(k, st.size.map(|(_, h)| h)) {
-                Extent::Rows(rows) => recording::decode_frame_top(&bytes, &path, k, rows)
-                    .ok()
-                    .flatten()
-                    .filter(|(top, _)| !top.is_blank()),
-                Extent::Whole => None,
-            };
-            let cropped = top.is_some();
-            let (mut frame, size, note, blank) = match top {
-                Some((top, height)) => {
-                    let size = (top.width, height);
-                    (top, size, FrameNote::Grey, false)
+            let (mut frame, size, note, blank, cropped, hash) = match (&files.source, streamed) {
+                (_, Some(picture)) => whole(picture?, FrameNote::Grey, None),
+                (FrameSource::Stack(stack), None) => {
+                    let (frame, note) = stack.read_page(k)?;
+                    whole(frame, note, None)
                 }
-                None => {
-                    let (frame, note) = recording::decode_frame(&bytes, &path, k)?;
-                    let blank = frame.is_blank();
-                    let size = (frame.width, frame.height);
-                    (frame, size, note, blank)
-                }
+                (_, None) => decode_file(st, files, k)?,
             };
-            drop(bytes);
             let led = if blank {
                 f64::NAN
             } else {
@@ -322,7 +378,9 @@ impl Stream<'_> {
                     continue;
                 }
             };
-            self.hashes.push((files.frame_path(k), hash));
+            if let Some(hash) = hash {
+                self.hashes.push((files.frame_path(k), hash));
+            }
             self.led_only += usize::from(led_only);
             self.cropped += usize::from(cropped);
             self.check_size(dataset, files, k, size)?;
@@ -410,7 +468,7 @@ impl Stream<'_> {
                 if self.background.count() < 2 {
                     return Err(RunError::Unusable(format!(
                         "{}: the LED is lit from frame {k}: fewer than 2 frames before it to build the background from",
-                        layout::frames(&files.dir).display()
+                        files.frames_location().display()
                     )));
                 }
                 self.ready = Some(self.background.background());

@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 use super::format::{layout, RunSettings, Setup};
 use super::frames::{check_rois, read_frame};
 use super::setup::{read_toml, validate_setup};
+use super::source::FrameSource;
 use super::{invalid, io, RecordingError};
 
 /// An opened dataset: its rig constants and its runs.
@@ -59,13 +60,11 @@ impl Dataset {
         layout::run_dir(&self.root, id)
     }
 
-    /// How many entries the runs' frame folders hold (for progress).
+    /// How many frames the runs hold (for progress).
     pub fn frame_files(&self) -> u64 {
         self.run_ids
             .iter()
-            .map(|id| {
-                std::fs::read_dir(layout::frames(&self.run_dir(id))).map_or(0, |d| d.count() as u64)
-            })
+            .map(|id| open_run(self, id).map_or(0, |f| f.frame_count as u64))
             .sum()
     }
 }
@@ -131,11 +130,11 @@ pub struct RunFiles {
     pub dir: PathBuf,
     /// run.toml.
     pub settings: RunSettings,
-    /// Number of frames, numbered 0..count (one missing in between is
+    /// Number of frames, numbered 0..count (a file missing in between is
     /// read as an undecodable frame).
     pub frame_count: usize,
-    /// The frames' extension (`png`, `tif` or `tiff`), one per run.
-    pub frame_ext: String,
+    /// Where its frames are: numbered files, a TIFF stack or a video.
+    pub source: FrameSource,
     /// What is odd but usable in run.toml.
     pub warnings: Vec<String>,
 }
@@ -173,73 +172,57 @@ pub fn open_run(dataset: &Dataset, id: &str) -> Result<RunFiles, RecordingError>
             ),
         ));
     }
-    let frames = layout::frames(&dir);
-    let mut indices = Vec::new();
-    let mut extensions: Vec<String> = Vec::new();
-    for entry in std::fs::read_dir(&frames).map_err(io(&frames))? {
-        let name = entry
-            .map_err(io(&frames))?
-            .file_name()
-            .to_string_lossy()
-            .into_owned();
-        if let Some((k, ext)) = layout::parse_frame_name(&name) {
-            indices.push(k);
-            if !extensions.iter().any(|e| e == ext) {
-                extensions.push(ext.to_string());
-            }
-        }
+    let mut warnings = warnings;
+    let (source, frame_count) = super::source::find(&dir)?;
+    if let FrameSource::Video(v) = &source {
+        warnings.extend(v.rate_warning(dataset.setup.camera.fps));
     }
-    indices.sort_unstable();
-    if indices.is_empty() {
-        return Err(invalid(
-            &frames,
-            "no frames (frame_000000.png, or .tif / .tiff, ...)",
-        ));
-    }
-    if extensions.len() > 1 {
-        extensions.sort();
-        return Err(invalid(
-            &frames,
+    if let FrameSource::Stack(s) = &source {
+        warnings.extend(s.cut.as_ref().map(|why| {
             format!(
-                "frames of several kinds ({}): one run's frames must share one extension",
-                extensions.join(", ")
-            ),
-        ));
-    }
-    let frame_ext = extensions.remove(0);
-    // A frame missing between others is a frame that cannot be read, as a
-    // truncated one is (flagged and named when its run is measured); more
-    // missing than present is a folder that is not one run's frames.
-    let last = indices.last().copied().unwrap_or(0);
-    let missing = last + 1 - indices.len();
-    if missing > indices.len() {
-        let first_gap = indices
-            .iter()
-            .enumerate()
-            .find(|(i, k)| i != *k)
-            .map_or(0, |(i, _)| i);
-        return Err(RecordingError::Frame {
-            path: layout::frame(&dir, first_gap, &frame_ext),
-            frame: first_gap,
-            message: format!(
-                "missing, with {missing} others: frames must be numbered from 000000 without gaps ({} found, last {last})",
-                indices.len(),
-            ),
-        });
+                "{}: {why}: a truncated or damaged stack, its {} pages before read",
+                s.path.display(),
+                s.len()
+            )
+        }));
     }
     Ok(RunFiles {
         id: id.to_string(),
         dir,
         settings,
-        frame_count: last + 1,
-        frame_ext,
+        frame_count,
+        source,
         warnings,
     })
 }
 
 impl RunFiles {
-    /// `<run>/frames/frame_NNNNNN.<ext>` of frame `index`.
+    /// The file frame `index` is read from: `<run>/frames/frame_NNNNNN.<ext>`,
+    /// or the run's stack or video.
     pub fn frame_path(&self, index: usize) -> PathBuf {
-        layout::frame(&self.dir, index, &self.frame_ext)
+        match &self.source {
+            FrameSource::Files { ext } => layout::frame(&self.dir, index, ext),
+            FrameSource::Stack(s) => s.path.clone(),
+            FrameSource::Video(v) => v.path.clone(),
+        }
+    }
+
+    /// Where the run's frames are, for messages: `frames/`, the stack or
+    /// the video.
+    pub fn frames_location(&self) -> PathBuf {
+        match &self.source {
+            FrameSource::Files { .. } => layout::frames(&self.dir),
+            FrameSource::Stack(_) | FrameSource::Video(_) => self.frame_path(0),
+        }
+    }
+
+    /// Every file the run's frames are read from.
+    pub fn frame_source_paths(&self) -> Vec<PathBuf> {
+        match &self.source {
+            FrameSource::Files { .. } => {
+                (0..self.frame_count).map(|k| self.frame_path(k)).collect()
+            }
+            FrameSource::Stack(_) | FrameSource::Video(_) => vec![self.frame_path(0)],
+        }
     }
 }

@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 use super::dataset::RunFiles;
 use super::format::{Roi, Setup};
 use super::provenance::FileHash;
+use super::source::FrameSource;
 use super::{invalid, io, RecordingError};
 
 /// One decoded frame, row-major, its samples kept as the file stores them
@@ -144,16 +145,24 @@ pub enum FrameNote {
     Colour,
 }
 
-/// Read and decode frame `index` of a run. A path that is not a regular
-/// file (a FIFO, a folder) is refused before it is opened: reading a FIFO
-/// would wait forever.
+/// Read and decode frame `index` of a run, whatever holds it: its file (a
+/// path that is not a regular file, a FIFO or a folder, is refused before
+/// it is opened: reading a FIFO would wait forever), its stack's page, its
+/// video's picture.
 pub fn read_frame(files: &RunFiles, index: usize) -> Result<(Frame, FrameNote), RecordingError> {
-    let (path, bytes) = frame_bytes(files, index)?;
-    decode_frame(&bytes, &path, index)
+    match &files.source {
+        FrameSource::Files { .. } => {
+            let (path, bytes) = frame_bytes(files, index)?;
+            decode_frame(&bytes, &path, index)
+        }
+        FrameSource::Stack(stack) => stack.read_page(index),
+        FrameSource::Video(video) => video.read_one(index),
+    }
 }
 
 /// A frame file's path and bytes, undecoded, with its size and BLAKE3 hash
-/// from those bytes, for provenance: a frame is read once.
+/// from those bytes, for provenance: a frame is read once. Frames in
+/// files only (a stack's or a video's file is hashed whole).
 pub fn read_frame_file(
     files: &RunFiles,
     index: usize,
@@ -285,6 +294,12 @@ pub fn decode_frame(
             frame: index,
             message: format!("cannot decode the {name}: {e}"),
         })?;
+    Ok(dynamic_to_frame(img))
+}
+
+/// A decoded image as a frame: grey kept at its depth, colour as its
+/// 16-bit luma.
+pub(super) fn dynamic_to_frame(img: image::DynamicImage) -> (Frame, FrameNote) {
     let (width, height) = (img.width(), img.height());
     let (samples, note) = match img {
         image::DynamicImage::ImageLuma8(g) => (Samples::Eight(g.into_raw()), FrameNote::Grey),
@@ -294,14 +309,14 @@ pub fn decode_frame(
             FrameNote::Colour,
         ),
     };
-    Ok((
+    (
         Frame {
             width,
             height,
             samples,
         },
         note,
-    ))
+    )
 }
 
 /// Check that every view's and the LED's ROI lies inside a frame of this size.

@@ -1,7 +1,8 @@
 //! Reading a recording exactly as `docs/recording-format.md` lays it
 //! out: the names and types of the format ([`format`]), `setup.toml` and
 //! `run.toml` ([`setup`]), the dataset and its runs ([`dataset`]), the
-//! frames ([`frames`]), `daq.csv` ([`daq`]), the LED's switch-on in both
+//! frames ([`frames`]) in files, a TIFF stack ([`stack`]) or a video
+//! ([`video`]), whichever a run holds ([`source`]), `daq.csv` ([`daq`]), the LED's switch-on in both
 //! ([`sync`]), the load cell's force ([`force`]), and every input file's
 //! hash ([`provenance`]). Every error names the file and the line, key or
 //! frame; what is odd but usable becomes a warning the run carries to its
@@ -15,7 +16,10 @@ pub mod format;
 pub mod frames;
 pub mod provenance;
 pub mod setup;
+pub mod source;
+pub mod stack;
 pub mod sync;
+pub mod video;
 
 pub use daq::{parse_daq, scan_daq, DaqFile, DaqLog, DaqSamples, DaqSummary, Sample};
 pub use dataset::{check_rois_on_first_frame, open_run, Dataset, RunFiles};

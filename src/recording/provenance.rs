@@ -51,7 +51,7 @@ pub fn input_files(
         paths.push(layout::run_settings(&dir));
         paths.push(layout::daq(&dir));
         if let Ok(files) = open_run(dataset, id) {
-            paths.extend((0..files.frame_count).map(|k| files.frame_path(k)));
+            paths.extend(files.frame_source_paths());
         }
     }
     paths.sort();
@@ -81,7 +81,7 @@ pub fn input_files(
 /// SHA-256: as collision-resistant, checked with `b3sum`, and a small
 /// fraction of SHA-256's cost on machines without SHA extensions
 /// (docs/benchmarks.md).
-fn hash_file(path: &Path) -> Result<(u64, String), String> {
+pub(crate) fn hash_file(path: &Path) -> Result<(u64, String), String> {
     let meta = std::fs::metadata(path).map_err(|e| e.to_string())?;
     if !meta.is_file() {
         return Err("not a regular file: not read".into());
