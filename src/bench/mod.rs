@@ -6,6 +6,7 @@
 //! with Pareto fronts ([`pareto`]). Each module's `command` is what
 //! `spaghetti bench <target>` runs.
 
+pub mod codec;
 pub mod pareto;
 pub mod pipeline;
 pub mod robustness;
@@ -33,7 +34,10 @@ pub enum Target {
     /// The whole `run` against decoding its frames alone, 1 and 2 threads
     /// (about 5 s).
     Run,
-    /// All of them (about 5 min).
+    /// Video codecs against the truth: data-samples and two random rigs
+    /// as FFV1, H.264 and MJPEG (needs ffmpeg; about 3 min).
+    Codec,
+    /// All of them (about 8 min).
     All,
 }
 
@@ -56,6 +60,9 @@ pub fn command(target: Target, data: &Path, out: &Path, campaigns: u64) -> anyho
     }
     if all || target == Target::Robustness {
         robustness::command(campaigns, out)?;
+    }
+    if all || target == Target::Codec {
+        codec::command(data, out)?;
     }
     Ok(())
 }

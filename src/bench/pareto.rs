@@ -116,6 +116,8 @@ impl Figure for ParetoFigure<'_> {
             .configure_mesh()
             .x_desc(self.cost_label.as_str())
             .y_desc(self.error_label.as_str())
+            .x_label_formatter(&|v| tick(*v))
+            .y_label_formatter(&|v| tick(*v))
             .label_style(("sans-serif", 14))
             .draw()
             .map_err(|x| e(&x))?;
@@ -174,6 +176,21 @@ impl Figure for ParetoFigure<'_> {
     }
 }
 
+/// A log axis' tick at three significant digits (0.30000000000000004 is
+/// 0.3).
+fn tick(v: f64) -> String {
+    if v == 0.0 || !v.is_finite() {
+        return format!("{v}");
+    }
+    let decimals = (2 - v.abs().log10().floor() as i32).max(0) as usize;
+    let text = format!("{v:.decimals$}");
+    if text.contains('.') {
+        text.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        text
+    }
+}
+
 /// Write the figure as `<stem>.png` and `.svg`.
 pub fn save(stem: &Path, figure: &ParetoFigure) -> Result<(), plot::PlotError> {
     plot::save(figure, stem)
@@ -182,6 +199,14 @@ pub fn save(stem: &Path, figure: &ParetoFigure) -> Result<(), plot::PlotError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn ticks_are_short() {
+        assert_eq!(tick(0.30000000000000004), "0.3");
+        assert_eq!(tick(0.0125), "0.0125");
+        assert_eq!(tick(100000.0), "100000");
+        assert_eq!(tick(2.5), "2.5");
+    }
 
     #[test]
     fn a_setting_is_beaten_only_by_one_no_worse_anywhere() {

@@ -151,7 +151,8 @@ pub fn score_campaign(
         hum_sigmas: cfg.daq.hum_counts / cfg.daq.load_noise_counts,
         force_err_rel: 0.0,
         force_floor_rel: 0.0,
-        length_err_rel: 0.0,
+        // NaN until a run is scored (`max` keeps the other operand of a NaN).
+        length_err_rel: f64::NAN,
     };
     let (mut esq, mut en) = (0.0, 0usize);
     for o in &campaign.outcomes {
@@ -250,7 +251,13 @@ fn run_errors(
     let rms_force = (tsq / n.max(1) as f64).sqrt();
     let noise_n = cfg.daq.load_noise_counts * cfg.daq.load_n_per_count;
     let floor = noise_n / (cfg.daq.rate_hz / cfg.camera.fps).sqrt() / rms_force;
-    [(fsq / tsq).sqrt(), floor, (lsq / ln.max(1) as f64).sqrt()]
+    // No frame's length measured: NaN, not a perfect 0.
+    let length = if ln == 0 {
+        f64::NAN
+    } else {
+        (lsq / ln as f64).sqrt()
+    };
+    [(fsq / tsq).sqrt(), floor, length]
 }
 
 impl Table for RigScore {

@@ -15,6 +15,8 @@ use crate::recording::{self, Dataset};
 /// One thread count's figures.
 #[derive(Debug, Clone)]
 pub struct RunRow {
+    /// How the frames are held: `png` files, or an `ffv1` video.
+    pub frames_as: String,
     /// Rayon threads.
     pub threads: usize,
     /// Frames in the campaign.
@@ -33,6 +35,13 @@ pub struct RunRow {
 impl Table for RunRow {
     const COLUMNS: &'static [Column<Self>] = &[
         Column {
+            csv: "frames_as",
+            head: "frames",
+            width: -6,
+            shown: Shown::Plain,
+            value: |r| r.frames_as.clone().into(),
+        },
+        Column {
             csv: "threads",
             head: "threads",
             width: 7,
@@ -41,7 +50,7 @@ impl Table for RunRow {
         },
         Column {
             csv: "frames",
-            head: "frames",
+            head: "count",
             width: 7,
             shown: Shown::Plain,
             value: |r| r.frames.into(),
@@ -116,6 +125,22 @@ pub fn command(data: &Path, out: &Path) -> anyhow::Result<()> {
         println!("{}", table::line(&r));
         rows.push(r);
     }
+    // The same frames as a lossless video: ffmpeg's decoding alone against
+    // the whole run (where ffmpeg is installed).
+    let video = scratch.path().join("ffv1");
+    let fps = Dataset::open(data)?.setup.camera.fps;
+    match super::codec::encode_campaign(data, &video, &super::codec::CODECS[0], fps) {
+        Ok(_) => {
+            for threads in [1, 2] {
+                let mut r =
+                    bench_run(&video, scratch.path(), threads, 5).map_err(anyhow::Error::msg)?;
+                r.frames_as = "ffv1".into();
+                println!("{}", table::line(&r));
+                rows.push(r);
+            }
+        }
+        Err(e) => eprintln!("no FFV1 rows: {e}"),
+    }
     let path = out.join("bench_run.csv");
     table::write_csv(&path, &rows)?;
     eprintln!("wrote {}", path.display());
@@ -168,6 +193,7 @@ pub fn bench_run(
         ratios.push(this_decode / this_run);
     }
     Ok(RunRow {
+        frames_as: "png".into(),
         threads,
         frames,
         decode_s,

@@ -112,12 +112,17 @@ pub fn command(data: &Path, out: &Path) -> anyhow::Result<()> {
 /// Read and decode every frame of `runs` with the pipeline's decoder, the
 /// runs in parallel as the pipeline measures them, and each run's frames
 /// in parallel within it: the floor a run's cost is held against.
+/// A video's pictures come from one ffmpeg process, in order.
 pub fn decode_all(runs: &[recording::RunFiles]) -> Result<(), String> {
     runs.par_iter()
-        .try_for_each(|r| {
-            (0..r.frame_count)
+        .try_for_each(|r| match &r.source {
+            recording::source::FrameSource::Video(v) => {
+                let mut pictures = v.stream()?;
+                (0..r.frame_count).try_for_each(|_| pictures.next_frame().map(|_| ()))
+            }
+            _ => (0..r.frame_count)
                 .into_par_iter()
-                .try_for_each(|k| recording::read_frame(r, k).map(|_| ()))
+                .try_for_each(|k| recording::read_frame(r, k).map(|_| ())),
         })
         .map_err(|e| e.to_string())
 }

@@ -289,7 +289,12 @@ fn decode_chunk(
         .zip(streamed)
         .map(|(k, streamed)| {
             let led_roi = setup.camera.led.roi;
-            let past_stop = st.plan.past_stop(k);
+            // A stack's page or a video's picture comes whole: traced
+            // past the stop too, where a file's first rows alone would be
+            // read (a late trace would read a video's picture again, all
+            // the pictures before it decoded once more).
+            let past_stop =
+                st.plan.past_stop(k) && matches!(files.source, FrameSource::Files { .. });
             let (mut frame, size, note, blank, cropped, hash) = match (&files.source, streamed) {
                 (_, Some(picture)) => whole(picture?, FrameNote::Grey, None),
                 (FrameSource::Stack(stack), None) => {

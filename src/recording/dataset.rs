@@ -2,7 +2,9 @@
 //! settings and frame files (numbered from 0 without gaps, one extension a
 //! run).
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
 
 use super::format::{layout, RunSettings, Setup};
 use super::frames::{check_rois, read_frame};
@@ -22,6 +24,30 @@ pub struct Dataset {
     /// The folders under `runs/`, sorted: run ids, and names that cannot
     /// be one (their runs fail in [`open_run`], saying why).
     pub run_ids: Vec<String>,
+    /// Each run's frames once found: a video is probed by ffprobe (which
+    /// reads the whole file to count its pictures), a stack's pages walked,
+    /// once a campaign, however often its run is opened.
+    sources: SourceCache,
+}
+
+/// Run folder -> its frames and their count, shared by a dataset's clones.
+#[derive(Debug, Clone, Default)]
+struct SourceCache(Arc<Mutex<BTreeMap<PathBuf, (FrameSource, usize)>>>);
+
+impl SourceCache {
+    /// The frames of the run in `dir`, found once (a failure is not kept:
+    /// it is said again where the run is opened).
+    fn find(&self, dir: &Path) -> Result<(FrameSource, usize), RecordingError> {
+        let known = self.0.lock().ok().and_then(|m| m.get(dir).cloned());
+        if let Some(found) = known {
+            return Ok(found);
+        }
+        let found = super::source::find(dir)?;
+        if let Ok(mut m) = self.0.lock() {
+            m.insert(dir.to_path_buf(), found.clone());
+        }
+        Ok(found)
+    }
 }
 
 impl Dataset {
@@ -52,6 +78,7 @@ impl Dataset {
             setup,
             setup_warnings,
             run_ids,
+            sources: SourceCache::default(),
         })
     }
 
@@ -173,7 +200,7 @@ pub fn open_run(dataset: &Dataset, id: &str) -> Result<RunFiles, RecordingError>
         ));
     }
     let mut warnings = warnings;
-    let (source, frame_count) = super::source::find(&dir)?;
+    let (source, frame_count) = dataset.sources.find(&dir)?;
     if let FrameSource::Video(v) = &source {
         warnings.extend(v.rate_warning(dataset.setup.camera.fps));
     }
