@@ -148,6 +148,28 @@ run, or a wrong configuration).")]
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
+    /// Campaigns side by side: their finished out folders read (never their
+    /// data), their dimensionless curves on one grid, the critical length
+    /// against kappa0 over the model's curve, a table and a report.
+    #[command(after_help = "\
+Exit status:
+  0  every folder was read and the study written
+  2  the study was written without some folders (not finished out folders, zeta null,
+     written by another version): each named on the closing lines
+  1  no study: no folder usable or --out inside one of them (nothing written),
+     or a file that could not be written (named; those before it are whole)
+
+Writes OUT/study.csv, OUT/master_curves.csv, OUT/critical_length_model.csv,
+OUT/figures/study_*.png and .svg, OUT/report.html. About a second.")]
+    Study {
+        /// Out folders of `spaghetti run` (each holding friction.json,
+        /// summary.csv, master_curves.csv and provenance.json).
+        #[arg(required = true)]
+        outs: Vec<PathBuf>,
+        /// Where the study goes (never inside one of the out folders).
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Simulate the lengthening elastica in dimensionless units, from t* = 1.
     Simulate(SimulateArgs),
 }

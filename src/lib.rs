@@ -32,6 +32,7 @@ pub mod results;
 pub mod simd;
 pub mod simulate;
 pub mod stats;
+pub mod study;
 pub mod synth;
 pub mod toml_file;
 pub mod validate;

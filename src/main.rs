@@ -91,6 +91,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             twins,
             seed,
         } => validate(&config, data, &out, twins, seed),
+        Command::Study { outs, out } => study(&outs, &out),
         Command::Simulate(args) => simulate_to(&args.params(), &args.out, args.shapes.as_deref()),
     }
 }
@@ -131,6 +132,23 @@ fn validate(
         println!("{line}");
     }
     Ok(if v.scores.iter().all(|s| s.1.is_ok()) {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(2)
+    })
+}
+
+/// `spaghetti study`: the campaigns read, the study written, its closing
+/// lines on stdout.
+fn study(outs: &[PathBuf], out: &Path) -> anyhow::Result<ExitCode> {
+    let progress = Bar::new();
+    let s = spaghetti::study::study(outs, out, &progress)?;
+    spaghetti::study::write::write(&s, out)?;
+    progress.finish();
+    for line in spaghetti::study::write::summary_lines(&s, out) {
+        println!("{line}");
+    }
+    Ok(if s.skipped.is_empty() {
         ExitCode::SUCCESS
     } else {
         ExitCode::from(2)

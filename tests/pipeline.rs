@@ -15,6 +15,9 @@ use spaghetti::synth::render::{LedLook, Scene, TankEdge, ViewLook};
 use spaghetti::synth::truth::Truth;
 use spaghetti::vision::{self, BackgroundMethod, TraceSettings, ViewSpec};
 
+mod common;
+use common::csv_rows;
+
 fn data_samples() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("data-samples")
 }
@@ -45,16 +48,6 @@ fn outputs() -> &'static (tempfile::TempDir, Counts) {
 
 fn out_dir() -> PathBuf {
     outputs().0.path().join("out")
-}
-
-fn csv_rows(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
-    let mut r = csv::Reader::from_path(path).unwrap();
-    let header = r.headers().unwrap().iter().map(String::from).collect();
-    let rows = r
-        .records()
-        .map(|x| x.unwrap().iter().map(String::from).collect())
-        .collect();
-    (header, rows)
 }
 
 #[test]

@@ -110,20 +110,7 @@ pub fn score_campaign(
     let period = 1.0 / cfg.camera.fps;
     let exposure_fraction = cfg.camera.exposure_s * cfg.camera.fps;
     let b = cfg.rig.bending_rigidity_n_mm2;
-    let (zeta_rel_err, zeta_covered, zeta_half_width) = match &campaign.friction {
-        Some(Ok(f)) => {
-            let [lo, hi] = f
-                .fit
-                .as_ref()
-                .map_or([f.zeta_pa_s; 2], |x| x.interval_95_pa_s);
-            (
-                f.zeta_pa_s / truth.zeta_pa_s - 1.0,
-                lo <= truth.zeta_pa_s && truth.zeta_pa_s <= hi,
-                (hi - lo) / 2.0 / f.zeta_pa_s,
-            )
-        }
-        _ => (f64::NAN, false, f64::NAN),
-    };
+    let (zeta_rel_err, zeta_covered, zeta_half_width) = zeta_errors(campaign, truth);
     let fastest = cfg.campaign.speeds_mm_s.iter().copied().fold(0.0, f64::max);
     let mut score = RigScore {
         seed,
@@ -221,6 +208,25 @@ pub fn score_campaign(
         score.energy_after_rms = (esq / en as f64).sqrt();
     }
     Ok(score)
+}
+
+/// zeta's relative error, whether its 95 % interval holds the truth, and
+/// the interval's half-width over zeta (NaN, false, NaN without zeta).
+fn zeta_errors(campaign: &Campaign, truth: &Truth) -> (f64, bool, f64) {
+    match &campaign.friction {
+        Some(Ok(f)) => {
+            let [lo, hi] = f
+                .fit
+                .as_ref()
+                .map_or([f.zeta_pa_s; 2], |x| x.interval_95_pa_s);
+            (
+                f.zeta_pa_s / truth.zeta_pa_s - 1.0,
+                lo <= truth.zeta_pa_s && truth.zeta_pa_s <= hi,
+                (hi - lo) / 2.0 / f.zeta_pa_s,
+            )
+        }
+        _ => (f64::NAN, false, f64::NAN),
+    }
 }
 
 /// A run's force error, its noise floor and its length error, as

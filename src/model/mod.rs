@@ -26,6 +26,19 @@ pub struct ModelSettings {
     pub drag_ratio: f64,
 }
 
+impl ModelSettings {
+    /// The settings `[simulation]` gives.
+    pub fn from_config(sim: &SimulationConfig) -> Self {
+        Self {
+            dt: sim.row_dt(),
+            tol: sim.tol(),
+            resolution: sim.resolution,
+            space: sim.space,
+            drag_ratio: sim.drag_ratio,
+        }
+    }
+}
+
 /// A simulated run.
 #[derive(Debug, Clone)]
 pub struct Model {
@@ -343,7 +356,7 @@ pub struct ModelComparison {
 }
 
 /// RMS over t* >= 1 of the master force* curve minus the model's (B/l^2).
-fn rms_difference(m: &Master, model: &Model) -> Option<f64> {
+pub fn rms_difference(m: &Master, model: &Model) -> Option<f64> {
     let curve: Curve = model.records.iter().map(|r| (r.time, r.force)).collect();
     let diffs: Vec<f64> = m
         .grid
@@ -369,13 +382,7 @@ pub fn compare(
         .filter_map(|p| p.scaled.critical_length_star())
         .collect();
     let (lc_mean, lc_std) = crate::stats::mean_std(&criticals);
-    let settings = ModelSettings {
-        dt: sim.row_dt(),
-        tol: sim.tol(),
-        resolution: sim.resolution,
-        space: sim.space,
-        drag_ratio: sim.drag_ratio,
-    };
+    let settings = ModelSettings::from_config(sim);
     let t_star_max = curves.t_star_max;
     // The model at the configured kappa0 and the kappa0 fit are
     // independent: run side by side (the result is the same on any number

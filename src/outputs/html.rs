@@ -37,7 +37,7 @@ pub(super) struct Page<'a> {
 }
 
 /// `YYYY-MM-DD HH:MM UTC` of the system clock.
-fn utc_now() -> String {
+pub(crate) fn utc_now() -> String {
     let secs = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0, |d| d.as_secs()) as i64;
@@ -300,7 +300,7 @@ fn absolute(path: &Path) -> String {
         .to_string()
 }
 
-fn escape(s: &str) -> String {
+pub(crate) fn escape(s: &str) -> String {
     s.replace('&', "&amp;")
         .replace('<', "&lt;")
         .replace('>', "&gt;")

@@ -8,7 +8,7 @@
 mod atomic;
 mod figures;
 mod folder;
-mod html;
+pub(crate) mod html;
 mod overlay;
 pub mod plot;
 pub mod tables;

@@ -99,6 +99,17 @@ pub fn pipeline_toml(dir: &Path, extra: &[&str]) -> String {
     path.display().to_string()
 }
 
+/// A CSV file's header and rows, as text.
+pub fn csv_rows(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
+    let mut r = csv::Reader::from_path(path).unwrap();
+    let header = r.headers().unwrap().iter().map(String::from).collect();
+    let rows = r
+        .records()
+        .map(|x| x.unwrap().iter().map(String::from).collect())
+        .collect();
+    (header, rows)
+}
+
 /// Rewrite the text file at `path` through `f`.
 pub fn edit(path: &Path, f: impl FnOnce(String) -> String) {
     let text = std::fs::read_to_string(path).unwrap();

@@ -94,6 +94,9 @@ pub struct Panel {
     /// The axes at one scale (a mm across is a mm down): shapes at their
     /// true aspect, the shorter axis widened about its data's centre.
     pub equal_aspect: bool,
+    /// Room left and right of the data, a fraction of its x span (points
+    /// at the ends drawn whole, not on the frame).
+    pub x_margin: f64,
 }
 
 /// Colour `i` of `n`, from dark blue to yellow (viridis-like).
@@ -277,6 +280,8 @@ pub fn draw_panel<DB: DrawingBackend>(
         range = equal_ranges(range, pw.max(10.0), ph.max(10.0));
     }
     let (x0, x1, y0, y1) = range;
+    let pad = panel.x_margin * (x1 - x0);
+    let (x0, x1) = (x0 - pad, x1 + pad);
     let mut chart = ChartBuilder::on(area)
         .caption(&panel.title, ("sans-serif", 20))
         .margin(12)
