@@ -202,39 +202,14 @@ fn predict(
     ratio: f64,
     spread: f64,
 ) -> anyhow::Result<ExitCode> {
-    use spaghetti::model;
-    if spread >= ratio {
-        anyhow::bail!(
-            "--critical-ratio-spread {spread} is not below --critical-ratio {ratio}: \
-             the range's low end would be no length at all"
-        );
-    }
-    let (lo, hi) = (ratio - spread, ratio + spread);
-    match (critical_length_um, rigidity_n_um2) {
-        (Some(l), None) => {
-            // A longer critical ratio means a longer bending length for the
-            // same L_cr: a softer wire.
-            let b = |c| model::rigidity_for(l, zeta_u, c);
-            println!(
-                "bending rigidity B = (L / c)^3 zeta U = {:.4e} N um^2, {:.4e} to {:.4e} for c = {lo} to {hi}  \
-                 (L = {l} um, c = L_cr / l = {ratio} +/- {spread}, zeta U = {zeta_u:e} N/um)",
-                b(ratio),
-                b(hi),
-                b(lo)
-            );
-        }
-        (None, Some(b)) => {
-            let l = |c| model::critical_length_for(b, zeta_u, c);
-            println!(
-                "critical length L = c (B / (zeta U))^(1/3) = {:.4} um, {:.4} to {:.4} for c = {lo} to {hi}  \
-                 (B = {b:e} N um^2, c = L_cr / l = {ratio} +/- {spread}, zeta U = {zeta_u:e} N/um)",
-                l(ratio),
-                l(lo),
-                l(hi)
-            );
-        }
+    let given = match (critical_length_um, rigidity_n_um2) {
+        (Some(l), None) => spaghetti::model::Given::CriticalLengthUm(l),
+        (None, Some(b)) => spaghetti::model::Given::RigidityNUm2(b),
         _ => anyhow::bail!("give exactly one of --critical-length-um and --rigidity-n-um2"),
-    }
+    };
+    let answer =
+        spaghetti::model::predict(given, zeta_u, ratio, spread).map_err(anyhow::Error::msg)?;
+    println!("{answer}");
     Ok(ExitCode::SUCCESS)
 }
 

@@ -432,6 +432,52 @@ pub fn critical_length_for(b_n_um2: f64, zeta_u_n_per_um: f64, ratio: f64) -> f6
     ratio * (b_n_um2 / zeta_u_n_per_um).cbrt()
 }
 
+/// What `predict` is given.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Given {
+    /// A critical length (um): the rigidity is worked out.
+    CriticalLengthUm(f64),
+    /// A bending rigidity (N um^2): the critical length is worked out.
+    RigidityNUm2(f64),
+}
+
+/// `spaghetti predict`'s answer in words: the rigidity from a critical
+/// length or the inverse, with zeta U (N/um), at L_cr / l = `ratio` and
+/// over `ratio` +/- `spread`; refused when the spread reaches the ratio.
+pub fn predict(given: Given, zeta_u: f64, ratio: f64, spread: f64) -> Result<String, String> {
+    if spread >= ratio {
+        return Err(format!(
+            "--critical-ratio-spread {spread} is not below --critical-ratio {ratio}: \
+             the range's low end would be no length at all"
+        ));
+    }
+    let (lo, hi) = (ratio - spread, ratio + spread);
+    Ok(match given {
+        Given::CriticalLengthUm(l) => {
+            // A longer critical ratio means a longer bending length for the
+            // same L_cr: a softer wire.
+            let b = |c| rigidity_for(l, zeta_u, c);
+            format!(
+                "bending rigidity B = (L / c)^3 zeta U = {:.4e} N um^2, {:.4e} to {:.4e} for c = {lo} to {hi}  \
+                 (L = {l} um, c = L_cr / l = {ratio} +/- {spread}, zeta U = {zeta_u:e} N/um)",
+                b(ratio),
+                b(hi),
+                b(lo)
+            )
+        }
+        Given::RigidityNUm2(b) => {
+            let l = |c| critical_length_for(b, zeta_u, c);
+            format!(
+                "critical length L = c (B / (zeta U))^(1/3) = {:.4} um, {:.4} to {:.4} for c = {lo} to {hi}  \
+                 (B = {b:e} N um^2, c = L_cr / l = {ratio} +/- {spread}, zeta U = {zeta_u:e} N/um)",
+                l(ratio),
+                l(lo),
+                l(hi)
+            )
+        }
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
