@@ -120,6 +120,23 @@ fn natural_curvature_is_not_read_as_a_tilt() {
         "after buckling at 360 mm/s: {:.1} % RMS over {n} frames; {refitted} frames fitted with all modes",
         100.0 * rms,
     );
+    // zeta from the slow runs, whose initial arc relaxes past 1 l (the
+    // force 2.5 % over zeta U L there) and bends before buckling: within
+    // 0.5 % and inside its interval (0.75 % low from the truth's own
+    // forces with those frames in).
+    let f = campaign.friction.as_ref().unwrap().as_ref().unwrap();
+    let [lo, hi] = f.fit.as_ref().unwrap().interval_95_pa_s;
+    let err = f.zeta_pa_s / truth.zeta_pa_s - 1.0;
+    eprintln!(
+        "zeta {:.4} Pa s ({:+.3} %), interval {lo:.4} to {hi:.4}",
+        f.zeta_pa_s,
+        100.0 * err
+    );
+    assert!(
+        err.abs() < 0.005 && lo <= truth.zeta_pa_s && truth.zeta_pa_s <= hi,
+        "{err} [{lo}, {hi}] against {}",
+        truth.zeta_pa_s
+    );
     assert!(n >= 8 && rms < 0.05, "{:.1} %", 100.0 * rms);
     assert!(refitted > 0);
 }

@@ -269,7 +269,9 @@ struct Candidates {
     speed_rel_se: f64,
     /// The window's first guess, `[0, half the critical length]` (mm).
     first_guess_mm: [f64; 2],
-    frames: Vec<(f64, f64, f64)>,
+    /// Per frame: time (s), length (mm), force (N), bending energy (N mm;
+    /// NaN where not measured).
+    frames: Vec<(f64, f64, f64, f64)>,
 }
 
 /// Fit zeta from the slow runs: every run at the slowest nominal speed (or
@@ -294,7 +296,12 @@ pub fn from_slow_runs(
     }
     let candidates = candidates_of(&chosen, cfg, &mut warnings);
     let limits = settle_window(&candidates, b_n_mm2, cfg).ok_or(FrictionError::TooFewFrames)?;
-    let points = window_points(&candidates, &limits);
+    let (points, bent) = window_points(&candidates, &limits, Some((b_n_mm2, cfg.max_length_l)));
+    if bent > 0 {
+        warnings.push(format!(
+            "{bent} frame(s) of the friction window left out as bent (bending energy over {SHAPE_FACTOR} times the window's median and {SHAPE_FLOOR_STAR} B/l: an initial arc relaxing, or the bend before buckling)"
+        ));
+    }
     let kept = without_outliers(&points);
     let outliers: usize = points
         .iter()
@@ -400,14 +407,15 @@ fn candidates_of(
             .peak
             .filter(|p| p.buckles)
             .map_or(f64::INFINITY, |p| p.time_s);
-        let frames: Vec<(f64, f64, f64)> = r
+        let frames: Vec<(f64, f64, f64, f64)> = r
             .run
             .frames
             .iter()
             .filter(|f| f.measurement.time_s >= cfg.min_time_s && f.measurement.time_s <= end_s)
             .filter_map(|f| {
                 let fm = &f.measurement;
-                Some((fm.time_s, fm.length_mm?, fm.force_n?))
+                let energy = f.energies.map_or(f64::NAN, |e| e.energy_n_mm);
+                Some((fm.time_s, fm.length_mm?, fm.force_n?, energy))
             })
             .collect();
         // First guess: half the critical length (or of the longest frame).
@@ -435,7 +443,9 @@ fn settle_window(
     let mut limits: Vec<[f64; 2]> = candidates.iter().map(|c| c.first_guess_mm).collect();
     let mut settled_once = false;
     for _ in 0..MAX_PASSES {
-        let points = window_points(candidates, &limits);
+        // The first guess is not from l: no frame is left out as bent.
+        let steady = settled_once.then_some((b_n_mm2, cfg.max_length_l));
+        let (points, _) = window_points(candidates, &limits, steady);
         let Some(zeta) = robust_slope(&points) else {
             break;
         };
@@ -476,23 +486,62 @@ fn window_times(candidates: &[Candidates], limits: &[[f64; 2]]) -> Vec<[f64; 2]>
         .collect()
 }
 
-/// The points of each run inside its length window `[lo, hi]` (mm).
-fn window_points(candidates: &[Candidates], limits: &[[f64; 2]]) -> Vec<Vec<Point>> {
-    candidates
+/// The points of each run inside its length window `[lo, hi]` (mm), and
+/// how many frames there were left out as bent: with `steady` (B in
+/// N mm^2 and the window's upper end in bending lengths, so that the
+/// window gives l), those whose bending energy is over
+/// [`SHAPE_FACTOR`] times the window's median and [`SHAPE_FLOOR_STAR`].
+fn window_points(
+    candidates: &[Candidates],
+    limits: &[[f64; 2]],
+    steady: Option<(f64, f64)>,
+) -> (Vec<Vec<Point>>, usize) {
+    let mut bent = 0;
+    let points = candidates
         .iter()
         .zip(limits)
         .map(|(c, [lo, hi])| {
-            c.frames
+            let inside: Vec<&(f64, f64, f64, f64)> = c
+                .frames
                 .iter()
                 .filter(|f| f.1 >= *lo && f.1 <= *hi)
+                .collect();
+            let most = steady.map_or(f64::INFINITY, |(b, max_l)| {
+                let energies: Vec<f64> = inside
+                    .iter()
+                    .map(|f| f.3)
+                    .filter(|e| e.is_finite())
+                    .collect();
+                let floor = SHAPE_FLOOR_STAR * b / (hi / max_l);
+                (SHAPE_FACTOR * crate::stats::median(&energies)).max(floor)
+            });
+            let kept: Vec<Point> = inside
+                .iter()
+                .filter(|f| f.3.is_nan() || f.3 <= most)
                 .map(|f| Point {
                     u_l_mm2_s: c.speed_mm_s * f.1,
                     force_n: f.2,
                 })
-                .collect()
+                .collect();
+            bent += inside.len() - kept.len();
+            kept
         })
-        .collect()
+        .collect();
+    (points, bent)
 }
+
+/// A frame of the friction window whose bending energy is more than this
+/// many times the window's median is not in the steady shape `C0 = zeta U
+/// L` describes: an initial arc relaxing just past 1 l (the force 2.5 %
+/// over zeta U L at 1.2 l, a curved campaign of kappa0 0.3-0.5 /l, seed 5)
+/// or the bend that precedes buckling (0.3 % under at 5 l). Left in, each
+/// run's own offset took them for a tilt: zeta 0.75 % low on that
+/// campaign's truth, 0.23 % with them out.
+const SHAPE_FACTOR: f64 = 2.0;
+/// Frames whose bending energy is under this (B/l) are never left out as
+/// bent: a straight wire's measured energy is noise, and under 0.001 B/l
+/// the force is within 0.1 % of zeta U L (the same campaign).
+const SHAPE_FLOOR_STAR: f64 = 1e-3;
 
 /// Each run's residuals about its own line of slope `zeta` (N).
 fn run_residuals(run: &[Point], zeta: f64) -> Vec<f64> {
