@@ -14,7 +14,10 @@ issues use:
 - bent frames (truth energy over 0.05 B/l): RMS relative energy error;
 - at the fastest speed, the frames between the true critical length and the
   stop: RMS relative energy error over all, and over those not flagged
-  `basis_limited`.
+  `basis_limited`;
+- the frames from 0.5 to 2 l (issue 30's curved-tip target), by quarter
+  bending length: RMS and mean relative energy error, mean absolute error
+  (B/l).
 
 The campaigns of issue 16's items 2 and 3 were made from data-samples'
 synth.toml: item 2 with `fps = 60.0`, `exposure_s = 0.0166666`,
@@ -48,6 +51,7 @@ def main(data, out):
     print(f"critical length: largest error {max(lcr) if lcr else math.nan:.3f} l over {len(lcr)} runs")
 
     straight, bent, after, after_unflagged = [], [], [], []
+    short = {}
     fastest = max(r["nominal_speed_mm_s"] for r in truth["runs"])
     for run in truth["runs"]:
         frames = {f["frame"]: f for f in run["frames"]}
@@ -65,6 +69,9 @@ def main(data, out):
                 straight.append(abs(e - e_true) * l / b)
             elif e_true * l / b > 0.05:
                 bent.append((e - e_true) / e_true)
+            if 0.5 <= length <= 2.0 and e_true > 0:
+                key = min(int((length - 0.5) / 0.25), 5)
+                short.setdefault(key, []).append(((e - e_true) / e_true, (e - e_true) * l / b))
             lcr_true = run["critical_length_star"]
             if (run["nominal_speed_mm_s"] == fastest and lcr_true and length > lcr_true
                     and f["time_s"] <= run["stop_time_s"]):
@@ -78,6 +85,13 @@ def main(data, out):
     print(f"bent frames: energy RMS relative error {100 * rms(bent):.1f} % over {len(bent)}")
     print(f"after buckling at {fastest:g} mm/s: {100 * rms(after):.1f} % RMS over {len(after)} frames, "
           f"{100 * rms(after_unflagged):.1f} % over the {len(after_unflagged)} not flagged basis_limited")
+    for key in sorted(short):
+        rel = [v[0] for v in short[key]]
+        print(f"  L {0.5 + 0.25 * key:.2f}-{0.75 + 0.25 * key:.2f} l: {len(rel)} frames, energy "
+              f"{100 * rms(rel):.1f} % RMS, mean {100 * sum(rel) / len(rel):+.1f} %, "
+              f"mean abs {sum(v[1] for v in short[key]) / len(rel):+.4f} B/l")
+    every = [v[0] for vs in short.values() for v in vs]
+    print(f"0.5-2 l: energy {100 * rms(every):.1f} % RMS over {len(every)} frames")
 
 
 if __name__ == "__main__":
