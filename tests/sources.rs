@@ -38,6 +38,12 @@ fn to_stack(run: &Path) {
 
 /// Replace `run`'s frames/ by a lossless FFV1 video at `rate` frames/s.
 fn to_video(run: &Path, rate: f64) {
+    to_video_with(run, rate, &["-c:v", "ffv1"]);
+}
+
+/// Replace `run`'s frames/ by a video at `rate` frames/s, encoded with
+/// ffmpeg's `codec` arguments.
+fn to_video_with(run: &Path, rate: f64, codec: &[&str]) {
     let status = Command::new("ffmpeg")
         .args([
             "-v",
@@ -48,7 +54,7 @@ fn to_video(run: &Path, rate: f64) {
             "-i",
         ])
         .arg(run.join("frames").join("frame_%06d.png"))
-        .args(["-c:v", "ffv1"])
+        .args(codec)
         .arg(run.join("video.mkv"))
         .status()
         .expect("these tests need ffmpeg on PATH (apt-get install -y ffmpeg)");
@@ -239,4 +245,47 @@ fn a_truncated_stack_keeps_its_whole_pages_and_says_so() {
             && m.contains(&format!("{} pages", n - 1)),
         "{m}"
     );
+}
+
+#[test]
+fn a_damaged_video_that_ffmpeg_conceals_is_said_in_the_run_s_message() {
+    // FFV1 at level 3 checks each slice's CRC: ffmpeg says so on its error
+    // stream and gives the picture all the same.
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    copy_dir(template(), &data);
+    let slow = data.join("runs").join(SLOW);
+    to_video_with(
+        &slow,
+        fps(),
+        &["-c:v", "ffv1", "-level", "3", "-slicecrc", "1"],
+    );
+    let path = slow.join("video.mkv");
+    let mut bytes = std::fs::read(&path).unwrap();
+    let mid = bytes.len() * 2 / 3;
+    for b in &mut bytes[mid..mid + 64] {
+        *b ^= 0x5a;
+    }
+    std::fs::write(&path, &bytes).unwrap();
+    let r = run(dir.path(), &data, "out", None);
+    let (_, m) = message(&r.out, SLOW);
+    assert!(
+        // Without ffmpeg's `[ffv1 @ 0x...]`, an address that changes from
+        // run to run.
+        m.contains("video.mkv: ffmpeg reported") && m.contains("CRC") && !m.contains(" @ 0x"),
+        "{m}\n{}",
+        r.stdout
+    );
+    // The same video undamaged: not a word.
+    let clean = dir.path().join("clean");
+    copy_dir(template(), &clean);
+    to_video_with(
+        &clean.join("runs").join(SLOW),
+        fps(),
+        &["-c:v", "ffv1", "-level", "3", "-slicecrc", "1"],
+    );
+    let r = run(dir.path(), &clean, "out-clean", None);
+    let (status, m) = message(&r.out, SLOW);
+    assert_eq!(status, "ok", "{m}");
+    assert!(!m.contains("ffmpeg reported"), "{m}");
 }

@@ -203,7 +203,7 @@ pub(super) fn stream_frames(
         }
         Ok(hashing.and_then(|h| h.join().ok()))
     })?;
-    drop(pictures);
+    warnings.extend(pictures.and_then(recording::video::VideoStream::finish));
     if let (Some(path), Some(Ok((bytes, blake3)))) = (container, hash) {
         st.hashes
             .push((path, recording::FileHash { bytes, blake3 }));

@@ -290,6 +290,44 @@ impl VideoStream {
     }
 }
 
+impl VideoStream {
+    /// What ffmpeg said on its error stream while it decoded the pictures
+    /// read, when it said anything and they did not end early (that is
+    /// said as undecodable frames): a damaged picture it concealed (FFV1 at
+    /// level 3 checks each slice's CRC) is given whole, so only its words
+    /// tell. `None` when it was silent.
+    pub fn finish(mut self) -> Option<String> {
+        if self.ended.is_some() {
+            return None;
+        }
+        // Pictures beyond the frames read are not wanted: a process still
+        // writing them is stopped.
+        drop(std::mem::replace(&mut self.rx, sync_channel(0).1));
+        if !matches!(self.child.try_wait(), Ok(Some(_))) {
+            let _ = self.child.kill();
+        }
+        let _ = self.child.wait();
+        let text = self.errors.take()?.join().ok()?;
+        // ffmpeg opens a line with `[decoder @ 0x...]`: an address that
+        // differs from run to run, left out so the message does not.
+        let lines: Vec<&str> = text
+            .lines()
+            .map(|l| match l.trim().split_once("] ") {
+                Some((tag, rest)) if tag.starts_with('[') && tag.contains(" @ ") => rest,
+                _ => l.trim(),
+            })
+            .filter(|l| !l.is_empty())
+            .collect();
+        let first = lines.first()?;
+        Some(format!(
+            "{}: ffmpeg reported {} problem(s) while decoding, the first: {first}; \
+             the pictures were used as it gave them (a damaged one may be wrong)",
+            self.video.path.display(),
+            lines.len()
+        ))
+    }
+}
+
 impl Drop for VideoStream {
     fn drop(&mut self) {
         // A run that stops reading early (it failed) must not leave ffmpeg
