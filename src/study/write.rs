@@ -254,7 +254,16 @@ fn report(study: &Study) -> String {
             escape(&against_model(study, i))
         ));
     }
-    h.push_str("</ul>\n<h2>Figures</h2>\n");
+    let m = &study.settings;
+    h.push_str(&format!(
+        "</ul>\n<p>The model: zeta_perp / zeta_par = {}, {} nodes per bending length ({:?}), {}; kappa0 at 1e-6 to 1 /l, {} points (critical_length_model.csv).</p>\n",
+        m.drag_ratio,
+        m.resolution,
+        m.space,
+        m.tol.map_or(format!("fixed steps of {} l/U", m.dt), |t| format!("adaptive steps to a local error of {t:e}")),
+        study.model_curve.len()
+    ));
+    h.push_str("<h2>Figures</h2>\n");
     let captions = [
         "Every campaign's mean force* against t* (thick) and the model at the campaign's fitted kappa0 (thin, the same colour).",
         "Every campaign's mean energy* against t* (thick) and the model at its fitted kappa0 (thin).",
