@@ -532,15 +532,13 @@ fn window_points(
 
 /// A frame of the friction window whose bending energy is more than this
 /// many times the window's median is not in the steady shape `C0 = zeta U
-/// L` describes: an initial arc relaxing just past 1 l (the force 2.5 %
-/// over zeta U L at 1.2 l, a curved campaign of kappa0 0.3-0.5 /l, seed 5)
-/// or the bend that precedes buckling (0.3 % under at 5 l). Left in, each
-/// run's own offset took them for a tilt: zeta 0.75 % low on that
-/// campaign's truth, 0.23 % with them out.
+/// L` describes (an initial arc relaxing just past 1 l, the bend that
+/// precedes buckling): left in, each run's own offset takes its force for
+/// a tilt of the line (docs/pipeline.md, friction, for the figures).
 const SHAPE_FACTOR: f64 = 2.0;
 /// Frames whose bending energy is under this (B/l) are never left out as
-/// bent: a straight wire's measured energy is noise, and under 0.001 B/l
-/// the force is within 0.1 % of zeta U L (the same campaign).
+/// bent: a straight wire's measured energy is noise, and a wire this
+/// little bent pulls at the nozzle as a straight one does.
 const SHAPE_FLOOR_STAR: f64 = 1e-3;
 
 /// Each run's residuals about its own line of slope `zeta` (N).
