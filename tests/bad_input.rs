@@ -9,7 +9,7 @@ use std::process::Command;
 use spaghetti::synth::{self, SynthConfig};
 
 mod common;
-use common::{copy_dir, edit, pipeline_toml, run_damaged, template, Outcome};
+use common::{copy_dir, edit, pipeline_toml, run_damaged, run_in, template, Outcome};
 
 const SLOW: &str = "u090_r01";
 const FAST: &str = "u360_r01";
@@ -525,23 +525,7 @@ fn fast_sample_run(damage: impl FnOnce(&Path)) -> Outcome {
         &samples.join("runs").join(FAST),
         &data.join("runs").join(FAST),
     );
-    damage(&data);
-    let out = dir.path().join("out");
-    let output = Command::new(env!("CARGO_BIN_EXE_spaghetti"))
-        .args(["run", "--config", &pipeline_toml(dir.path(), &[])])
-        .arg("--data")
-        .arg(&data)
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
-    Outcome {
-        code: output.status.code().unwrap_or(-1),
-        stdout: String::from_utf8_lossy(&output.stdout).into_owned(),
-        stderr: String::from_utf8_lossy(&output.stderr).into_owned(),
-        out,
-        _dir: dir,
-    }
+    run_in(dir, damage, &[])
 }
 
 #[test]

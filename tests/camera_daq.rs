@@ -5,10 +5,11 @@
 //! left and listed first with the LED between the views, a 24-bit DAQ, and
 //! mains hum on the load channel.
 
-use spaghetti::config::PipelineConfig;
-use spaghetti::pipeline::{self, Campaign, RunOutcome, Silent};
+mod common;
+use common::synth_and_run;
+use spaghetti::pipeline::{Campaign, RunOutcome};
 use spaghetti::synth::truth::Truth;
-use spaghetti::synth::{self, SynthConfig};
+use spaghetti::synth::SynthConfig;
 
 /// Data-samples' rig at 90 and 360 mm/s, one run each.
 fn base() -> SynthConfig {
@@ -20,16 +21,7 @@ fn base() -> SynthConfig {
 
 /// `cfg`'s campaign (seed 7) measured, with its truth.
 fn measured(cfg: &SynthConfig) -> (tempfile::TempDir, Truth, Campaign) {
-    let dir = tempfile::tempdir().unwrap();
-    let data = dir.path().join("campaign");
-    let truth = synth::write_campaign(cfg, 7, "test", &data, &Silent).unwrap();
-    let pc = PipelineConfig {
-        data,
-        out: dir.path().join("out"),
-        ..PipelineConfig::default()
-    };
-    let campaign = pipeline::run(&pc, &Silent).unwrap();
-    (dir, truth, campaign)
+    synth_and_run(cfg, 7)
 }
 
 /// What a campaign's measurement comes to against its truth: zeta's

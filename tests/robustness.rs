@@ -14,25 +14,12 @@
 
 use spaghetti::bench::robustness::{score_rig, RigScore};
 use spaghetti::bench::table;
-use spaghetti::config::PipelineConfig;
-use spaghetti::pipeline::{self, RunOutcome, Silent};
+use spaghetti::pipeline::{self, RunOutcome};
 use spaghetti::synth::truth::Truth;
-use spaghetti::synth::{self, SynthConfig};
+use spaghetti::synth::SynthConfig;
 
-/// `cfg`'s campaign made with `seed` in a temporary folder (kept while the
-/// first value lives), its truth, and the pipeline's run of it.
-fn synth_and_run(cfg: &SynthConfig, seed: u64) -> (tempfile::TempDir, Truth, pipeline::Campaign) {
-    let dir = tempfile::tempdir().unwrap();
-    let data = dir.path().join("campaign");
-    let truth = synth::write_campaign(cfg, seed, "test", &data, &Silent).unwrap();
-    let pc = PipelineConfig {
-        data,
-        out: dir.path().join("out"),
-        ..PipelineConfig::default()
-    };
-    let campaign = pipeline::run(&pc, &Silent).unwrap();
-    (dir, truth, campaign)
-}
+mod common;
+use common::synth_and_run;
 
 #[test]
 fn a_tilted_nozzle_is_measured_and_undone_before_the_fit() {

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 mod common;
-use common::{copy_dir, pipeline_toml, template};
+use common::{copy_dir, spaghetti_run, template, Outcome};
 
 const SLOW: &str = "u090_r01";
 const FAST: &str = "u360_r01";
@@ -68,40 +68,8 @@ fn fps() -> f64 {
     v["camera"]["fps"].as_float().unwrap()
 }
 
-struct Run {
-    code: i32,
-    stdout: String,
-    stderr: String,
-    out: PathBuf,
-}
-
-fn run(dir: &Path, data: &Path, name: &str, path: Option<&str>) -> Run {
-    let out = dir.join(name);
-    let mut c = Command::new(env!("CARGO_BIN_EXE_spaghetti"));
-    c.args(["run", "--config", &pipeline_toml(dir, &[])])
-        .arg("--data")
-        .arg(data)
-        .arg("--out")
-        .arg(&out);
-    if let Some(p) = path {
-        c.env("PATH", p);
-    }
-    let o = c.output().unwrap();
-    Run {
-        code: o.status.code().unwrap_or(-1),
-        stdout: String::from_utf8_lossy(&o.stdout).into_owned(),
-        stderr: String::from_utf8_lossy(&o.stderr).into_owned(),
-        out,
-    }
-}
-
-fn message(out: &Path, id: &str) -> (String, String) {
-    let mut r = csv::Reader::from_path(out.join("summary.csv")).unwrap();
-    r.records()
-        .map(|x| x.unwrap())
-        .find(|x| &x[0] == id)
-        .map(|x| (x[1].to_string(), x[2].to_string()))
-        .unwrap()
+fn run(dir: &Path, data: &Path, name: &str, path: Option<&str>) -> Outcome {
+    spaghetti_run(dir, data, name, &[], path)
 }
 
 #[test]
@@ -124,8 +92,9 @@ fn files_a_stack_and_a_lossless_video_give_the_same_bytes() {
         assert_eq!(r.code, 0, "{}", r.stderr);
     }
     for id in [SLOW, FAST] {
-        let series =
-            |r: &Run| std::fs::read(r.out.join("runs").join(id).join("timeseries.csv")).unwrap();
+        let series = |r: &Outcome| {
+            std::fs::read(r.out.join("runs").join(id).join("timeseries.csv")).unwrap()
+        };
         assert!(
             series(&a) == series(&b),
             "{id}: the stack's time series differs"
@@ -173,13 +142,13 @@ fn a_run_with_two_forms_or_none_fails_naming_what_it_found() {
     std::fs::remove_dir_all(slow.join("frames")).unwrap();
     let r = run(dir.path(), &data, "out", None);
     assert_eq!(r.code, 1, "{}", r.stdout);
-    let (status, m) = message(&r.out, FAST);
+    let (status, m) = r.row(FAST);
     assert_eq!(status, "failed");
     assert!(
         m.contains("2 forms") && m.contains("frames, video.avi"),
         "{m}"
     );
-    let (_, m) = message(&r.out, SLOW);
+    let (_, m) = r.row(SLOW);
     assert!(
         m.contains("no frames") && m.contains("frames.tif") && m.contains("video.<ext>"),
         "{m}"
@@ -196,7 +165,7 @@ fn without_ffmpeg_the_video_runs_fail_saying_how_to_install_it_and_the_others_go
     std::fs::create_dir(&empty).unwrap();
     let r = run(dir.path(), &data, "out", Some(empty.to_str().unwrap()));
     assert_eq!(r.code, 2, "{}", r.stderr);
-    let (status, m) = message(&r.out, FAST);
+    let (status, m) = r.row(FAST);
     assert_eq!(status, "failed");
     assert!(
         m.contains("video.mkv")
@@ -204,7 +173,7 @@ fn without_ffmpeg_the_video_runs_fail_saying_how_to_install_it_and_the_others_go
             && m.contains("apt-get install -y ffmpeg"),
         "{m}"
     );
-    assert_eq!(message(&r.out, SLOW).0, "ok");
+    assert_eq!(r.row(SLOW).0, "ok");
 }
 
 #[test]
@@ -215,7 +184,7 @@ fn a_container_rate_other_than_fps_is_named_with_both() {
     to_video(&data.join("runs").join(FAST), 25.0);
     let r = run(dir.path(), &data, "out", None);
     assert_eq!(r.code, 0, "{}", r.stderr);
-    let (status, m) = message(&r.out, FAST);
+    let (status, m) = r.row(FAST);
     assert_eq!(status, "ok");
     assert!(
         m.contains("frame rate is 25.0000 /s") && m.contains(&format!("fps {}", fps())),
@@ -237,7 +206,7 @@ fn a_truncated_stack_keeps_its_whole_pages_and_says_so() {
     // within the last page, its directory is lost.
     std::fs::write(&path, &bytes[..bytes.len() - 100]).unwrap();
     let r = run(dir.path(), &data, "out", None);
-    let (status, m) = message(&r.out, SLOW);
+    let (status, m) = r.row(SLOW);
     assert_eq!(status, "ok", "{m}");
     assert!(
         m.contains("frames.tif")
@@ -268,7 +237,7 @@ fn a_damaged_video_that_ffmpeg_conceals_is_said_in_the_run_s_message() {
     }
     std::fs::write(&path, &bytes).unwrap();
     let r = run(dir.path(), &data, "out", None);
-    let (_, m) = message(&r.out, SLOW);
+    let (_, m) = r.row(SLOW);
     assert!(
         // Without ffmpeg's `[ffv1 @ 0x...]`, an address that changes from
         // run to run.
@@ -285,7 +254,7 @@ fn a_damaged_video_that_ffmpeg_conceals_is_said_in_the_run_s_message() {
         &["-c:v", "ffv1", "-level", "3", "-slicecrc", "1"],
     );
     let r = run(dir.path(), &clean, "out-clean", None);
-    let (status, m) = message(&r.out, SLOW);
+    let (status, m) = r.row(SLOW);
     assert_eq!(status, "ok", "{m}");
     assert!(!m.contains("ffmpeg reported"), "{m}");
 }

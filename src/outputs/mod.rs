@@ -52,7 +52,7 @@ pub fn opt(x: Option<f64>) -> String {
 }
 
 /// A figure's error as an output error.
-fn plot_error(path: &Path, e: plot::PlotError) -> OutputError {
+pub(crate) fn plot_error(path: &Path, e: plot::PlotError) -> OutputError {
     match e {
         plot::PlotError::Output(o) => o,
         other => OutputError::Io {

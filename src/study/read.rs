@@ -228,7 +228,6 @@ fn json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T, ReadError> {
 
 #[derive(Deserialize)]
 struct ProvenanceFile {
-    crate_version: String,
     config: ConfigPart,
     #[serde(default)]
     inputs: Vec<InputPart>,
@@ -253,26 +252,21 @@ struct ComparisonPart {
     fitted_kappa0: Option<f64>,
 }
 
-/// `provenance.json`, refused when another version wrote it.
+/// `provenance.json`, refused when another version wrote it (its version
+/// read first: another version's layout may differ in any other field).
 fn provenance(path: &Path) -> Result<ProvenanceFile, ReadError> {
-    // The version first, from a file read loosely: another version's
-    // layout may differ in any other field.
-    #[derive(Deserialize)]
-    struct Version {
-        crate_version: String,
-    }
     let ours = env!("CARGO_PKG_VERSION");
-    let v: Version = json(path)?;
-    if v.crate_version != ours {
+    let value: serde_json::Value = json(path)?;
+    let theirs = value["crate_version"].as_str().unwrap_or("of no version");
+    if theirs != ours {
         return Err(ReadError::OtherVersion {
             path: path.to_path_buf(),
-            theirs: v.crate_version,
+            theirs: theirs.to_string(),
             ours,
         });
     }
-    let p: ProvenanceFile = json(path)?;
-    debug_assert_eq!(p.crate_version, ours);
-    Ok(p)
+    serde_json::from_value(value)
+        .map_err(|e| bad(path, format!("{e} (not as spaghetti run writes it)")))
 }
 
 struct FrictionPart {

@@ -8,7 +8,9 @@ use std::path::Path;
 
 use super::{figures, on_grid, Study, StudyCollapse, STAR_CURVES};
 use crate::outputs::html::{escape, utc_now};
-use crate::outputs::{num, opt, write_atomic, write_csv_fields, OutFolder, OutputError};
+use crate::outputs::{
+    num, opt, plot_error, write_atomic, write_csv_fields, OutFolder, OutputError,
+};
 
 /// `study.csv`'s header.
 pub const STUDY_HEADER: [&str; 13] = [
@@ -90,13 +92,7 @@ pub fn write(study: &Study, out: &Path) -> Result<(), OutputError> {
             .map(|&(k, lc)| vec![num(k), opt(lc)]),
     )?;
     let fig_dir = out.join("figures");
-    figures::write(study, &fig_dir).map_err(|e| match e {
-        crate::outputs::plot::PlotError::Output(o) => o,
-        other => OutputError::Io {
-            path: fig_dir.clone(),
-            source: std::io::Error::other(other.to_string()),
-        },
-    })?;
+    figures::write(study, &fig_dir).map_err(|e| plot_error(&fig_dir, e))?;
     let html = report(study);
     write_atomic(&out.join("report.html"), |w| w.write_all(html.as_bytes()))
 }

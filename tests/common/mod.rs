@@ -38,13 +38,14 @@ pub fn copy_dir(from: &Path, to: &Path) {
 }
 
 /// What `spaghetti run` did on a campaign: its exit status, what it
-/// printed, and where its outputs are (the temporary folder kept with it).
+/// printed, and where its outputs are (with the temporary folder that holds
+/// them, when the run made its own).
 pub struct Outcome {
     pub code: i32,
     pub stdout: String,
     pub stderr: String,
     pub out: PathBuf,
-    pub _dir: tempfile::TempDir,
+    pub _dir: Option<tempfile::TempDir>,
 }
 
 impl Outcome {
@@ -67,29 +68,51 @@ impl Outcome {
     }
 }
 
-/// Copy the template campaign, damage it, run `spaghetti run` on it with a
-/// pipeline.toml of `extra` lines.
-pub fn run_damaged(damage: impl FnOnce(&Path), extra: &[&str]) -> Outcome {
-    let dir = tempfile::tempdir().unwrap();
-    let data = dir.path().join("data");
-    copy_dir(template(), &data);
-    damage(&data);
-    let out = dir.path().join("out");
-    let output = std::process::Command::new(env!("CARGO_BIN_EXE_spaghetti"))
-        .args(["run", "--config", &pipeline_toml(dir.path(), extra)])
+/// `spaghetti run` on `data` into `dir/<name>`, with a pipeline.toml of
+/// `extra` lines in `dir`, and `PATH` set to `path` when given.
+pub fn spaghetti_run(
+    dir: &Path,
+    data: &Path,
+    name: &str,
+    extra: &[&str],
+    path: Option<&str>,
+) -> Outcome {
+    let out = dir.join(name);
+    let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_spaghetti"));
+    c.args(["run", "--config", &pipeline_toml(dir, extra)])
         .arg("--data")
-        .arg(&data)
+        .arg(data)
         .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
+        .arg(&out);
+    if let Some(p) = path {
+        c.env("PATH", p);
+    }
+    let output = c.output().unwrap();
     Outcome {
         code: output.status.code().unwrap_or(-1),
         stdout: String::from_utf8_lossy(&output.stdout).into_owned(),
         stderr: String::from_utf8_lossy(&output.stderr).into_owned(),
         out,
-        _dir: dir,
+        _dir: None,
     }
+}
+
+/// Run `spaghetti run` on the campaign `dir/data`, after `damage`, with a
+/// pipeline.toml of `extra` lines; the outcome keeps `dir`.
+pub fn run_in(dir: tempfile::TempDir, damage: impl FnOnce(&Path), extra: &[&str]) -> Outcome {
+    let data = dir.path().join("data");
+    damage(&data);
+    let mut outcome = spaghetti_run(dir.path(), &data, "out", extra, None);
+    outcome._dir = Some(dir);
+    outcome
+}
+
+/// Copy the template campaign, damage it, run `spaghetti run` on it with a
+/// pipeline.toml of `extra` lines.
+pub fn run_damaged(damage: impl FnOnce(&Path), extra: &[&str]) -> Outcome {
+    let dir = tempfile::tempdir().unwrap();
+    copy_dir(template(), &dir.path().join("data"));
+    run_in(dir, damage, extra)
 }
 
 /// A pipeline.toml with the defaults plus `extra` lines, in `dir`.
@@ -114,4 +137,27 @@ pub fn csv_rows(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
 pub fn edit(path: &Path, f: impl FnOnce(String) -> String) {
     let text = std::fs::read_to_string(path).unwrap();
     std::fs::write(path, f(text)).unwrap();
+}
+
+/// `cfg`'s campaign made with `seed` in a temporary folder (kept while the
+/// first value lives), its truth, and the pipeline's run of it.
+pub fn synth_and_run(
+    cfg: &SynthConfig,
+    seed: u64,
+) -> (
+    tempfile::TempDir,
+    synth::truth::Truth,
+    spaghetti::pipeline::Campaign,
+) {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("campaign");
+    let truth =
+        synth::write_campaign(cfg, seed, "test", &data, &spaghetti::pipeline::Silent).unwrap();
+    let pc = spaghetti::config::PipelineConfig {
+        data,
+        out: dir.path().join("out"),
+        ..spaghetti::config::PipelineConfig::default()
+    };
+    let campaign = spaghetti::pipeline::run(&pc, &spaghetti::pipeline::Silent).unwrap();
+    (dir, truth, campaign)
 }
