@@ -34,7 +34,7 @@ use crate::campaign::friction::{self, FrictionReport};
 use crate::campaign::master;
 use crate::campaign::scaling::{self, Scales};
 use crate::config::{self, ConfigError, PipelineConfig};
-use crate::measure::{self, RunError};
+use crate::measure::{self, RunError, RunMeasurement};
 use crate::model::{self, ModelComparison};
 use crate::physics::{self, RunResult};
 pub use crate::progress::{Progress, Silent};
@@ -268,46 +268,82 @@ fn add_model(campaign: &mut Campaign, stage: ModelStage) {
     campaign.times.simulation_s = stage.seconds;
 }
 
-/// Measure and fit one run.
-pub fn process_run(
+/// Measure one run: its frames traced, its log read and synced, the
+/// dataset's warnings before its own.
+fn measure_run(
     dataset: &Dataset,
     run_id: &str,
     cfg: &PipelineConfig,
     progress: &dyn Progress,
-) -> Result<RunResult, RunError> {
+) -> Result<RunMeasurement, RunError> {
     let mut m = measure::measure_run(dataset, run_id, &cfg.measure, &|n| {
         progress.advance(n as u64)
     })?;
     let mut warnings = dataset.setup_warnings.clone();
     warnings.append(&mut m.warnings);
     m.warnings = warnings;
+    Ok(m)
+}
+
+/// Fit one measured run, the wire leaving the nozzle at `tilt_rad` (per
+/// view).
+fn fit_run(
+    m: RunMeasurement,
+    dataset: &Dataset,
+    cfg: &PipelineConfig,
+    tilt_rad: &[f64],
+) -> Result<RunResult, RunError> {
+    let run_dir = dataset.run_dir(&m.run_id);
     physics::fit_run(
         m,
         &dataset.setup,
         &cfg.modes,
         &cfg.measure.trace,
-        &dataset.run_dir(run_id),
+        &run_dir,
+        tilt_rad,
     )
 }
 
-/// Measure and fit every run in parallel.
+/// Measure and fit one run on its own: the nozzle's tilt from it alone.
+pub fn process_run(
+    dataset: &Dataset,
+    run_id: &str,
+    cfg: &PipelineConfig,
+    progress: &dyn Progress,
+) -> Result<RunResult, RunError> {
+    let m = measure_run(dataset, run_id, cfg, progress)?;
+    let tilt_rad = physics::nozzle_tilt(&[&m], &dataset.setup);
+    fit_run(m, dataset, cfg, &tilt_rad)
+}
+
+/// Measure every run in parallel, then the nozzle's tilt on all the runs
+/// measured (one nozzle, one camera), then fit every run with it.
 pub fn process_all(
     dataset: &Dataset,
     cfg: &PipelineConfig,
     progress: &dyn Progress,
 ) -> Vec<RunOutcome> {
-    dataset
+    let measured: Vec<Result<RunMeasurement, RunError>> = dataset
         .run_ids
         .par_iter()
-        .map(|id| match process_run(dataset, id, cfg, progress) {
-            Ok(r) => RunOutcome::Ok {
-                run: Box::new(r),
-                scaled: None,
+        .map(|id| measure_run(dataset, id, cfg, progress))
+        .collect();
+    let ok: Vec<&RunMeasurement> = measured.iter().filter_map(|m| m.as_ref().ok()).collect();
+    let tilt_rad = physics::nozzle_tilt(&ok, &dataset.setup);
+    measured
+        .into_par_iter()
+        .zip(&dataset.run_ids)
+        .map(
+            |(m, id)| match m.and_then(|m| fit_run(m, dataset, cfg, &tilt_rad)) {
+                Ok(r) => RunOutcome::Ok {
+                    run: Box::new(r),
+                    scaled: None,
+                },
+                Err(e) => RunOutcome::Failed {
+                    run_id: id.clone(),
+                    message: e.to_string(),
+                },
             },
-            Err(e) => RunOutcome::Failed {
-                run_id: id.clone(),
-                message: e.to_string(),
-            },
-        })
+        )
         .collect()
 }

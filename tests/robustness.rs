@@ -15,7 +15,7 @@
 use spaghetti::bench::robustness::{score_rig, RigScore};
 use spaghetti::bench::table;
 use spaghetti::pipeline::{self, RunOutcome};
-use spaghetti::synth::truth::Truth;
+use spaghetti::synth::truth::{FrameTruth, RunTruth, Truth};
 use spaghetti::synth::SynthConfig;
 
 mod common;
@@ -39,8 +39,8 @@ fn a_tilted_nozzle_is_measured_and_undone_before_the_fit() {
         };
         // The mirror view is mirrored: its columns run against z.
         let measured: Vec<f64> = run.nozzle_tilt_rad.iter().map(|a| a.to_degrees()).collect();
-        assert!((measured[0] - 3.0).abs() < 0.15, "{measured:?}");
-        assert!((measured[1] + 2.0).abs() < 0.15, "{measured:?}");
+        assert!((measured[0] - 3.0).abs() < 0.1, "{measured:?}");
+        assert!((measured[1] + 2.0).abs() < 0.1, "{measured:?}");
         let m = &run.measurement;
         assert!(m
             .warnings
@@ -92,7 +92,7 @@ fn natural_curvature_is_not_read_as_a_tilt() {
         let tilt: Vec<f64> = run.nozzle_tilt_rad.iter().map(|a| a.to_degrees()).collect();
         eprintln!("{}: tilt {tilt:?} deg", run.measurement.run_id);
         assert!(
-            tilt.iter().all(|a| a.abs() < 0.5),
+            tilt.iter().all(|a| a.abs() < 0.1),
             "{}: {tilt:?}",
             run.measurement.run_id
         );
@@ -126,15 +126,25 @@ fn natural_curvature_is_not_read_as_a_tilt() {
     );
     assert!(n >= 8 && rms < 0.05, "{:.1} %", 100.0 * rms);
     assert!(refitted > 0);
+    // Past 1.25 l the synthetic wire has let its arc go (0.001 to 0.007
+    // B/l), and a tilt a fraction of a degree off is a fifth of such an
+    // energy (the nozzle is upright here). A tilt measured run by run on
+    // the rows nearest the nozzle and turned back whatever its noise failed
+    // this (docs/benchmarks.md, session 17).
+    let (rms, n) = energy_between(&campaign, &truth, 1.25, 2.0);
+    eprintln!(
+        "1.25 to 2 l: energy {:.1} % RMS over {n} frames",
+        100.0 * rms
+    );
+    assert!(n >= 10 && rms < 0.10, "{:.1} %", 100.0 * rms);
 }
 
-/// The RMS relative energy error over the frames of the runs at
-/// `speed_mm_s` between their true critical length and their stop, and
-/// how many frames.
-fn energy_after_buckling(
+/// The RMS relative energy error over every run's frames that `keep`
+/// takes (the run's truth, the frame's), and how many frames.
+fn energy_rms(
     campaign: &pipeline::Campaign,
     truth: &Truth,
-    speed_mm_s: f64,
+    keep: impl Fn(&RunTruth, &FrameTruth) -> bool,
 ) -> (f64, usize) {
     let mut errors = Vec::new();
     for o in &campaign.outcomes {
@@ -146,23 +156,41 @@ fn energy_after_buckling(
             .iter()
             .find(|t| t.run_id == run.measurement.run_id)
             .unwrap();
-        let Some(lcr) = t.critical_length_star else {
-            continue;
-        };
         for f in &run.frames {
             let (Some(e), ft) = (f.energies, &t.frames[f.measurement.index]) else {
                 continue;
             };
-            if t.nominal_speed_mm_s == speed_mm_s
-                && ft.length_mm > lcr * t.bending_length_mm
-                && ft.time_s <= t.stop_time_s
-            {
+            if keep(t, ft) {
                 errors.push(e.energy_n_mm / ft.energy_n_mm - 1.0);
             }
         }
     }
     let rms = (errors.iter().map(|e| e * e).sum::<f64>() / errors.len() as f64).sqrt();
     (rms, errors.len())
+}
+
+/// [`energy_rms`] over the frames of the runs at `speed_mm_s` between
+/// their true critical length and their stop.
+fn energy_after_buckling(
+    campaign: &pipeline::Campaign,
+    truth: &Truth,
+    speed_mm_s: f64,
+) -> (f64, usize) {
+    energy_rms(campaign, truth, |t, f| {
+        t.critical_length_star.is_some_and(|lcr| {
+            t.nominal_speed_mm_s == speed_mm_s
+                && f.length_mm > lcr * t.bending_length_mm
+                && f.time_s <= t.stop_time_s
+        })
+    })
+}
+
+/// [`energy_rms`] over the frames between `lo` and `hi` bending lengths
+/// long.
+fn energy_between(campaign: &pipeline::Campaign, truth: &Truth, lo: f64, hi: f64) -> (f64, usize) {
+    energy_rms(campaign, truth, |t, f| {
+        (lo..=hi).contains(&(f.length_mm / t.bending_length_mm))
+    })
 }
 
 #[test]

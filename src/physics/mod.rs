@@ -1,6 +1,6 @@
 //! From a run's measured centrelines to its physics: the 3-D geometry
-//! ([`geometry`]), cantilever modes ([`modes`]) fitted to each view
-//! ([`fit`]), the bending energy of the 3-D centreline ([`energy`]), and the
+//! ([`geometry`]), the nozzle's axis in each view ([`nozzle`]), cantilever
+//! modes ([`modes`]) fitted to each view ([`fit`]), the bending energy of the 3-D centreline ([`energy`]), and the
 //! rule that says whether a force history buckled ([`buckling`]).
 
 pub mod buckling;
@@ -8,6 +8,7 @@ pub mod energy;
 pub mod fit;
 pub mod geometry;
 pub mod modes;
+pub mod nozzle;
 
 use rayon::prelude::*;
 
@@ -17,6 +18,7 @@ use crate::recording::format::{Setup, View};
 use crate::vision::{TraceSettings, ViewTrace};
 use energy::Energies;
 use fit::{ModeChoice, ModeFit};
+pub use nozzle::{nozzle_tilt, tilt, untilt, TILT_WARN_DEG};
 
 /// One frame's physics: its measurement, the modes fitted to each view and
 /// the energy of the 3-D centreline they give.
@@ -69,8 +71,8 @@ pub struct RunResult {
     pub measurement: RunMeasurement,
     /// Every frame from time zero to the motor's stop.
     pub frames: Vec<FrameResult>,
-    /// The angle (rad) at which the wire leaves the nozzle in each view
-    /// ([`nozzle_tilt`]), undone before the mode fit.
+    /// The angle (rad) at which the wire leaves the nozzle in each view,
+    /// the campaign's ([`nozzle_tilt`]), undone before the mode fit.
     pub nozzle_tilt_rad: Vec<f64>,
 }
 
@@ -92,95 +94,6 @@ pub fn frame_physics(
     let caps = vec![modes.max_modes; f.traces.len()];
     let all_modes = vec![false; f.traces.len()];
     frame_physics_capped(f, setup, modes, rho_floor, &all_modes, &caps, tilt_rad)
-}
-
-/// Points `[x, y]` (mm from the nozzle) turned by `-angle` (rad): a wire
-/// leaving the nozzle at `angle` to x comes to leave it along x.
-/// [`tilt`] undoes it.
-pub fn untilt(points: &mut [[f64; 2]], angle: f64) {
-    if angle == 0.0 {
-        return;
-    }
-    let (s, c) = angle.sin_cos();
-    for p in points {
-        *p = [p[0] * c + p[1] * s, -p[0] * s + p[1] * c];
-    }
-}
-
-/// Points on the nozzle's axis turned back into the view's (mm): the
-/// inverse of [`untilt`].
-pub fn tilt(points: &mut [[f64; 2]], angle: f64) {
-    untilt(points, -angle);
-}
-
-/// A nozzle tilt beyond this (degrees) is named in the run's message.
-pub const TILT_WARN_DEG: f64 = 1.0;
-
-/// The fewest rows of wire a frame needs to take part in [`nozzle_tilt`].
-const TILT_MIN_ROWS: usize = 24;
-/// The rows nearest the nozzle that [`nozzle_tilt`] fits in each frame.
-const TILT_ROWS: usize = 80;
-/// Frames up to this fraction of the extrusion length take part in
-/// [`nozzle_tilt`]: the wire before any drag has bent it (a run buckles
-/// past about 7 bending lengths, beyond 30 % of any extrusion shorter than
-/// 23 of them).
-const TILT_MAX_FRACTION: f64 = 0.3;
-/// Frames taken, the shortest first, when none is that short.
-const TILT_FALLBACK_FRAMES: usize = 5;
-
-/// The angle (rad) at which the wire leaves the nozzle in each view: the
-/// median, over the run's frames shorter than `TILT_MAX_FRACTION` of the
-/// extrusion (at least `TILT_MIN_ROWS` rows), of the slope at the nozzle
-/// of `y = a x + b x^2 + c x^3` fitted through it on the `TILT_ROWS` rows
-/// nearest it. There the wire is its natural shape, an arc tangent to the
-/// nozzle's axis, whose curvature the `b` and `c` terms take up; a nozzle
-/// (or camera) tilted against the view's columns would otherwise read as
-/// curvature at the clamp. Zero where no frame qualifies.
-pub fn nozzle_tilt(frames: &[FrameMeasurement], setup: &Setup) -> Vec<f64> {
-    let views = &setup.camera.view;
-    let short_mm = TILT_MAX_FRACTION * setup.wire.extrusion_length_mm;
-    (0..views.len())
-        .map(|v| {
-            let mut usable: Vec<(f64, Vec<[f64; 2]>)> = frames
-                .iter()
-                .filter(|f| !f.flags.iter().any(|x| x.spoils_shape()))
-                .filter_map(|f| {
-                    let t = f.traces.get(v)?;
-                    t.tip_px?;
-                    let length = f.length_mm?;
-                    let near = &t.raw_points[..t.raw_points.len().min(TILT_ROWS)];
-                    (t.raw_points.len() >= TILT_MIN_ROWS)
-                        .then(|| (length, geometry::to_mm(&views[v], near)))
-                })
-                .collect();
-            usable.sort_by(|a, b| a.0.total_cmp(&b.0));
-            let short = usable.iter().filter(|u| u.0 <= short_mm).count();
-            let slopes: Vec<f64> = usable
-                .iter()
-                .take(short.max(TILT_FALLBACK_FRAMES))
-                .filter_map(|(_, pts)| slope_at_nozzle(pts))
-                .collect();
-            let median = crate::stats::median(&slopes);
-            if median.is_finite() {
-                median.atan()
-            } else {
-                0.0
-            }
-        })
-        .collect()
-}
-
-/// `a` of the least-squares `y = a x + b x^2 + c x^3` through the origin.
-fn slope_at_nozzle(pts: &[[f64; 2]]) -> Option<f64> {
-    let mut m = nalgebra::Matrix3::<f64>::zeros();
-    let mut r = nalgebra::Vector3::<f64>::zeros();
-    for &[x, y] in pts {
-        let row = nalgebra::Vector3::new(x, x * x, x * x * x);
-        m += row * row.transpose();
-        r += row * y;
-    }
-    let a = m.lu().solve(&r)?[0];
-    a.is_finite().then_some(a)
 }
 
 /// A view's traced rows as the fit takes them, `[x, w]` (mm, on the
@@ -299,10 +212,11 @@ fn frame_physics_capped(
         };
         // The views' arcs are projections of one: their curvature from
         // both views' amplitudes of the arc alone, and the views fitted
-        // again with it.
+        // again with it, whichever family the fit before chose (it chose
+        // against a parabola, which a tip turned by half a radian is not).
         let (mut fits, mut kappa) = fit_all(0.0);
         for _ in 0..ARC_ITERATIONS {
-            if kappa == 0.0 || !fits.iter().flatten().any(|f| f.arc_mm != 0.0) {
+            if kappa == 0.0 {
                 break;
             }
             (fits, kappa) = fit_all(kappa);
@@ -553,7 +467,8 @@ fn add_residual_curvature(
 }
 
 /// Fit every frame of a measured run (in parallel), traced by a tracer
-/// with settings `trace` (its smoothing correlates the rows' errors).
+/// with settings `trace` (its smoothing correlates the rows' errors), the
+/// wire leaving the nozzle at `tilt_rad` (per view, [`nozzle_tilt`]).
 /// Fails when no frame holds enough rows of wire for one mode: such a run
 /// says nothing.
 pub fn fit_run(
@@ -562,19 +477,12 @@ pub fn fit_run(
     modes: &ModesConfig,
     trace: &TraceSettings,
     run_dir: &std::path::Path,
+    tilt_rad: &[f64],
 ) -> Result<RunResult, RunError> {
     let rho_floor = fit::smoothing_correlation(f64::from(trace.smoothing_px));
     let frames: Vec<FrameMeasurement> = std::mem::take(&mut m.frames);
-    let tilt_rad = nozzle_tilt(&frames, setup);
-    for (v, t) in setup.camera.view.iter().zip(&tilt_rad) {
-        if t.abs().to_degrees() > TILT_WARN_DEG {
-            m.warnings.push(format!(
-                "the wire leaves the nozzle at {:.2} degrees to the columns of view `{}`: turned back before the mode fit (check the camera's alignment)",
-                t.to_degrees(),
-                v.name
-            ));
-        }
-    }
+    let tilt_rad = tilt_rad.to_vec();
+    m.warnings.extend(nozzle::warnings(&tilt_rad, setup));
     let mut results: Vec<FrameResult> = frames
         .into_par_iter()
         .map(|f| frame_physics(f, setup, modes, rho_floor, &tilt_rad))
