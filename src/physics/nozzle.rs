@@ -8,8 +8,8 @@
 //! early frames of every run and turned back before every frame's fit.
 //!
 //! Its error is the energy's: on a naturally curved wire's relaxed arc
-//! (0.001-0.007 B/l at 1.25-2 l) a tilt 0.2 degrees off was +20 % of its
-//! energy (docs/benchmarks.md, session 17). The tilt needs a long lever
+//! (0.001-0.007 B/l at 1.25-2 l) a tilt a fraction of a degree off is a
+//! fifth of the energy (docs/benchmarks.md, session 17). The tilt needs a long lever
 //! (a slope's standard error falls as the length to the power -3/2), so
 //! each early frame's slope at the nozzle is taken beside the frame's own
 //! clamped shape over its whole length; the frames are combined by their
@@ -71,7 +71,7 @@ const TILT_MAX_MODES: usize = 6;
 /// rows; the `TILT_FALLBACK_FRAMES` shortest when none is), the weighted
 /// median of each frame's [`frame_tilt`] by its inverse variance
 /// ([`combine`]). `None` where no frame qualifies.
-pub fn run_slopes(m: &RunMeasurement, setup: &Setup) -> Vec<Option<(f64, f64)>> {
+fn run_slopes(m: &RunMeasurement, setup: &Setup) -> Vec<Option<(f64, f64)>> {
     let views = &setup.camera.view;
     let short_mm = TILT_MAX_FRACTION * setup.wire.extrusion_length_mm;
     (0..views.len())
@@ -112,6 +112,7 @@ pub fn nozzle_tilt(runs: &[&RunMeasurement], setup: &Setup) -> Vec<f64> {
                 .iter()
                 .filter_map(|s| s.get(v).copied().flatten())
                 .collect();
+            // Each run's background is its own: nothing shared across runs.
             match combine(&per_run, usize::MAX) {
                 Some((slope, se)) if slope.abs() >= TILT_T_MIN * se => slope.atan(),
                 _ => 0.0,
@@ -243,7 +244,7 @@ fn correlation_inflation(residuals: &DVector<f64>) -> f64 {
 /// the arc of the curvature found and one mode more: a shape the criterion
 /// finds just short of the wire's leans on the slope, and one mode more is
 /// unbiased at the cost of noise, which the frames average.
-pub fn frame_tilt(points: &[[f64; 2]], tip_x: f64) -> Option<(f64, f64)> {
+fn frame_tilt(points: &[[f64; 2]], tip_x: f64) -> Option<(f64, f64)> {
     let first = slope_fit(points, tip_x, 0.0, None)?;
     let angle = first.slope.atan();
     let mut turned = points.to_vec();
