@@ -139,6 +139,28 @@ fn natural_curvature_is_not_read_as_a_tilt() {
     assert!(n >= 10 && rms < 0.10, "{:.1} %", 100.0 * rms);
 }
 
+#[test]
+fn a_curved_wire_shorter_than_its_bending_length_is_its_arc() {
+    // Issue 30's curved campaign (kappa0 0.3-0.5 /l, 90 to 360 mm/s, three
+    // repeats). Shorter than a bending length the wire is its natural arc,
+    // on 13 to 40 rows: BIC took modes for a few of those frames, which
+    // read 12 to 55 % low (half an arc's energy for the same deflection),
+    // and the frames from 0.5 to 1 l were 12 % RMS off.
+    let mut cfg = SynthConfig::default();
+    cfg.campaign.speeds_mm_s = vec![90.0, 180.0, 360.0];
+    cfg.campaign.repeats = 3;
+    cfg.campaign.kappa0_range = [0.3, 0.5];
+    let (_dir, truth, campaign) = synth_and_run(&cfg, 5);
+    let (short, n) = energy_between(&campaign, &truth, 0.5, 1.0);
+    let (all, n_all) = energy_between(&campaign, &truth, 0.5, 2.0);
+    eprintln!(
+        "0.5 to 1 l: energy {:.1} % RMS over {n} frames; 0.5 to 2 l: {:.1} % over {n_all}",
+        100.0 * short,
+        100.0 * all
+    );
+    assert!(n >= 20 && short < 0.08, "{:.1} %", 100.0 * short);
+}
+
 /// The RMS relative energy error over every run's frames that `keep`
 /// takes (the run's truth, the frame's), and how many frames.
 fn energy_rms(

@@ -142,6 +142,32 @@ fn arc_curvature(families: &[Option<fit::Families>]) -> f64 {
     (2.0 * sq.sqrt()).min(0.95 / longest)
 }
 
+/// Whether a frame's wire is shorter than its bending length, measured on
+/// the frame itself (`l = (B L / F)^(1/3)` from its force `F = zeta U L`):
+/// a wire drawn straight along its axis is bent only by its compression,
+/// which amplifies its natural shape by `1 / (1 - (L / L_c)^3)`, under
+/// 0.3 % a critical length of 7 l below; what such a frame shows is the
+/// wire's natural shape, which for a uniform natural curvature is the arc.
+/// There the frame takes the arc family whenever a view fitted it: on 13
+/// to 40 rows (3 to 10 independent) the arc and a mode are told apart by
+/// noise, and a mode, flat in curvature at its free end, has half an
+/// arc's energy for the same deflection.
+fn natural_shape(f: &FrameMeasurement, setup: &Setup) -> bool {
+    match (f.length_mm, f.force_n) {
+        (Some(len), Some(force)) => {
+            shorter_than_bending_length(len, force, setup.wire.bending_rigidity_n_mm2)
+        }
+        _ => false,
+    }
+}
+
+/// Whether `length_mm` is shorter than the bending length `(B L / F)^(1/3)`
+/// (mm) of a wire of rigidity `b_n_mm2` (N mm^2) pushed by `force_n` (N);
+/// false for a force or length not positive.
+fn shorter_than_bending_length(length_mm: f64, force_n: f64, b_n_mm2: f64) -> bool {
+    force_n > 0.0 && length_mm > 0.0 && length_mm < (b_n_mm2 * length_mm / force_n).cbrt()
+}
+
 /// [`frame_physics`] with at most `caps[v]` modes in view `v`, and all of
 /// them where `all_modes[v]`.
 fn frame_physics_capped(
@@ -154,6 +180,7 @@ fn frame_physics_capped(
     tilt_rad: &[f64],
 ) -> FrameResult {
     let blocked = f.flags.iter().any(|x| x.spoils_shape());
+    let natural = natural_shape(&f, setup);
     let fits: Vec<Option<ModeFit>> = if blocked {
         vec![None; f.centreline_mm.len()]
     } else {
@@ -197,8 +224,8 @@ fn frame_physics_capped(
                     })
                     .sum()
             };
-            let arc =
-                families.iter().flatten().any(|f| f.arc.is_some()) && total(true) < total(false);
+            let arc = families.iter().flatten().any(|f| f.arc.is_some())
+                && (natural || total(true) < total(false));
             let next = arc_curvature(&families);
             let fits = families
                 .into_iter()
@@ -503,4 +530,21 @@ pub fn fit_run(
         frames: results,
         nozzle_tilt_rad: tilt_rad,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::shorter_than_bending_length;
+
+    #[test]
+    fn the_bending_length_is_read_off_the_force() {
+        // B = 22 N mm^2, L = 10 mm: at 0.0022 N, l = (22 * 10 / 0.0022)^(1/3)
+        // = 46.4 mm; at 0.3 N, 9.02 mm; at 0.22 N exactly 10 mm.
+        assert!(shorter_than_bending_length(10.0, 0.0022, 22.0));
+        assert!(!shorter_than_bending_length(10.0, 0.3, 22.0));
+        assert!(shorter_than_bending_length(10.0, 0.219, 22.0));
+        assert!(!shorter_than_bending_length(10.0, 0.221, 22.0));
+        assert!(!shorter_than_bending_length(10.0, 0.0, 22.0));
+        assert!(!shorter_than_bending_length(0.0, 0.1, 22.0));
+    }
 }
