@@ -101,7 +101,7 @@ const GRID_POINTS: usize = 200;
 
 /// Collapse numbers of a campaign (dimensionless): RMS spread across runs
 /// over RMS mean, before and after scaling.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
 pub struct Collapse {
     /// Force against time in s.
     pub force_dimensional: Option<f64>,

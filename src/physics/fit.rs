@@ -122,7 +122,7 @@ impl ModeFit {
 /// `n` columns solves the leading `n x n` triangle of `R` against the first
 /// `n` entries of `Q^T w`, and its residual is the rest of `Q^T w` plus the
 /// part of `w` outside the columns' span.
-struct NestedFits {
+pub(crate) struct NestedFits {
     r: DMatrix<f64>,
     qtw: DVector<f64>,
     outside: f64,
@@ -135,7 +135,13 @@ impl NestedFits {
     /// pivot is 1: its standard error is that times the norm of the first
     /// row of the inverse of the leading triangle of R.
     fn first_stands_out(&self, amplitudes: &[f64], unit_se: f64, t_min: f64) -> bool {
-        let n = amplitudes.len();
+        amplitudes[0].abs() >= t_min * unit_se * self.first_row_norm(amplitudes.len())
+    }
+
+    /// The norm of the first row of the inverse of the leading `n x n`
+    /// triangle of R: the standard error of the first column's amplitude
+    /// in the fit on the first `n` columns, per unit of the rows' noise.
+    pub(crate) fn first_row_norm(&self, n: usize) -> f64 {
         // The first row of R^-1: solve z^T R = e1^T, forward along the columns.
         let mut z = vec![0.0; n];
         for j in 0..n {
@@ -143,11 +149,10 @@ impl NestedFits {
             let s: f64 = (0..j).map(|i| z[i] * self.r[(i, j)]).sum();
             z[j] = (e - s) / self.r[(j, j)];
         }
-        let norm = z.iter().map(|v| v * v).sum::<f64>().sqrt();
-        amplitudes[0].abs() >= t_min * unit_se * norm
+        z.iter().map(|v| v * v).sum::<f64>().sqrt()
     }
 
-    fn new(design: DMatrix<f64>, w: &DVector<f64>) -> Self {
+    pub(crate) fn new(design: DMatrix<f64>, w: &DVector<f64>) -> Self {
         let n = design.ncols();
         let qr = design.qr();
         // Q^T w by the Householder reflections themselves (forming Q cost
@@ -165,7 +170,7 @@ impl NestedFits {
 
     /// Amplitudes and residual sum of squares on the first `n` columns; `None`
     /// when those columns are not independent on the points.
-    fn solve(&self, n: usize) -> Option<(Vec<f64>, f64)> {
+    pub(crate) fn solve(&self, n: usize) -> Option<(Vec<f64>, f64)> {
         let mut x = vec![0.0; n];
         let scale = self.r[(0, 0)].abs();
         for i in (0..n).rev() {
@@ -393,13 +398,12 @@ fn effective_rows(
     let m_eff = match fits.solve(most) {
         Some((amps, _)) => {
             let r = w - design * DVector::from_column_slice(&amps);
-            let num: f64 = r.as_slice().windows(2).map(|p| p[0] * p[1]).sum();
-            let den: f64 = r.norm_squared();
-            let rho = if den > 0.0 {
-                measured = num / den;
-                measured.clamp(rho_floor.clamp(0.0, 0.95), 0.95)
-            } else {
-                0.0
+            let rho = match lag_one_correlation(r.as_slice()) {
+                Some(rho) => {
+                    measured = rho;
+                    measured.clamp(rho_floor.clamp(0.0, 0.95), 0.95)
+                }
+                None => 0.0,
             };
             if choice == ModeChoice::Bic {
                 (m as f64 * (1.0 - rho) / (1.0 + rho)).max(most as f64 + 2.0)
@@ -410,6 +414,14 @@ fn effective_rows(
         None => m as f64,
     };
     (m_eff, measured)
+}
+
+/// The lag-one correlation of neighbouring rows' residuals `r`; `None`
+/// for an exact fit.
+pub(crate) fn lag_one_correlation(r: &[f64]) -> Option<f64> {
+    let num: f64 = r.windows(2).map(|p| p[0] * p[1]).sum();
+    let den: f64 = r.iter().map(|v| v * v).sum();
+    (den > 0.0).then(|| num / den)
 }
 
 /// The arc comes with at most this many columns in all (it and two

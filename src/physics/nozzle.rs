@@ -20,7 +20,7 @@
 use nalgebra::{DMatrix, DVector};
 
 use crate::measure::RunMeasurement;
-use crate::physics::fit::{arc_shape, ROWS_PER_MODE};
+use crate::physics::fit::{arc_shape, lag_one_correlation, NestedFits, ROWS_PER_MODE};
 use crate::physics::modes::{self, MAX_MODES};
 use crate::recording::format::Setup;
 
@@ -194,39 +194,12 @@ fn weighted_median(values: &[(f64, f64)]) -> Option<f64> {
     None
 }
 
-/// Least squares of `w` on the columns of `a` by Householder QR: the
-/// coefficients, the residual sum of squares and R's inverse (the
-/// covariance is its product with its transpose, times the variance);
-/// `None` when the columns are not independent on the points.
-fn least_squares(a: DMatrix<f64>, w: &DVector<f64>) -> Option<(DVector<f64>, f64, DMatrix<f64>)> {
-    let (m, p) = a.shape();
-    let qr = a.qr();
-    let mut qtw = w.clone();
-    qr.q_tr_mul(&mut qtw);
-    let r = qr.r();
-    let scale = r[(0, 0)].abs();
-    // A NaN pivot fails too.
-    if (0..p).any(|i| r[(i, i)].abs().is_nan() || r[(i, i)].abs() <= 1e-10 * scale) {
-        return None;
-    }
-    let r_inv = r.try_inverse()?;
-    let coef = &r_inv * qtw.rows(0, p);
-    let rss = qtw.rows(p, m - p).norm_squared();
-    Some((coef, rss, r_inv))
-}
-
 /// How much rows' errors correlated as `residuals` are (lag-one
 /// correlation `rho`, at least 0, at most 0.95) inflate a least-squares
 /// variance: `(1 + rho) / (1 - rho)`, neighbouring rows counting as one
 /// (the tracer smooths over a row or two, and the lens blurs).
-fn correlation_inflation(residuals: &DVector<f64>) -> f64 {
-    let num: f64 = residuals.as_slice().windows(2).map(|p| p[0] * p[1]).sum();
-    let den = residuals.norm_squared();
-    let rho = if den > 0.0 {
-        (num / den).clamp(0.0, 0.95)
-    } else {
-        0.0
-    };
+fn correlation_inflation(residuals: &[f64]) -> f64 {
+    let rho = lag_one_correlation(residuals).map_or(0.0, |r| r.clamp(0.0, 0.95));
     (1.0 + rho) / (1.0 - rho)
 }
 
@@ -303,10 +276,13 @@ fn slope_fit(
         }
         a
     };
-    // The effective rows from the largest fit's residuals.
+    // The effective rows from the largest fit's residuals; its QR holds
+    // every fit with the arc, one without it every fit without.
     let largest = design(true, most);
-    let (coef, _, _) = least_squares(largest.clone(), &w)?;
-    let m_eff = (m as f64 / correlation_inflation(&(&w - largest * coef))).max(most as f64 + 4.0);
+    let with_arc = NestedFits::new(largest.clone(), &w);
+    let (coef, _) = with_arc.solve(largest.ncols())?;
+    let residual = &w - largest * DVector::from_vec(coef);
+    let m_eff = (m as f64 / correlation_inflation(residual.as_slice())).max(most as f64 + 4.0);
     let candidates: Vec<(bool, usize)> = match fixed {
         Some(k) => vec![(true, k.min(most))],
         None => [false, true]
@@ -314,14 +290,23 @@ fn slope_fit(
             .flat_map(|arc| (0..=most).map(move |k| (arc, k)))
             .collect(),
     };
+    let without_arc = fixed
+        .is_none()
+        .then(|| NestedFits::new(design(false, most), &w));
     let mut best: Option<(f64, SlopeFit)> = None;
     for (arc, modes) in candidates {
-        let a = design(arc, modes);
-        let p = a.ncols();
+        let Some(fits) = (if arc {
+            Some(&with_arc)
+        } else {
+            without_arc.as_ref()
+        }) else {
+            continue;
+        };
+        let p = 1 + usize::from(arc) + modes;
         if m <= p + 1 {
             continue;
         }
-        let Some((coef, rss, r_inv)) = least_squares(a, &w) else {
+        let Some((coef, rss)) = fits.solve(p) else {
             continue;
         };
         let bic = m_eff * (rss.max(1e-300) / m as f64).ln() + p as f64 * m_eff.ln();
@@ -335,7 +320,7 @@ fn slope_fit(
             };
             let fit = SlopeFit {
                 slope: coef[0],
-                se: (variance * r_inv.row(0).norm_squared()).sqrt(),
+                se: variance.sqrt() * fits.first_row_norm(p),
                 kappa_per_mm,
                 modes,
             };

@@ -16,7 +16,7 @@ pub mod write;
 
 use std::path::{Path, PathBuf};
 
-use crate::campaign::master::{self, Curve};
+use crate::campaign::master::{self, Collapse, Curve};
 use crate::config::SimulationConfig;
 use crate::model::{self, Model, ModelSettings};
 use crate::progress::Progress;
@@ -47,20 +47,6 @@ pub const STAR_CURVES: [&str; 2] = ["force_star_vs_time_star", "energy_star_vs_t
 /// The same quantities against dimensional time.
 pub const DIMENSIONAL_CURVES: [&str; 2] = ["force_n_vs_time_s", "energy_n_mm_vs_time_s"];
 
-/// The spread across campaigns of their mean curves: RMS spread over RMS
-/// mean (dimensionless), against time in s and against t*.
-#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
-pub struct StudyCollapse {
-    /// Force against time (s).
-    pub force_dimensional: Option<f64>,
-    /// Force* against t*.
-    pub force_dimensionless: Option<f64>,
-    /// Energy against time (s).
-    pub energy_dimensional: Option<f64>,
-    /// Energy* against t*.
-    pub energy_dimensionless: Option<f64>,
-}
-
 /// A study: the campaigns, the model and the collapse.
 #[derive(Debug, Clone)]
 pub struct Study {
@@ -83,8 +69,9 @@ pub struct Study {
     pub kappa0_intervals: Vec<[Option<f64>; 2]>,
     /// The common t* grid (l/U) of the dimensionless curves.
     pub grid: Vec<f64>,
-    /// The collapse across campaigns.
-    pub collapse: StudyCollapse,
+    /// The collapse across campaigns: the RMS spread of their mean curves
+    /// over their RMS mean, in a campaign's own terms.
+    pub collapse: Collapse,
 }
 
 /// Read `folders` and make the study written to `out`.
@@ -285,8 +272,8 @@ fn spread(campaigns: &[Finished], name: &str) -> Option<f64> {
 }
 
 /// The collapse across campaigns, before and after scaling.
-fn collapse(campaigns: &[Finished]) -> StudyCollapse {
-    StudyCollapse {
+fn collapse(campaigns: &[Finished]) -> Collapse {
+    Collapse {
         force_dimensional: spread(campaigns, DIMENSIONAL_CURVES[0]),
         force_dimensionless: spread(campaigns, STAR_CURVES[0]),
         energy_dimensional: spread(campaigns, DIMENSIONAL_CURVES[1]),

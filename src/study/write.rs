@@ -6,7 +6,8 @@
 
 use std::path::Path;
 
-use super::{figures, on_grid, Study, StudyCollapse, STAR_CURVES};
+use super::{figures, on_grid, Study, STAR_CURVES};
+use crate::campaign::master::Collapse;
 use crate::outputs::html::{escape, utc_now};
 use crate::outputs::{
     num, opt, plot_error, write_atomic, write_csv_fields, OutFolder, OutputError,
@@ -108,7 +109,7 @@ fn sci(x: Option<f64>) -> String {
 }
 
 /// The collapse in words: dimensional -> dimensionless, for force and energy.
-fn collapse_line(c: &StudyCollapse) -> String {
+fn collapse_line(c: &Collapse) -> String {
     format!(
         "collapse across campaigns (RMS spread over RMS mean of their mean curves, against time in s -> against t*): \
          force {} -> {}, energy {} -> {}",
