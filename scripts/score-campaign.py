@@ -17,7 +17,12 @@ issues use:
   `basis_limited`;
 - the frames from 0.5 to 2 l (issue 30's curved-tip target), by quarter
   bending length: RMS and mean relative energy error, mean absolute error
-  (B/l).
+  (B/l); then over all of them, and over those whose exposure misses the
+  simulator's first step (t* from 1 to 1 + dt, synth.toml's
+  `[simulation] dt`). There the initial arc, which no later state keeps,
+  relaxes within the step: a frame exposed across it blends shapes whose
+  energies differ up to fivefold, and no image holds the energy at its
+  centre.
 
 The campaigns of issue 16's items 2 and 3 were made from data-samples'
 synth.toml: item 2 with `fps = 60.0`, `exposure_s = 0.0166666`,
@@ -29,6 +34,7 @@ import csv
 import json
 import math
 import sys
+import tomllib
 
 
 def rms(values):
@@ -51,7 +57,13 @@ def main(data, out):
     print(f"critical length: largest error {max(lcr) if lcr else math.nan:.3f} l over {len(lcr)} runs")
 
     straight, bent, after, after_unflagged = [], [], [], []
-    short = {}
+    short, short_steady = {}, []
+    setup = tomllib.load(open(f"{data}/setup.toml", "rb"))
+    exposure = setup["camera"].get("exposure_s", 1.0 / setup["camera"]["fps"])
+    try:
+        dt = tomllib.load(open(f"{data}/synth.toml", "rb"))["simulation"]["dt"]
+    except (FileNotFoundError, KeyError):
+        dt = 0.05
     fastest = max(r["nominal_speed_mm_s"] for r in truth["runs"])
     for run in truth["runs"]:
         frames = {f["frame"]: f for f in run["frames"]}
@@ -72,6 +84,9 @@ def main(data, out):
             if 0.5 <= length <= 2.0 and e_true > 0:
                 key = min(int((length - 0.5) / 0.25), 5)
                 short.setdefault(key, []).append(((e - e_true) / e_true, (e - e_true) * l / b))
+                half = 0.5 * exposure * run["speed_mm_s"] / l
+                if length + half < 1.0 or length - half > 1.0 + dt:
+                    short_steady.append((e - e_true) / e_true)
             lcr_true = run["critical_length_star"]
             if (run["nominal_speed_mm_s"] == fastest and lcr_true and length > lcr_true
                     and f["time_s"] <= run["stop_time_s"]):
@@ -92,6 +107,8 @@ def main(data, out):
               f"mean abs {sum(v[1] for v in short[key]) / len(rel):+.4f} B/l")
     every = [v[0] for vs in short.values() for v in vs]
     print(f"0.5-2 l: energy {100 * rms(every):.1f} % RMS over {len(every)} frames")
+    print(f"0.5-2 l, exposure clear of the first step (t* 1 to {1 + dt:g}): energy "
+          f"{100 * rms(short_steady):.1f} % RMS over {len(short_steady)} frames")
 
 
 if __name__ == "__main__":

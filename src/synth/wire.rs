@@ -16,7 +16,7 @@
 //! After the stop the shape is frozen and the force decays with
 //! [`STOP_DECAY_S`].
 
-use crate::simulate::elastica::{THETA, X, Y};
+use crate::simulate::elastica::{KAPPA, THETA, X, Y};
 use crate::simulate::{self, BeamState, Scheme, SimError, SimParams, StepRecord};
 
 /// Time constant of the load cell's force drop after the motor stops (s).
@@ -158,8 +158,17 @@ impl WireMotion {
         scale * force_star * self.speed_fraction(t_s)
     }
 
-    /// Bending energy (N mm) of the wire at run time `t_s` (s). The
-    /// deformation is planar, so the 3-D curvature is the in-plane one.
+    /// Bending energy (N mm) of the wire [`Self::centreline`] draws at run
+    /// time `t_s` (s). The deformation is planar, so the 3-D curvature is
+    /// the in-plane one.
+    ///
+    /// Between two stored states the drawn wire is their blend, `(1 - w) a
+    /// + w b`, whose curvature is the blend of theirs: its energy is `(1 -
+    /// w) E_a + w E_b - w (1 - w) D`, with `D = 1/2 * integral of (kappa_a
+    /// - kappa_b)^2 ds`. `D` is second order in the states' difference and
+    /// negligible where the wire evolves smoothly, but not over the first
+    /// step, where the initial arc relaxes: there the blend of energies
+    /// alone overstated the drawn wire's energy, by 15 % at 0.4 /l.
     pub fn energy_n_mm(&self, t_s: f64) -> f64 {
         let scale = self.bending_rigidity_n_mm2 / self.bending_length_mm;
         let ts = self.t_star(t_s);
@@ -167,7 +176,9 @@ impl WireMotion {
             0.5 * self.kappa0_star.powi(2) * ts
         } else {
             let (n, w) = self.bracket(ts);
+            let (a, b) = (&self.states[n - 1], &self.states[n]);
             (1.0 - w) * self.records[n - 1].energy + w * self.records[n].energy
+                - w * (1.0 - w) * curvature_difference_energy(a, b)
         };
         scale * energy_star
     }
@@ -254,6 +265,42 @@ fn arc_point(kappa: f64, s: f64) -> [f64; 2] {
     } else {
         [ks.sin() / kappa, (1.0 - ks.cos()) / kappa]
     }
+}
+
+/// `1/2 * integral of (kappa_a - kappa_b)^2 ds` (B/l) from the nozzle to
+/// the farther tip, each state's curvature linear between its nodes and
+/// zero beyond its tip (where [`sample_state`] runs straight on). On the
+/// merged nodes the difference is linear on every interval, so the
+/// integral of its square, `h/3 (d0^2 + d0 d1 + d1^2)`, is exact.
+fn curvature_difference_energy(a: &BeamState, b: &BeamState) -> f64 {
+    let mut knots: Vec<f64> = a.s.iter().chain(&b.s).copied().collect();
+    knots.sort_by(f64::total_cmp);
+    knots.dedup();
+    knots
+        .windows(2)
+        .map(|k| {
+            let (s0, s1) = (k[0], k[1]);
+            let d0 = curvature_on(a, s0, s1, s0) - curvature_on(b, s0, s1, s0);
+            let d1 = curvature_on(a, s0, s1, s1) - curvature_on(b, s0, s1, s1);
+            0.5 * (s1 - s0) / 3.0 * (d0 * d0 + d0 * d1 + d1 * d1)
+        })
+        .sum()
+}
+
+/// A state's curvature (1/l) at `s` (l) on the interval `[s0, s1]` of a
+/// mesh holding its nodes: linear between nodes, zero on an interval beyond
+/// its tip (one-sided, so a tip curvature, the initial arc's, stays inside).
+fn curvature_on(state: &BeamState, s0: f64, s1: f64, s: f64) -> f64 {
+    let (sn, u) = (&state.s, &state.nodes);
+    if 0.5 * (s0 + s1) > sn[0] {
+        return 0.0;
+    }
+    // Nodes run from the tip (largest s) to the nozzle: the first node at
+    // or below s, and the one before it above.
+    let j = sn.partition_point(|&x| x > s).clamp(1, sn.len() - 1);
+    let (hi, lo) = (sn[j - 1], sn[j]);
+    let t = if hi > lo { (s - lo) / (hi - lo) } else { 0.0 };
+    (1.0 - t) * u[j][KAPPA] + t * u[j - 1][KAPPA]
 }
 
 /// Positions (l) at `s = i ds`, `i = 0..=n`, from the nozzle: cubic Hermite
@@ -354,6 +401,50 @@ mod tests {
             // The plane at 0.5 rad: z / y = tan 0.5 everywhere.
             let tip = c.last().unwrap();
             assert!((tip[2] - tip[1] * 0.5f64.tan()).abs() < 1e-9);
+        }
+    }
+
+    /// The energy the truth states is the drawn wire's: 1/2 * sum of
+    /// (turning angle / spacing)^2 * spacing along `centreline`, over the
+    /// first step (where the initial arc of 0.4 /l relaxes, and the blend of
+    /// the two states' energies read 15 % high at its middle) and later.
+    #[test]
+    fn energy_is_the_drawn_centrelines() {
+        let m = motion(90.0, 0.4);
+        let (l, b) = (m.bending_length_mm, m.bending_rigidity_n_mm2);
+        // The run time (s) at which the wire is t_star bending lengths long.
+        let time_at = |t_star: f64| {
+            let (mut lo, mut hi) = (0.0, m.stop_time_s);
+            for _ in 0..60 {
+                let mid = 0.5 * (lo + hi);
+                if m.length_mm(mid) / l < t_star {
+                    lo = mid;
+                } else {
+                    hi = mid;
+                }
+            }
+            0.5 * (lo + hi)
+        };
+        for t_star in [0.8, 1.01, 1.025, 1.04, 3.02] {
+            let t = time_at(t_star);
+            let c = m.centreline(t, 0.02);
+            let drawn: f64 = c
+                .windows(3)
+                .map(|w| {
+                    let d1: Vec<f64> = (0..3).map(|k| w[1][k] - w[0][k]).collect();
+                    let d2: Vec<f64> = (0..3).map(|k| w[2][k] - w[1][k]).collect();
+                    let norm = |d: &[f64]| d.iter().map(|x| x * x).sum::<f64>().sqrt();
+                    let (n1, n2) = (norm(&d1), norm(&d2));
+                    let cos = (0..3).map(|k| d1[k] * d2[k]).sum::<f64>() / (n1 * n2);
+                    let ds = 0.5 * (n1 + n2);
+                    0.5 * b * (cos.clamp(-1.0, 1.0).acos() / ds).powi(2) * ds
+                })
+                .sum();
+            let stated = m.energy_n_mm(t);
+            assert!(
+                (stated / drawn - 1.0).abs() < 0.005,
+                "t* {t_star}: stated {stated} N mm, drawn {drawn} N mm"
+            );
         }
     }
 }
