@@ -77,7 +77,8 @@ pub struct FrameTruth {
     pub force_n: f64,
     /// Extrusion force averaged over the frame's exposure (N).
     pub force_exposure_n: f64,
-    /// Bending energy of the 3-D centreline (N mm).
+    /// Bending energy (N mm) of the 3-D centreline drawn at the frame's
+    /// time (between two simulated states, of their blend).
     pub energy_n_mm: f64,
     /// Tip position `[x, y, z]` (mm).
     pub tip_mm: [f64; 3],

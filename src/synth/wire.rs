@@ -162,13 +162,14 @@ impl WireMotion {
     /// time `t_s` (s). The deformation is planar, so the 3-D curvature is
     /// the in-plane one.
     ///
-    /// Between two stored states the drawn wire is their blend, `(1 - w) a
-    /// + w b`, whose curvature is the blend of theirs: its energy is `(1 -
-    /// w) E_a + w E_b - w (1 - w) D`, with `D = 1/2 * integral of (kappa_a
-    /// - kappa_b)^2 ds`. `D` is second order in the states' difference and
-    /// negligible where the wire evolves smoothly, but not over the first
-    /// step, where the initial arc relaxes: there the blend of energies
-    /// alone overstated the drawn wire's energy, by 15 % at 0.4 /l.
+    /// Between two stored states the drawn wire is their blend,
+    /// `(1 - w) a + w b`, whose curvature is the blend of theirs. Its
+    /// energy is `(1 - w) E_a + w E_b - w (1 - w) D`, with
+    /// `D = 1/2 * integral of (kappa_a - kappa_b)^2 ds`, second order in
+    /// the states' difference: negligible where the wire evolves smoothly,
+    /// but not over the first step, where the initial arc relaxes. There
+    /// the blend of energies alone overstated the drawn wire's energy, by
+    /// 15 % at 0.4 /l.
     pub fn energy_n_mm(&self, t_s: f64) -> f64 {
         let scale = self.bending_rigidity_n_mm2 / self.bending_length_mm;
         let ts = self.t_star(t_s);
