@@ -22,7 +22,9 @@ issues use:
   `[simulation] dt`). There the initial arc, which no later state keeps,
   relaxes within the step: a frame exposed across it blends shapes whose
   energies differ up to fivefold, and no image holds the energy at its
-  centre.
+  centre. Of those, how many are within 1.96 of their `energy_se_n_mm`,
+  and the RMS error over those whose standard error is under 5 % of their
+  energy.
 
 The campaigns of issue 16's items 2 and 3 were made from data-samples'
 synth.toml: item 2 with `fps = 60.0`, `exposure_s = 0.0166666`,
@@ -57,7 +59,7 @@ def main(data, out):
     print(f"critical length: largest error {max(lcr) if lcr else math.nan:.3f} l over {len(lcr)} runs")
 
     straight, bent, after, after_unflagged = [], [], [], []
-    short, short_steady = {}, []
+    short, short_steady, short_se = {}, [], []
     setup = tomllib.load(open(f"{data}/setup.toml", "rb"))
     exposure = setup["camera"].get("exposure_s", 1.0 / setup["camera"]["fps"])
     try:
@@ -87,6 +89,9 @@ def main(data, out):
                 half = 0.5 * exposure * run["speed_mm_s"] / l
                 if length + half < 1.0 or length - half > 1.0 + dt:
                     short_steady.append((e - e_true) / e_true)
+                    if row.get("energy_se_n_mm"):
+                        se = float(row["energy_se_n_mm"])
+                        short_se.append(((e - e_true) / e_true, se / e_true, se < 0.05 * e))
             lcr_true = run["critical_length_star"]
             if (run["nominal_speed_mm_s"] == fastest and lcr_true and length > lcr_true
                     and f["time_s"] <= run["stop_time_s"]):
@@ -109,6 +114,11 @@ def main(data, out):
     print(f"0.5-2 l: energy {100 * rms(every):.1f} % RMS over {len(every)} frames")
     print(f"0.5-2 l, exposure clear of the first step (t* 1 to {1 + dt:g}): energy "
           f"{100 * rms(short_steady):.1f} % RMS over {len(short_steady)} frames")
+    if short_se:
+        covered = sum(1 for err, se, _ in short_se if abs(err) <= 1.96 * se)
+        sure = [err for err, _, small in short_se if small]
+        print(f"  within 1.96 standard errors: {covered} of {len(short_se)}; "
+              f"standard error under 5 %: {len(sure)} frames, energy {100 * rms(sure):.1f} % RMS")
 
 
 if __name__ == "__main__":

@@ -159,15 +159,52 @@ fn a_curved_wire_shorter_than_its_bending_length_is_its_arc() {
         100.0 * all
     );
     assert!(n >= 20 && short < 0.08, "{:.1} %", 100.0 * short);
+
+    // Each frame's energy carries its standard error from its rows' noise.
+    // From 0.5 to 2 l, away from the simulator's first step (t* 1 to 1 +
+    // dt, where the initial arc relaxes within an exposure: no picture
+    // holds the energy at its centre), 95 % of the errors should be within
+    // 1.96 of them (67 of 69 here); and where that error is under 5 % of
+    // the energy (61 of 69 frames: not the short ones at 360 mm/s, fitted
+    // on 10 to 13 rows a view, their error 18 to 27 %), the energy is
+    // within the issue's 5 % (2.4 % RMS here).
+    let half_exposure_mm = |t: &RunTruth| 0.5 * cfg.camera.exposure_s * t.speed_mm_s;
+    let clear = |t: &RunTruth, f: &FrameTruth| {
+        let (l, x) = (t.bending_length_mm, f.length_mm);
+        (0.5..=2.0).contains(&(x / l))
+            && ((x + half_exposure_mm(t)) / l < 1.0
+                || (x - half_exposure_mm(t)) / l > 1.0 + cfg.simulation.dt)
+    };
+    let frames = energy_errors(&campaign, &truth, clear);
+    let covered = frames.iter().filter(|(e, se)| e.abs() <= 1.96 * se).count();
+    let sure: Vec<f64> = frames
+        .iter()
+        .filter(|(e, se)| *se < 0.05 * (1.0 + e))
+        .map(|(e, _)| *e)
+        .collect();
+    let sure_rms = (sure.iter().map(|e| e * e).sum::<f64>() / sure.len() as f64).sqrt();
+    eprintln!(
+        "0.5 to 2 l clear of the first step: {covered} of {} within 1.96 standard errors; \
+         {:.1} % RMS over the {} whose standard error is under 5 %",
+        frames.len(),
+        100.0 * sure_rms,
+        sure.len()
+    );
+    assert!(frames.len() >= 50 && covered as f64 >= 0.9 * frames.len() as f64);
+    assert!(
+        sure.len() >= 40 && sure_rms < 0.05,
+        "{:.1} %",
+        100.0 * sure_rms
+    );
 }
 
-/// The RMS relative energy error over every run's frames that `keep`
-/// takes (the run's truth, the frame's), and how many frames.
-fn energy_rms(
+/// Every run's frames that `keep` takes: the energy's relative error and
+/// its relative standard error (both against the truth's energy).
+fn energy_errors(
     campaign: &pipeline::Campaign,
     truth: &Truth,
     keep: impl Fn(&RunTruth, &FrameTruth) -> bool,
-) -> (f64, usize) {
+) -> Vec<(f64, f64)> {
     let mut errors = Vec::new();
     for o in &campaign.outcomes {
         let RunOutcome::Ok { run, .. } = o else {
@@ -183,11 +220,25 @@ fn energy_rms(
                 continue;
             };
             if keep(t, ft) {
-                errors.push(e.energy_n_mm / ft.energy_n_mm - 1.0);
+                errors.push((
+                    e.energy_n_mm / ft.energy_n_mm - 1.0,
+                    e.energy_se_n_mm / ft.energy_n_mm,
+                ));
             }
         }
     }
-    let rms = (errors.iter().map(|e| e * e).sum::<f64>() / errors.len() as f64).sqrt();
+    errors
+}
+
+/// The RMS relative energy error over every run's frames that `keep`
+/// takes (the run's truth, the frame's), and how many frames.
+fn energy_rms(
+    campaign: &pipeline::Campaign,
+    truth: &Truth,
+    keep: impl Fn(&RunTruth, &FrameTruth) -> bool,
+) -> (f64, usize) {
+    let errors = energy_errors(campaign, truth, keep);
+    let rms = (errors.iter().map(|(e, _)| e * e).sum::<f64>() / errors.len() as f64).sqrt();
     (rms, errors.len())
 }
 

@@ -67,6 +67,31 @@ fn run_markers(p: &ScaledRun, window_s: Option<[f64; 2]>) -> Vec<Marker> {
     m
 }
 
+/// Each frame's energy with its 95 % interval (1.96 times
+/// `energy_se_n_mm` either side), in grey behind the energy's line.
+fn energy_bars(p: &ScaledRun) -> Series {
+    let (points, bars): (Vec<_>, Vec<_>) = p
+        .run
+        .frames
+        .iter()
+        .filter_map(|f| {
+            let e = f.energies?;
+            let half = 1.96 * e.energy_se_n_mm;
+            half.is_finite().then_some((
+                (f.measurement.time_s, e.energy_n_mm),
+                (e.energy_n_mm - half, e.energy_n_mm + half),
+            ))
+        })
+        .unzip();
+    Series {
+        label: Some("95 % interval from the rows' noise".into()),
+        colour: GREY,
+        width: 1,
+        points,
+        style: Style::ErrorBars(bars),
+    }
+}
+
 /// `runs/<id>/force_energy` and `runs/<id>/shapes`; `window_s` is the
 /// run's friction window (s), if zeta was fitted on it.
 pub(super) fn run_figures(
@@ -107,7 +132,10 @@ pub(super) fn run_figures(
                     title: format!("{id}: bending energy"),
                     x_label: "time (s)".into(),
                     y_label: "energy (N mm)".into(),
-                    series: vec![series(None, BLUE, 2, p.energy())],
+                    series: vec![
+                        energy_bars(p),
+                        series(Some("energy_n_mm".into()), BLUE, 2, p.energy()),
+                    ],
                     markers: run_markers(p, window_s),
                     ..Default::default()
                 },

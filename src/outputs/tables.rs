@@ -15,7 +15,7 @@ use crate::recording::InputFile;
 use crate::results::{RunOutcome, StageTimes};
 
 /// The contract's header of `timeseries.csv`, then ours.
-pub const TIMESERIES_HEADER: [&str; 15] = [
+pub const TIMESERIES_HEADER: [&str; 16] = [
     "frame",
     "time_s",
     "length_mm",
@@ -30,6 +30,7 @@ pub const TIMESERIES_HEADER: [&str; 15] = [
     "modes_front",
     "modes_mirror",
     "base_curvature_per_mm",
+    "energy_se_n_mm",
     "flag",
 ];
 
@@ -92,6 +93,7 @@ pub(super) fn timeseries(dest: Dest, path: &Path, p: &ScaledRun) -> Result<(), O
             mode(0),
             mode(1),
             opt(e.map(|e| e.base_curvature_per_mm)),
+            opt(e.map(|e| e.energy_se_n_mm).filter(|x| x.is_finite())),
             f.flag_text(),
         ]
     });

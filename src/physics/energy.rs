@@ -16,6 +16,8 @@
 //! modes and the residual's curvature over 12 rows either side +1.2 to
 //! -0.2 %.
 
+use nalgebra::DMatrix;
+
 use crate::physics::fit::ModeFit;
 use crate::physics::modes::{composite_gauss, MAX_MODES};
 
@@ -32,6 +34,9 @@ pub fn curvature(dy: f64, ddy: f64, dz: f64, ddz: f64) -> f64 {
 pub struct Energies {
     /// `B/2 * integral of kappa^2 ds` on the 3-D centreline (N mm).
     pub energy_n_mm: f64,
+    /// Its standard error (N mm) from the views' rows' noise (see
+    /// [`energy_standard_error`]); NaN when a view's fit has no covariance.
+    pub energy_se_n_mm: f64,
     /// The paper's `B/2 * integral of (y''^2 + z''^2) dx` (N mm).
     pub energy_paper_n_mm: f64,
     /// Arc length of the fitted centreline over `[0, x_T]` (mm).
@@ -183,12 +188,54 @@ fn energies_on(
     // its curvature several times noisier than inside.
     let [_, dy0, ddy0] = front.eval(0.0);
     let [_, dz0, ddz0] = mirror.eval(0.0);
+    let (energy, energy_paper) = (0.5 * b_n_mm2 * k, 0.5 * b_n_mm2 * paper);
+    let se_paper = energy_standard_error(&[front, mirror], x_t, panels, b_n_mm2);
     Energies {
-        energy_n_mm: 0.5 * b_n_mm2 * k,
-        energy_paper_n_mm: 0.5 * b_n_mm2 * paper,
+        energy_n_mm: energy,
+        // The 3-D energy's error in the small-slope energy's proportion.
+        energy_se_n_mm: if energy_paper > 0.0 {
+            se_paper * energy / energy_paper
+        } else {
+            se_paper
+        },
+        energy_paper_n_mm: energy_paper,
         arc_length_mm: arc,
         base_curvature_per_mm: curvature(dy0, ddy0, dz0, ddz0),
     }
+}
+
+/// The standard error (N mm) of the small-slope energy `B/2 * integral of
+/// (y''^2 + z''^2) dx` over `[0, x_t]` (mm) of `fits`' views, from their
+/// parameters' covariances. Each view's energy is the quadratic form
+/// `a^T Q a` of its parameters `a`, `Q = B/2 * integral of c c^T dx` with
+/// `c` the parameters' shapes' second derivatives, and for Gaussian `a` of
+/// covariance `C` its variance is `4 a^T Q C Q a + 2 tr(Q C Q C)`: the
+/// second term keeps a straight wire's error (its `a` near 0) from
+/// vanishing. The views' noises are independent. The error of the modes
+/// the fit left out (below their significance) is not in it. NaN when a
+/// view's fit has no covariance.
+pub fn energy_standard_error(fits: &[&ModeFit], x_t: f64, panels: usize, b_n_mm2: f64) -> f64 {
+    let mut variance = 0.0;
+    for fit in fits {
+        let (a, cov) = (fit.parameters(), &fit.covariance_mm2);
+        if a.is_empty() {
+            return f64::NAN;
+        }
+        let mut q = DMatrix::zeros(a.len(), a.len());
+        for (x, w) in composite_gauss(0.0, x_t, panels, ORDER) {
+            let c = fit.parameter_curvatures(x);
+            q += &c * c.transpose() * (0.5 * b_n_mm2 * w);
+        }
+        let qa = &q * &a;
+        let qc = &q * cov;
+        let quad = qa.dot(&(cov * &qa));
+        let trace = (&qc * &qc).trace();
+        // The fitted `a` holds the noise too: `E[a^T M a] = a^T M a + tr(M
+        // C)`, so `4 a^T QCQ a - 2 tr(QCQC)` is unbiased; it is at least
+        // the noise's own `2 tr(QCQC)`.
+        variance += (4.0 * quad - 2.0 * trace).max(2.0 * trace);
+    }
+    variance.max(0.0).sqrt()
 }
 
 #[cfg(test)]
@@ -223,6 +270,67 @@ mod tests {
             );
             assert!(
                 e.energy_n_mm < e.energy_paper_n_mm && e.energy_n_mm > 0.99 * e.energy_paper_n_mm
+            );
+        }
+    }
+
+    /// The energy's standard error against the scatter of the energy
+    /// itself over 1500 noisy copies of one wire (two modes a view, rows
+    /// 0.73 mm apart, 0.03 mm of independent noise, two modes fitted):
+    /// bent, where the error is the amplitudes' (`4 a^T Q C Q a`), and
+    /// straight, where it is the noise's own energy (`2 tr(QCQC)`).
+    #[test]
+    fn the_energy_standard_error_is_the_energys_scatter() {
+        use crate::physics::fit::{fit_modes_correlated, ModeChoice};
+        use crate::physics::modes::Mode;
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        let (x_t, b, sigma) = (40.0, 22.0, 0.03);
+        let (m1, m2) = (Mode::new(1), Mode::new(2));
+        let noise = Normal::new(0.0, sigma).unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        for (front_amps, mirror_amps) in [([0.9, -0.2], [0.4, 0.1]), ([0.0, 0.0], [0.0, 0.0])] {
+            let mut energies_seen = Vec::new();
+            let mut errors = Vec::new();
+            for _ in 0..1500 {
+                let mut view = |[a1, a2]: [f64; 2]| {
+                    let pts: Vec<[f64; 2]> = (1..=54)
+                        .map(|i| i as f64 * 0.73)
+                        .map(|x| {
+                            let xi = x / x_t;
+                            [
+                                x,
+                                a1 * m1.eval(xi)[0] + a2 * m2.eval(xi)[0] + noise.sample(&mut rng),
+                            ]
+                        })
+                        .collect();
+                    fit_modes_correlated(&pts, x_t, 2, ModeChoice::Fixed, 0.0).unwrap()
+                };
+                let (front, mirror) = (view(front_amps), view(mirror_amps));
+                let e = energies(&front, &mirror, b);
+                energies_seen.push(e.energy_n_mm);
+                errors.push(e.energy_se_n_mm);
+            }
+            let n = energies_seen.len() as f64;
+            let mean = energies_seen.iter().sum::<f64>() / n;
+            let scatter = (energies_seen
+                .iter()
+                .map(|e| (e - mean).powi(2))
+                .sum::<f64>()
+                / (n - 1.0))
+                .sqrt();
+            let stated = errors.iter().sum::<f64>() / n;
+            // Straight, the noise's own 2 tr(QCQC) is the floor each copy's
+            // estimate is held to: the mean over copies lies above it (1.3
+            // times here), on the safe side.
+            let band = if front_amps[0] == 0.0 {
+                0.95..1.4
+            } else {
+                0.9..1.1
+            };
+            assert!(
+                band.contains(&(stated / scatter)),
+                "amplitudes {front_amps:?}: standard error {stated} N mm, scatter {scatter} N mm"
             );
         }
     }

@@ -46,6 +46,10 @@ pub struct ModeFit {
     /// measured (NaN for an exact fit): the tracer's noise where the modes
     /// follow the shape, more where they cannot.
     pub residual_correlation: f64,
+    /// The covariance (mm^2) of the fit's parameters from the rows' noise:
+    /// the arc's amplitude first when the fit has the arc (then `modes() +
+    /// 1` parameters), then the modes' amplitudes.
+    pub covariance_mm2: DMatrix<f64>,
 }
 
 /// A circular arc of curvature `kappa` (1/mm) leaving the nozzle along the
@@ -115,6 +119,38 @@ impl ModeFit {
         }
         out
     }
+
+    /// The second derivative (1/mm per mm of amplitude) at `x` (mm) of each
+    /// parameter's shape, in [`Self::covariance_mm2`]'s order.
+    pub fn parameter_curvatures(&self, x_mm: f64) -> DVector<f64> {
+        let n = self.modes.len();
+        let x2 = self.x_tip_mm.powi(2);
+        let mut values = [[0.0; 3]; MAX_MODES];
+        let values = &mut values[..n];
+        modes::eval_all(&self.modes, x_mm / self.x_tip_mm, values);
+        let arc = self
+            .has_arc_parameter()
+            .then(|| arc_shape(x_mm, self.arc_kappa_per_mm)[2] / x2);
+        DVector::from_iterator(
+            self.covariance_mm2.nrows(),
+            arc.into_iter().chain(values.iter().map(|v| v[2] / x2)),
+        )
+    }
+
+    /// The fit's parameters in [`Self::covariance_mm2`]'s order (mm).
+    pub fn parameters(&self) -> DVector<f64> {
+        let arc = self.has_arc_parameter().then_some(self.arc_mm);
+        DVector::from_iterator(
+            self.covariance_mm2.nrows(),
+            arc.into_iter().chain(self.amplitudes.iter().copied()),
+        )
+    }
+
+    /// Whether the arc's amplitude is a fitted parameter (first in the
+    /// covariance).
+    fn has_arc_parameter(&self) -> bool {
+        self.covariance_mm2.nrows() == self.amplitudes.len() + 1
+    }
 }
 
 /// Nested least squares of `w` on the first `n` columns of `design`, for
@@ -150,6 +186,18 @@ impl NestedFits {
             z[j] = (e - s) / self.r[(j, j)];
         }
         z.iter().map(|v| v * v).sum::<f64>().sqrt()
+    }
+
+    /// The covariance (mm^2) of the amplitudes of the fit on the first `n`
+    /// columns, for rows of independent noise of variance `noise` (mm^2):
+    /// `noise R_n^-1 R_n^-T` (empty when the triangle is singular).
+    fn covariance(&self, n: usize, noise: f64) -> DMatrix<f64> {
+        let r = self.r.view((0, 0), (n, n));
+        r.solve_upper_triangular(&DMatrix::identity(n, n))
+            .map_or_else(
+                || DMatrix::zeros(0, 0),
+                |inv| &inv * inv.transpose() * noise,
+            )
     }
 
     pub(crate) fn new(design: DMatrix<f64>, w: &DVector<f64>) -> Self {
@@ -341,6 +389,7 @@ fn fit_significant(
             rms_mm: (c.rss / m as f64).sqrt(),
             points: m,
             residual_correlation: c.measured_correlation,
+            covariance_mm2: c.covariance,
         };
         (fit, c.score)
     };
@@ -444,6 +493,8 @@ struct Candidates {
     measured_correlation: f64,
     /// The effective number of independent rows the score counted.
     m_eff: f64,
+    /// The amplitudes' covariance (mm^2).
+    covariance: DMatrix<f64>,
 }
 
 impl Candidates {
@@ -514,9 +565,13 @@ impl Candidates {
             }
         }
         let n = amplitudes.len();
+        // The rows' noise from the residual, inflated by their correlation
+        // (`m / m_eff`), as the significance tests take it.
+        let noise_mm2 = rss / (m - n).max(1) as f64 * m as f64 / m_eff;
         Some(Self {
             arc,
             score: score(n, rss),
+            covariance: fits.covariance(n, noise_mm2),
             amplitudes,
             rss,
             measured_correlation: measured,
