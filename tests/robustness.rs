@@ -308,7 +308,7 @@ fn random_rigs_meet_the_targets() {
     // their 95 % says.
     let dir = tempfile::tempdir().unwrap();
     eprintln!("{}", table::header::<RigScore>());
-    let (mut zeta_covered, mut critical) = (0, [0usize, 0usize]);
+    let (mut zeta_covered, mut critical, mut energy) = (0, [0usize, 0usize], [0usize, 0usize]);
     let rigs = 8;
     for seed in 1..=rigs {
         let s = score_rig(seed, dir.path()).unwrap();
@@ -357,6 +357,10 @@ fn random_rigs_meet_the_targets() {
             critical[0] + s.critical_covered[0],
             critical[1] + s.critical_covered[1],
         ];
+        energy = [
+            energy[0] + s.energy_covered[0],
+            energy[1] + s.energy_covered[1],
+        ];
         let _ = std::fs::remove_dir_all(dir.path().join(format!("rig{seed}")));
     }
     // 95 % intervals: on 8 rigs, 7 hold the truth or it is a 1-in-20 draw;
@@ -370,5 +374,15 @@ fn random_rigs_meet_the_targets() {
         "critical lengths' intervals held the truth {} of {} times",
         critical[0],
         critical[1]
+    );
+    // The bent frames' energies (over 0.005 B/l, before the stop, not
+    // basis_limited) within 1.96 of their standard errors: 57 of 65 here
+    // (88 %), short of 95 % by what the error leaves out, the modes below
+    // their significance and motion blur (docs/pipeline.md, stage 7).
+    assert!(
+        5 * energy[0] >= 4 * energy[1] && energy[1] >= 40,
+        "energies within 1.96 standard errors {} of {} times",
+        energy[0],
+        energy[1]
     );
 }

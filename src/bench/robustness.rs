@@ -60,6 +60,10 @@ pub struct RigScore {
     pub energy_after_limited: [usize; 2],
     /// Worst |E - E_true| (B/l) over frames between 1 and 6 l before the peak.
     pub spurious_max_star: f64,
+    /// Frames before the stop with a true energy over 0.005 B/l, not
+    /// `basis_limited`, whose energy is within 1.96 of its
+    /// `energy_se_n_mm` of the truth, and such frames.
+    pub energy_covered: [usize; 2],
     /// The camera: the file's bits per sample, the sensor's significant
     /// bits, and the background at a view's centre (8-bit scale).
     pub camera_bits: [u32; 2],
@@ -131,6 +135,7 @@ pub fn score_campaign(
         energy_after_rms: f64::NAN,
         energy_after_limited: [0, 0],
         spurious_max_star: 0.0,
+        energy_covered: [0, 0],
         camera_bits: [cfg.render.bit_depth, cfg.render.sensor_bits()],
         brightness: cfg.render.brightness,
         daq_bits: cfg.daq.bits,
@@ -192,6 +197,15 @@ pub fn score_campaign(
                 score.spurious_max_star = score
                     .spurious_max_star
                     .max((e.energy_n_mm - ft.energy_n_mm).abs() / scale);
+            }
+            if ft.time_s <= t.stop_time_s
+                && ft.energy_n_mm > 0.005 * scale
+                && !f.basis_limited
+                && e.energy_se_n_mm.is_finite()
+            {
+                score.energy_covered[1] += 1;
+                score.energy_covered[0] +=
+                    usize::from((e.energy_n_mm - ft.energy_n_mm).abs() <= 1.96 * e.energy_se_n_mm);
             }
             if m.nominal_speed_mm_s == fastest
                 && f.measurement.time_s > peak_s
@@ -381,6 +395,20 @@ impl Table for RigScore {
             value: |r| r.spurious_max_star.into(),
         },
         Column {
+            csv: "energy_covered",
+            head: "E cov",
+            width: 5,
+            shown: Shown::Fixed(2),
+            value: |r| (r.energy_covered[0] as f64 / r.energy_covered[1].max(1) as f64).into(),
+        },
+        Column {
+            csv: "energy_interval_frames",
+            head: "of",
+            width: 4,
+            shown: Shown::Plain,
+            value: |r| r.energy_covered[1].into(),
+        },
+        Column {
             csv: "file_bits",
             head: "file",
             width: 4,
@@ -526,10 +554,17 @@ fn distributions(rows: &[RigScore]) {
     let [ci, cn] = rows.iter().fold([0, 0], |a, r| {
         [a[0] + r.critical_covered[0], a[1] + r.critical_covered[1]]
     });
+    let [ei, en] = rows.iter().fold([0, 0], |a, r| {
+        [a[0] + r.energy_covered[0], a[1] + r.energy_covered[1]]
+    });
     let lost: usize = rows.iter().map(|r| r.runs - r.runs_ok).sum();
     let wrong: usize = rows.iter().map(|r| r.critical_wrong).sum();
     println!(
         "zeta's 95 % interval holds the truth on {covered} of {} rigs; critical-length intervals {ci} of {cn}; runs lost {lost}; buckling missed or invented {wrong}",
         rows.len()
+    );
+    println!(
+        "energies within 1.96 standard errors of the truth: {ei} of {en} frames ({:.1} %; bent over 0.005 B/l, before the stop, not basis_limited)",
+        100.0 * ei as f64 / en.max(1) as f64
     );
 }
