@@ -15,6 +15,9 @@
 //! fast run at 9.7 to 10.4 l, ten modes alone give +5.6 to +16.6 %, ten
 //! modes and the residual's curvature over 12 rows either side +1.2 to
 //! -0.2 %.
+//!
+//! Beside each energy, its standard error from the views' fits' parameter
+//! covariances ([`energy_standard_error`]).
 
 use nalgebra::DMatrix;
 
