@@ -24,7 +24,10 @@ issues use:
   energies differ up to fivefold, and no image holds the energy at its
   centre. Of those, how many are within 1.96 of their `energy_se_n_mm`,
   and the RMS error over those whose standard error is under 5 % of their
-  energy.
+  energy;
+- the frames from 2 to 4 l before the stop (near straight on a curved
+  wire, where an arc the noise chose showed): RMS and worst relative
+  energy error.
 
 The campaigns of issue 16's items 2 and 3 were made from data-samples'
 synth.toml: item 2 with `fps = 60.0`, `exposure_s = 0.0166666`,
@@ -59,7 +62,7 @@ def main(data, out):
     print(f"critical length: largest error {max(lcr) if lcr else math.nan:.3f} l over {len(lcr)} runs")
 
     straight, bent, after, after_unflagged = [], [], [], []
-    short, short_steady, short_se = {}, [], []
+    short, short_steady, short_se, mid = {}, [], [], []
     setup = tomllib.load(open(f"{data}/setup.toml", "rb"))
     exposure = setup["camera"].get("exposure_s", 1.0 / setup["camera"]["fps"])
     try:
@@ -83,6 +86,8 @@ def main(data, out):
                 straight.append(abs(e - e_true) * l / b)
             elif e_true * l / b > 0.05:
                 bent.append((e - e_true) / e_true)
+            if 2.0 <= length <= 4.0 and e_true > 0 and f["time_s"] <= run["stop_time_s"]:
+                mid.append((e - e_true) / e_true)
             if 0.5 <= length <= 2.0 and e_true > 0:
                 key = min(int((length - 0.5) / 0.25), 5)
                 short.setdefault(key, []).append(((e - e_true) / e_true, (e - e_true) * l / b))
@@ -119,6 +124,9 @@ def main(data, out):
         sure = [err for err, _, small in short_se if small]
         print(f"  within 1.96 standard errors: {covered} of {len(short_se)}; "
               f"standard error under 5 %: {len(sure)} frames, energy {100 * rms(sure):.1f} % RMS")
+    if mid:
+        print(f"2-4 l (before the stop): energy {100 * rms(mid):.1f} % RMS over {len(mid)} frames, "
+              f"worst {100 * max(abs(v) for v in mid):.0f} %")
 
 
 if __name__ == "__main__":

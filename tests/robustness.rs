@@ -164,10 +164,10 @@ fn a_curved_wire_shorter_than_its_bending_length_is_its_arc() {
     // From 0.5 to 2 l, away from the simulator's first step (t* 1 to 1 +
     // dt, where the initial arc relaxes within an exposure: no picture
     // holds the energy at its centre), 95 % of the errors should be within
-    // 1.96 of them (67 of 69 here); and where that error is under 5 % of
-    // the energy (61 of 69 frames: not the short ones at 360 mm/s, fitted
-    // on 10 to 13 rows a view, their error 18 to 27 %), the energy is
-    // within the 5 % (2.4 % RMS here).
+    // 1.96 of them (68 of 69 here); and where that error is under 5 % of
+    // the energy (56 of 69 frames: not the short ones, the shortest at 360
+    // mm/s fitted on 10 to 13 rows a view), the energy is within the
+    // issue's 5 % (2.2 % RMS here).
     let half_exposure_mm = |t: &RunTruth| 0.5 * cfg.camera.exposure_s * t.speed_mm_s;
     let clear = |t: &RunTruth, f: &FrameTruth| {
         let (l, x) = (t.bending_length_mm, f.length_mm);
@@ -196,6 +196,19 @@ fn a_curved_wire_shorter_than_its_bending_length_is_its_arc() {
         "{:.1} %",
         100.0 * sure_rms
     );
+
+    // Past a bending length the paper's model lets its initial arc go, and
+    // an arc a longer frame takes by BIC must be the run's natural
+    // curvature (physics/natural.rs): the near-straight frames from 2 to 4 l
+    // read up to 61 % high when the noise chose an arc (13 % now).
+    let worst = energy_errors(&campaign, &truth, |t, f| {
+        (2.0..=4.0).contains(&(f.length_mm / t.bending_length_mm)) && f.time_s <= t.stop_time_s
+    })
+    .iter()
+    .map(|(e, _)| e.abs())
+    .fold(0.0, f64::max);
+    eprintln!("2 to 4 l: worst energy error {:.0} %", 100.0 * worst);
+    assert!(worst < 0.25, "{:.0} %", 100.0 * worst);
 }
 
 /// Every run's frames that `keep` takes: the energy's relative error and

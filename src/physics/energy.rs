@@ -324,8 +324,9 @@ mod tests {
                 .sqrt();
             let stated = errors.iter().sum::<f64>() / n;
             // Straight, the noise's own 2 tr(QCQC) is the floor each copy's
-            // estimate is held to: the mean over copies lies above it (1.3
-            // times here), on the safe side.
+            // estimate is held to, and the rows' measured correlation is
+            // taken as 0 or more: the mean over copies lies above the
+            // scatter (1.37 times here), on the safe side. Bent: 1.05.
             let band = if front_amps[0] == 0.0 {
                 0.95..1.4
             } else {

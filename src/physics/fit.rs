@@ -148,7 +148,7 @@ impl ModeFit {
 
     /// Whether the arc's amplitude is a fitted parameter (first in the
     /// covariance).
-    fn has_arc_parameter(&self) -> bool {
+    pub(crate) fn has_arc_parameter(&self) -> bool {
         self.covariance_mm2.nrows() == self.amplitudes.len() + 1
     }
 }
@@ -565,9 +565,16 @@ impl Candidates {
             }
         }
         let n = amplitudes.len();
-        // The rows' noise from the residual, inflated by their correlation
-        // (`m / m_eff`), as the significance tests take it.
-        let noise_mm2 = rss / (m - n).max(1) as f64 * m as f64 / m_eff;
+        // The rows' noise from the chosen fit's own residual, its variance
+        // inflated by their lag-one correlation (at least the tracer's,
+        // `rho_floor`) as `(1 + rho) / (1 - rho)`. Not `m / m_eff`: for the
+        // arc family that is the modes' count (to compare the scores),
+        // and modes that cannot follow an arc leave a residual of shape.
+        let residual = w - design.columns(0, n) * DVector::from_column_slice(&amplitudes);
+        let rho = lag_one_correlation(residual.as_slice())
+            .unwrap_or(0.0)
+            .clamp(rho_floor.clamp(0.0, 0.95), 0.95);
+        let noise_mm2 = rss / (m - n).max(1) as f64 * (1.0 + rho) / (1.0 - rho);
         Some(Self {
             arc,
             score: score(n, rss),

@@ -1,13 +1,16 @@
 //! From a run's measured centrelines to its physics: the 3-D geometry
 //! ([`geometry`]), the nozzle's axis in each view ([`nozzle`]), cantilever
-//! modes ([`modes`]) fitted to each view ([`fit`]), the bending energy of the 3-D centreline ([`energy`]), and the
-//! rule that says whether a force history buckled ([`buckling`]).
+//! modes ([`modes`]) fitted to each view ([`fit`]), a run's natural
+//! curvature, which a longer frame's arc must agree with (`natural.rs`),
+//! the bending energy of the 3-D centreline ([`energy`]), and the rule that
+//! says whether a force history buckled ([`buckling`]).
 
 pub mod buckling;
 pub mod energy;
 pub mod fit;
 pub mod geometry;
 pub mod modes;
+mod natural;
 pub mod nozzle;
 
 use rayon::prelude::*;
@@ -43,6 +46,10 @@ pub struct FrameResult {
     /// choice: their largest fit's residual was shape, not noise
     /// ([`MISFIT_CORRELATION`]).
     pub all_modes: Vec<bool>,
+    /// The arc was refused: the frame is longer than its bending length and
+    /// the arc it took disagreed with the run's natural curvature
+    /// (`physics/natural.rs`).
+    pub arc_refused: bool,
 }
 
 impl FrameResult {
@@ -93,7 +100,32 @@ pub fn frame_physics(
 ) -> FrameResult {
     let caps = vec![modes.max_modes; f.traces.len()];
     let all_modes = vec![false; f.traces.len()];
-    frame_physics_capped(f, setup, modes, rho_floor, &all_modes, &caps, tilt_rad)
+    let refit = Refit {
+        all_modes: &all_modes,
+        caps: &caps,
+        arc: true,
+    };
+    frame_physics_capped(f, setup, modes, rho_floor, &refit, tilt_rad)
+}
+
+/// How a frame is (re)fitted: at most `caps[v]` modes in view `v`, all of
+/// them where `all_modes[v]`, and the arc family among the choices only
+/// where `arc`.
+struct Refit<'a> {
+    all_modes: &'a [bool],
+    caps: &'a [usize],
+    arc: bool,
+}
+
+impl Refit<'_> {
+    /// `r`'s own choices but `caps` and `all_modes`.
+    fn like<'a>(r: &FrameResult, all_modes: &'a [bool], caps: &'a [usize]) -> Refit<'a> {
+        Refit {
+            all_modes,
+            caps,
+            arc: !r.arc_refused,
+        }
+    }
 }
 
 /// A view's traced rows as the fit takes them, `[x, w]` (mm, on the
@@ -168,17 +200,16 @@ fn shorter_than_bending_length(length_mm: f64, force_n: f64, b_n_mm2: f64) -> bo
     force_n > 0.0 && length_mm > 0.0 && length_mm < (b_n_mm2 * length_mm / force_n).cbrt()
 }
 
-/// [`frame_physics`] with at most `caps[v]` modes in view `v`, and all of
-/// them where `all_modes[v]`.
+/// [`frame_physics`] as `refit` says.
 fn frame_physics_capped(
     f: FrameMeasurement,
     setup: &Setup,
     modes: &ModesConfig,
     rho_floor: f64,
-    all_modes: &[bool],
-    caps: &[usize],
+    refit: &Refit,
     tilt_rad: &[f64],
 ) -> FrameResult {
+    let (all_modes, caps) = (refit.all_modes, refit.caps);
     let blocked = f.flags.iter().any(|x| x.spoils_shape());
     let natural = natural_shape(&f, setup);
     let fits: Vec<Option<ModeFit>> = if blocked {
@@ -224,7 +255,8 @@ fn frame_physics_capped(
                     })
                     .sum()
             };
-            let arc = families.iter().flatten().any(|f| f.arc.is_some())
+            let arc = refit.arc
+                && families.iter().flatten().any(|f| f.arc.is_some())
                 && (natural || total(true) < total(false));
             let next = arc_curvature(&families);
             let fits = families
@@ -243,7 +275,7 @@ fn frame_physics_capped(
         // against a parabola, which a tip turned by half a radian is not).
         let (mut fits, mut kappa) = fit_all(0.0);
         for _ in 0..ARC_ITERATIONS {
-            if kappa == 0.0 {
+            if kappa == 0.0 || !refit.arc {
                 break;
             }
             (fits, kappa) = fit_all(kappa);
@@ -269,6 +301,7 @@ fn frame_physics_capped(
         too_short,
         basis_limited: false,
         all_modes: all_modes.to_vec(),
+        arc_refused: !refit.arc,
     }
 }
 
@@ -340,13 +373,13 @@ fn refit_misfits(
             .collect();
         if all_modes.iter().any(|&a| a) {
             let caps = vec![modes.max_modes; all_modes.len()];
+            let refit = Refit::like(r, &all_modes, &caps);
             *r = frame_physics_capped(
                 r.measurement.clone(),
                 setup,
                 modes,
                 rho_floor,
-                &all_modes,
-                &caps,
+                &refit,
                 tilt_rad,
             );
         }
@@ -400,8 +433,8 @@ fn keep_modes_consistent(
         if over {
             let f = results[i].measurement.clone();
             let all_modes = results[i].all_modes.clone();
-            results[i] =
-                frame_physics_capped(f, setup, modes, rho_floor, &all_modes, &caps, tilt_rad);
+            let refit = Refit::like(&results[i], &all_modes, &caps);
+            results[i] = frame_physics_capped(f, setup, modes, rho_floor, &refit, tilt_rad);
         }
     }
 }
@@ -514,6 +547,7 @@ pub fn fit_run(
         .into_par_iter()
         .map(|f| frame_physics(f, setup, modes, rho_floor, &tilt_rad))
         .collect();
+    natural::keep_arcs_natural(&mut results, setup, modes, rho_floor, &tilt_rad);
     refit_misfits(&mut results, setup, modes, rho_floor, &tilt_rad);
     keep_modes_consistent(&mut results, setup, modes, rho_floor, &tilt_rad);
     let limited = mark_basis_limited(&mut results, modes.max_modes);

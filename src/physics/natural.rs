@@ -1,0 +1,181 @@
+//! A naturally curved wire's curvature belongs to its material: one wire,
+//! drawn along its own axis, shows the same natural curvature in every
+//! frame of a run. Frames shorter than their bending length show it
+//! undisturbed (they take the arc whenever a view fits one: the parent
+//! module's `natural_shape`); a longer frame's arc, chosen by BIC, is that
+//! curvature only if it agrees with it, amplified by the compression by
+//! `1 / (1 - (L / L_c)^3)`, 1.7 % at 2 l below a critical length of 7.8 l.
+//! An arc that disagrees has been chosen by the noise or by a shape that is
+//! not the wire's natural one (the paper's model's initial arc relaxed:
+//! seed 6's frame at 1.44 l took an arc of a quarter of the run's natural
+//! curvature and read +96 %), and the frame is fitted again without it.
+
+use rayon::prelude::*;
+
+use super::fit::{ModeFit, MODE_T_MIN};
+use super::{frame_physics_capped, natural_shape, FrameResult, Refit};
+use crate::config::ModesConfig;
+use crate::recording::format::Setup;
+
+/// The curvature (1/mm) of the arc a frame's views took together, and its
+/// standard error (1/mm): `kappa = 2 sqrt(sum_v (a_v / x_T,v^2)^2)` from
+/// each view's arc amplitude `a_v` (mm, its variance the fit's), as the
+/// views see the arc's projections on orthogonal planes; `None` unless
+/// every fitted view has the arc, or when it is flat.
+pub(super) fn arc_curvature_se(fits: &[Option<ModeFit>]) -> Option<(f64, f64)> {
+    let views: Vec<&ModeFit> = fits.iter().flatten().collect();
+    if views.is_empty() || !views.iter().all(|f| f.has_arc_parameter()) {
+        return None;
+    }
+    let terms: Vec<(f64, f64)> = views
+        .iter()
+        .map(|f| {
+            let x2 = f.x_tip_mm.powi(2);
+            (f.arc_mm / x2, f.covariance_mm2[(0, 0)].max(0.0).sqrt() / x2)
+        })
+        .collect();
+    let s = terms.iter().map(|(c, _)| c * c).sum::<f64>().sqrt();
+    if s == 0.0 {
+        return None;
+    }
+    // d kappa / d c_v = 2 c_v / s.
+    let se = 2.0
+        * terms
+            .iter()
+            .map(|(c, e)| (c / s * e).powi(2))
+            .sum::<f64>()
+            .sqrt();
+    Some((2.0 * s, se))
+}
+
+/// The weighted mean of `(value, standard error)` pairs and its standard
+/// error, inflated by their scatter where it exceeds their errors
+/// (`sqrt(chi^2 / (n - 1))`); `None` for no pair with a positive error.
+pub(super) fn combine(values: &[(f64, f64)]) -> Option<(f64, f64)> {
+    let kept: Vec<(f64, f64)> = values.iter().copied().filter(|v| v.1 > 0.0).collect();
+    let weight: f64 = kept.iter().map(|v| v.1.powi(-2)).sum();
+    if kept.is_empty() || !weight.is_finite() {
+        return None;
+    }
+    let mean = kept.iter().map(|v| v.0 * v.1.powi(-2)).sum::<f64>() / weight;
+    let chi2: f64 = kept.iter().map(|v| ((v.0 - mean) / v.1).powi(2)).sum();
+    let inflation = if kept.len() > 1 {
+        (chi2 / (kept.len() - 1) as f64).sqrt().max(1.0)
+    } else {
+        1.0
+    };
+    Some((mean, inflation / weight.sqrt()))
+}
+
+/// Fit again, without the arc, every frame longer than its bending length
+/// whose arc's curvature stands more than [`MODE_T_MIN`] combined standard
+/// errors from the run's natural curvature (its shorter frames' arcs,
+/// [`combine`]d). A run whose short frames took no arc keeps BIC's choice.
+pub(super) fn keep_arcs_natural(
+    results: &mut [FrameResult],
+    setup: &Setup,
+    modes: &ModesConfig,
+    rho_floor: f64,
+    tilt_rad: &[f64],
+) {
+    let short: Vec<(f64, f64)> = results
+        .iter()
+        .filter(|r| natural_shape(&r.measurement, setup))
+        .filter_map(|r| arc_curvature_se(&r.fits))
+        .collect();
+    let Some((natural, natural_se)) = combine(&short) else {
+        return;
+    };
+    results.par_iter_mut().for_each(|r| {
+        if natural_shape(&r.measurement, setup) {
+            return;
+        }
+        let Some((kappa, se)) = arc_curvature_se(&r.fits) else {
+            return;
+        };
+        if (kappa - natural).abs() > MODE_T_MIN * se.hypot(natural_se) {
+            let refit = Refit {
+                all_modes: &r.all_modes.clone(),
+                caps: &vec![modes.max_modes; r.fits.len()],
+                arc: false,
+            };
+            *r = frame_physics_capped(
+                r.measurement.clone(),
+                setup,
+                modes,
+                rho_floor,
+                &refit,
+                tilt_rad,
+            );
+        }
+    });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{arc_curvature_se, combine};
+    use crate::physics::fit::{arc_shape, fit_families, ModeChoice};
+
+    /// An arc of 0.02 /mm in a plane at 30 degrees to the front view's,
+    /// 40 rows 0.73 mm apart in each view, 0.02 mm of independent noise:
+    /// over 400 copies the arcs' curvature comes back unbiased, and its
+    /// standard error is its scatter.
+    #[test]
+    fn an_arcs_curvature_and_its_error() {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        let (kappa, x_t) = (0.02, 29.2);
+        let projection = [30f64.to_radians().cos(), 30f64.to_radians().sin()];
+        let noise = Normal::new(0.0, 0.02).unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let (mut found, mut errors) = (Vec::new(), Vec::new());
+        for _ in 0..400 {
+            let fits: Vec<_> = projection
+                .iter()
+                .map(|c| {
+                    let pts: Vec<[f64; 2]> = (1..=40)
+                        .map(|i| i as f64 * 0.73)
+                        .map(|x| {
+                            [
+                                x,
+                                c * kappa * arc_shape(x, kappa)[0] / 2.0 + noise.sample(&mut rng),
+                            ]
+                        })
+                        .collect();
+                    let families = fit_families(&pts, x_t, (1, ModeChoice::Bic), 0.0, kappa);
+                    Some(families.unwrap().arc.unwrap().0)
+                })
+                .collect();
+            let (k, se) = arc_curvature_se(&fits).unwrap();
+            found.push(k);
+            errors.push(se);
+        }
+        let n = found.len() as f64;
+        let mean = found.iter().sum::<f64>() / n;
+        let scatter = (found.iter().map(|k| (k - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+        let stated = errors.iter().sum::<f64>() / n;
+        assert!(
+            (mean / kappa - 1.0).abs() < 3.0 * scatter / n.sqrt() / kappa + 1e-3,
+            "{mean}"
+        );
+        assert!(
+            (stated / scatter - 1.0).abs() < 0.15,
+            "error {stated} /mm, scatter {scatter} /mm"
+        );
+    }
+
+    #[test]
+    fn combining_weighs_by_the_errors_and_keeps_the_scatter() {
+        // 1 +/- 0.1 and 2 +/- 0.2: weights 100 and 25, mean (100 + 50) /
+        // 125 = 1.2; chi^2 = (0.2 / 0.1)^2 + (0.8 / 0.2)^2 = 20 on 1
+        // degree of freedom, the error 1 / sqrt(125) times sqrt(20) = 0.4.
+        let (mean, se) = combine(&[(1.0, 0.1), (2.0, 0.2)]).unwrap();
+        assert!((mean - 1.2).abs() < 1e-12, "{mean}");
+        assert!((se - 0.4).abs() < 1e-12, "{se}");
+        // Agreeing values keep the errors' own: 1 / sqrt(200).
+        let (_, se) = combine(&[(1.0, 0.1), (1.0, 0.1)]).unwrap();
+        assert!((se - 0.1 / 2f64.sqrt()).abs() < 1e-12);
+        assert!(combine(&[]).is_none());
+        assert!(combine(&[(1.0, 0.0)]).is_none());
+    }
+}
