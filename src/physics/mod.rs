@@ -200,6 +200,25 @@ fn shorter_than_bending_length(length_mm: f64, force_n: f64, b_n_mm2: f64) -> bo
     force_n > 0.0 && length_mm > 0.0 && length_mm < (b_n_mm2 * length_mm / force_n).cbrt()
 }
 
+/// `r`'s frame fitted again as `refit` says.
+fn refitted(
+    r: &FrameResult,
+    setup: &Setup,
+    modes: &ModesConfig,
+    rho_floor: f64,
+    refit: &Refit,
+    tilt_rad: &[f64],
+) -> FrameResult {
+    frame_physics_capped(
+        r.measurement.clone(),
+        setup,
+        modes,
+        rho_floor,
+        refit,
+        tilt_rad,
+    )
+}
+
 /// [`frame_physics`] as `refit` says.
 fn frame_physics_capped(
     f: FrameMeasurement,
@@ -374,14 +393,7 @@ fn refit_misfits(
         if all_modes.iter().any(|&a| a) {
             let caps = vec![modes.max_modes; all_modes.len()];
             let refit = Refit::like(r, &all_modes, &caps);
-            *r = frame_physics_capped(
-                r.measurement.clone(),
-                setup,
-                modes,
-                rho_floor,
-                &refit,
-                tilt_rad,
-            );
+            *r = refitted(r, setup, modes, rho_floor, &refit, tilt_rad);
         }
     });
 }
@@ -431,10 +443,9 @@ fn keep_modes_consistent(
             .zip(&caps)
             .any(|(n, cap)| n.is_some_and(|n| n > *cap));
         if over {
-            let f = results[i].measurement.clone();
             let all_modes = results[i].all_modes.clone();
             let refit = Refit::like(&results[i], &all_modes, &caps);
-            results[i] = frame_physics_capped(f, setup, modes, rho_floor, &refit, tilt_rad);
+            results[i] = refitted(&results[i], setup, modes, rho_floor, &refit, tilt_rad);
         }
     }
 }

@@ -13,7 +13,7 @@
 use rayon::prelude::*;
 
 use super::fit::{ModeFit, MODE_T_MIN};
-use super::{frame_physics_capped, natural_shape, FrameResult, Refit};
+use super::{natural_shape, refitted, FrameResult, Refit};
 use crate::config::ModesConfig;
 use crate::recording::format::Setup;
 
@@ -99,14 +99,7 @@ pub(super) fn keep_arcs_natural(
                 caps: &vec![modes.max_modes; r.fits.len()],
                 arc: false,
             };
-            *r = frame_physics_capped(
-                r.measurement.clone(),
-                setup,
-                modes,
-                rho_floor,
-                &refit,
-                tilt_rad,
-            );
+            *r = refitted(r, setup, modes, rho_floor, &refit, tilt_rad);
         }
     });
 }
