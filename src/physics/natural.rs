@@ -6,13 +6,14 @@
 //! curvature only if it agrees with it, amplified by the compression by
 //! `1 / (1 - (L / L_c)^3)`, 1.7 % at 2 l below a critical length of 7.8 l.
 //! An arc that disagrees has been chosen by the noise or by a shape that is
-//! not the wire's natural one (the paper's model's initial arc relaxed:
-//! seed 6's frame at 1.44 l took an arc of a quarter of the run's natural
-//! curvature and read +96 %), and the frame is fitted again without it.
+//! not the wire's natural one (the paper's model's initial arc, relaxed),
+//! and the frame is fitted again without it (docs/benchmarks.md, session
+//! 18).
 
 use rayon::prelude::*;
 
 use super::fit::{ModeFit, MODE_T_MIN};
+use super::nozzle::usable;
 use super::{natural_shape, refitted, FrameResult, Refit};
 use crate::config::ModesConfig;
 use crate::recording::format::Setup;
@@ -50,15 +51,16 @@ pub(super) fn arc_curvature_se(fits: &[Option<ModeFit>]) -> Option<(f64, f64)> {
 
 /// The weighted mean of `(value, standard error)` pairs and its standard
 /// error, inflated by their scatter where it exceeds their errors
-/// (`sqrt(chi^2 / (n - 1))`); `None` for no pair with a positive error.
+/// (`sqrt(chi^2 / (n - 1))`); `None` for no finite pair with a positive
+/// error (the pairs weighed as the nozzle's tilts are, [`usable`]).
 pub(super) fn combine(values: &[(f64, f64)]) -> Option<(f64, f64)> {
-    let kept: Vec<(f64, f64)> = values.iter().copied().filter(|v| v.1 > 0.0).collect();
-    let weight: f64 = kept.iter().map(|v| v.1.powi(-2)).sum();
+    let kept: Vec<(f64, f64)> = usable(values).collect();
+    let weight: f64 = kept.iter().map(|v| v.1).sum();
     if kept.is_empty() || !weight.is_finite() {
         return None;
     }
-    let mean = kept.iter().map(|v| v.0 * v.1.powi(-2)).sum::<f64>() / weight;
-    let chi2: f64 = kept.iter().map(|v| ((v.0 - mean) / v.1).powi(2)).sum();
+    let mean = kept.iter().map(|v| v.0 * v.1).sum::<f64>() / weight;
+    let chi2: f64 = kept.iter().map(|v| v.1 * (v.0 - mean).powi(2)).sum();
     let inflation = if kept.len() > 1 {
         (chi2 / (kept.len() - 1) as f64).sqrt().max(1.0)
     } else {

@@ -165,7 +165,7 @@ fn combine(values: &[(f64, f64)], background_frames: usize) -> Option<(f64, f64)
 
 /// The finite `(value, standard error)` pairs as `(value, weight)`, the
 /// weight the inverse variance.
-fn usable(values: &[(f64, f64)]) -> impl Iterator<Item = (f64, f64)> + '_ {
+pub(super) fn usable(values: &[(f64, f64)]) -> impl Iterator<Item = (f64, f64)> + '_ {
     values
         .iter()
         .filter(|(x, se)| x.is_finite() && se.is_finite() && *se > 0.0)

@@ -167,9 +167,9 @@ impl WireMotion {
     /// energy is `(1 - w) E_a + w E_b - w (1 - w) D`, with
     /// `D = 1/2 * integral of (kappa_a - kappa_b)^2 ds`, second order in
     /// the states' difference: negligible where the wire evolves smoothly,
-    /// but not over the first step, where the initial arc relaxes. There
-    /// the blend of energies alone overstated the drawn wire's energy, by
-    /// 15 % at 0.4 /l.
+    /// but not over the first step, where the initial arc relaxes: there
+    /// the blend of energies alone overstates the drawn wire's
+    /// (docs/benchmarks.md, session 18).
     pub fn energy_n_mm(&self, t_s: f64) -> f64 {
         let scale = self.bending_rigidity_n_mm2 / self.bending_length_mm;
         let ts = self.t_star(t_s);
