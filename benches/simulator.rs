@@ -47,6 +47,7 @@ fn newton_matrix(c: &mut Criterion) {
                     &state.nodes,
                     &loads,
                     mid,
+                    0.0,
                     &mut residual,
                     Some(&mut system),
                 )

@@ -180,6 +180,10 @@ pub struct SimulateArgs {
     /// Initial uniform curvature at t* = 1 (1/l).
     #[arg(long, default_value_t = 0.001, allow_hyphen_values = true)]
     pub kappa0: f64,
+    /// The wire's uniform natural curvature (1/l); 0: a straight wire.
+    /// The initial arc is this plus kappa0.
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    pub natural_curvature: f64,
     /// Last time (l/U).
     #[arg(long, default_value_t = 70.0)]
     pub t_end: f64,
@@ -253,6 +257,7 @@ impl SimulateArgs {
         };
         SimParams {
             kappa0: self.kappa0,
+            natural_curvature: self.natural_curvature,
             t_end: self.t_end,
             dt: self.dt.unwrap_or(self.every),
             tol: match self.dt {

@@ -198,9 +198,10 @@ fn a_curved_wire_shorter_than_its_bending_length_is_its_arc() {
     );
 
     // Past a bending length the paper's model lets its initial arc go, and
-    // an arc a longer frame takes by BIC must be the run's natural
-    // curvature (physics/natural.rs): the near-straight frames from 2 to 4 l
-    // read up to 61 % high when the noise chose an arc (13 % now).
+    // a longer frame chooses between the modes alone and the modes beside
+    // the run's natural arc (physics/natural.rs): the near-straight frames
+    // from 2 to 4 l read up to 61 % high when the noise chose a fitted arc
+    // (13 % now).
     let worst = energy_errors(&campaign, &truth, |t, f| {
         (2.0..=4.0).contains(&(f.length_mm / t.bending_length_mm)) && f.time_s <= t.stop_time_s
     })
@@ -209,6 +210,33 @@ fn a_curved_wire_shorter_than_its_bending_length_is_its_arc() {
     .fold(0.0, f64::max);
     eprintln!("2 to 4 l: worst energy error {:.0} %", 100.0 * worst);
     assert!(worst < 0.25, "{:.0} %", 100.0 * worst);
+}
+
+#[test]
+fn a_naturally_curved_wire_keeps_its_arc_past_its_bending_length() {
+    // The curved campaign again, but the wire's curvature is its
+    // material's (its moment B (kappa - kappa_n), the free end keeping
+    // kappa_n): from 0.5 to 2 l its energy read 10 to 13 % low on seeds 5
+    // and 6 when a longer frame's fitted arc had to agree with the short
+    // frames' (a fitted arc takes up the load's bend too, and disagreed);
+    // beside the natural arc, fixed, 7.9 and 5.7 %. What is left is each
+    // run's short frames' curvature, a per cent or two off together.
+    let mut cfg = SynthConfig::default();
+    cfg.campaign.speeds_mm_s = vec![90.0, 180.0, 360.0];
+    cfg.campaign.repeats = 3;
+    cfg.campaign.kappa0_range = [1e-3, 1e-2];
+    cfg.campaign.natural_curvature_range = [0.3, 0.5];
+    let (_dir, truth, campaign) = synth_and_run(&cfg, 5);
+    assert!(truth
+        .runs
+        .iter()
+        .all(|r| (0.3..=0.5).contains(&r.natural_curvature_star.abs())));
+    let (all, n) = energy_between(&campaign, &truth, 0.5, 2.0);
+    eprintln!(
+        "naturally curved, 0.5 to 2 l: energy {:.1} % RMS over {n} frames",
+        100.0 * all
+    );
+    assert!(n >= 60 && all < 0.10, "{:.1} %", 100.0 * all);
 }
 
 /// Every run's frames that `keep` takes: the energy's relative error and

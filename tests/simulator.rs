@@ -464,3 +464,64 @@ fn default_tolerance_reaches_the_converged_peak_on_hard_cases() {
         );
     }
 }
+
+#[test]
+fn a_naturally_curved_wire_keeps_its_free_ends_curvature() {
+    use spaghetti::simulate::elastica::KAPPA;
+    // Its moment B (kappa - kappa_n) vanishes at the free end, so the tip
+    // keeps the natural curvature at every step, where the paper's straight
+    // wire lets an initial arc of the same curvature go (kappa = 0 there).
+    for (natural, kappa0) in [(0.3, 0.0), (-0.3, 0.01), (0.0, 0.3)] {
+        let p = SimParams {
+            kappa0,
+            natural_curvature: natural,
+            t_end: 3.0,
+            ..SimParams::default()
+        };
+        let mut tips = Vec::new();
+        simulate::simulate(&p, |_, state| {
+            tips.push((state.time, state.nodes[0][KAPPA]))
+        })
+        .unwrap();
+        assert!((tips[0].1 - (natural + kappa0)).abs() < 1e-12);
+        for &(t, tip) in &tips[1..] {
+            assert!((tip - natural).abs() < 1e-9, "t* {t}: tip curvature {tip}");
+        }
+    }
+}
+
+#[test]
+fn a_naturally_curved_wire_starts_as_its_arc_and_responds_linearly() {
+    // Just past the start the wire is still nearly its natural arc: the
+    // load bends it by a fraction of order (L / l)^3, so its energy is
+    // kappa_n^2 L / 2 within a few per cent.
+    let natural = 0.4;
+    let p = SimParams {
+        kappa0: 0.0,
+        natural_curvature: natural,
+        t_end: 1.2,
+        ..SimParams::default()
+    };
+    let records = run(&p);
+    let early = records.iter().find(|r| r.time >= 1.04).unwrap();
+    let arc = 0.5 * natural * natural * early.time;
+    assert!(
+        (early.energy / arc - 1.0).abs() < 0.05,
+        "energy {} against the arc's {arc}",
+        early.energy
+    );
+    // Small natural curvatures bend the wire in proportion before it
+    // buckles: the equations are linear in the lateral deflection there.
+    let tip = |natural: f64| {
+        let p = SimParams {
+            kappa0: 0.0,
+            natural_curvature: natural,
+            t_end: 4.0,
+            ..SimParams::default()
+        };
+        run(&p).last().unwrap().tip_y
+    };
+    let (one, two) = (tip(1e-4), tip(2e-4));
+    assert!(one.abs() > 1e-5, "{one}");
+    assert!((two / one - 2.0).abs() < 1e-3, "{two} / {one}");
+}

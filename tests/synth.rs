@@ -479,3 +479,29 @@ fn config_errors_name_the_file_and_key() {
     let err = SynthConfig::load(&path).unwrap_err().to_string();
     assert!(err.contains("camera.fps"), "{err}");
 }
+
+#[test]
+fn a_natural_curvature_is_zero_or_a_range() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("synth.toml");
+    for (range, ok) in [
+        ("[0.0, 0.0]", true),
+        ("[0.3, 0.5]", true),
+        ("[0.0, 0.5]", false),
+        ("[0.5, 0.3]", false),
+    ] {
+        std::fs::write(
+            &path,
+            format!("[campaign]\nnatural_curvature_range = {range}\n"),
+        )
+        .unwrap();
+        let loaded = SynthConfig::load(&path);
+        assert_eq!(loaded.is_ok(), ok, "{range}: {:?}", loaded.err());
+        if let Err(e) = loaded {
+            assert!(
+                e.to_string().contains("campaign.natural_curvature_range"),
+                "{e}"
+            );
+        }
+    }
+}

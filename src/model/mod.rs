@@ -64,6 +64,8 @@ pub fn model(kappa0: f64, t_end: f64, settings: &ModelSettings) -> Result<Model,
     } = *settings;
     let params = SimParams {
         kappa0,
+        // The paper's model: a straight wire, perturbed.
+        natural_curvature: 0.0,
         t_end: t_end.max(1.0 + dt),
         dt,
         tol,

@@ -303,7 +303,29 @@ pub fn fit_families(
         max_modes,
         choice,
         (rho_floor, MODE_T_MIN),
-        arc_kappa,
+        (arc_kappa, None),
+    )
+}
+
+/// [`fit_families`] with a third family, the modes beside a fixed arc: the
+/// wire's natural curvature `natural = (c, kappa)`, `c h(x)` (mm, `c` in
+/// 1/mm the arc's projection on the view, [`arc_shape`]'s `h` at `kappa`
+/// 1/mm), whose amplitude is not fitted ([`Families::natural`], scored on
+/// the modes' own effective rows, so it compares with them).
+pub fn fit_families_beside(
+    points: &[[f64; 2]],
+    x_tip_mm: f64,
+    (max_modes, choice): (usize, ModeChoice),
+    rho_floor: f64,
+    natural: (f64, f64),
+) -> Option<Families> {
+    fit_significant(
+        points,
+        x_tip_mm,
+        max_modes,
+        choice,
+        (rho_floor, MODE_T_MIN),
+        (natural.1, Some(natural.0)),
     )
 }
 
@@ -325,7 +347,7 @@ fn fit_significant(
     max_modes: usize,
     choice: ModeChoice,
     (rho_floor, t_min): (f64, f64),
-    arc_kappa: f64,
+    (arc_kappa, natural): (f64, Option<f64>),
 ) -> Option<Families> {
     let data: Vec<[f64; 2]> = points
         .iter()
@@ -393,6 +415,18 @@ fn fit_significant(
         };
         (fit, c.score)
     };
+    // The modes beside the natural arc: fitted to what the arc leaves.
+    let natural = natural.and_then(|c| {
+        let effective = plain.as_ref().map(|p| (p.m_eff, p.measured_correlation));
+        let shape = |x: f64| c * arc_shape(x, arc_kappa)[0];
+        let rest = DVector::from_iterator(m, data.iter().map(|p| p[1] - shape(p[0])));
+        let fit = Candidates::choose(design(None, most), &rest, settings, false, effective);
+        fit.map(into_fit).map(|(mut fit, score)| {
+            fit.arc_mm = c * x_tip_mm * x_tip_mm;
+            fit.arc_kappa_per_mm = arc_kappa;
+            (fit, score)
+        })
+    });
     // The arc alone, whose amplitude measures the wire's curvature (beside
     // modes it trades amplitude with the first).
     let arc_alone_mm = (choice == ModeChoice::Bic)
@@ -402,6 +436,7 @@ fn fit_significant(
     Some(Families {
         plain: plain.map(into_fit),
         arc: arc.map(into_fit),
+        natural,
         arc_alone_mm,
         x_tip_mm,
     })
@@ -415,6 +450,9 @@ pub struct Families {
     pub plain: Option<(ModeFit, f64)>,
     /// The arc beside them (by BIC only).
     pub arc: Option<(ModeFit, f64)>,
+    /// The modes beside the natural arc, when [`fit_families_beside`]
+    /// was given one: the arc's amplitude is not a parameter.
+    pub natural: Option<(ModeFit, f64)>,
     /// The amplitude (mm) of the arc fitted alone (by BIC only).
     pub arc_alone_mm: Option<f64>,
     /// The view's visible length (mm).
@@ -664,16 +702,24 @@ mod tests {
             // BIC alone (no significance test), without and with the floor;
             // then without the floor but with the significance test.
             let rho = smoothing_correlation(1.0);
-            let loose = fit_significant(&points, 60.0, 10, ModeChoice::Bic, (0.0, 0.0), 0.0)
-                .and_then(Families::best)
-                .unwrap();
-            let floored = fit_significant(&points, 60.0, 10, ModeChoice::Bic, (rho, 0.0), 0.0)
-                .and_then(Families::best)
-                .unwrap();
-            let tested =
-                fit_significant(&points, 60.0, 10, ModeChoice::Bic, (0.0, MODE_T_MIN), 0.0)
+            let loose =
+                fit_significant(&points, 60.0, 10, ModeChoice::Bic, (0.0, 0.0), (0.0, None))
                     .and_then(Families::best)
                     .unwrap();
+            let floored =
+                fit_significant(&points, 60.0, 10, ModeChoice::Bic, (rho, 0.0), (0.0, None))
+                    .and_then(Families::best)
+                    .unwrap();
+            let tested = fit_significant(
+                &points,
+                60.0,
+                10,
+                ModeChoice::Bic,
+                (0.0, MODE_T_MIN),
+                (0.0, None),
+            )
+            .and_then(Families::best)
+            .unwrap();
             // The shape's parameters: its modes, and the arc's where it
             // took one in their place.
             let terms = |f: &ModeFit| f.modes() + usize::from(f.arc_mm != 0.0);

@@ -1,7 +1,8 @@
 //! From a run's measured centrelines to its physics: the 3-D geometry
 //! ([`geometry`]), the nozzle's axis in each view ([`nozzle`]), cantilever
 //! modes ([`modes`]) fitted to each view ([`fit`]), a run's natural
-//! curvature, which a longer frame's arc must agree with (`natural.rs`),
+//! curvature, which a longer frame keeps at its free end or has lost
+//! (`natural.rs`),
 //! the bending energy of the 3-D centreline ([`energy`]), and the rule that
 //! says whether a force history buckled ([`buckling`]).
 
@@ -46,10 +47,29 @@ pub struct FrameResult {
     /// choice: their largest fit's residual was shape, not noise
     /// ([`MISFIT_CORRELATION`]).
     pub all_modes: Vec<bool>,
-    /// The arc was refused: the frame is longer than its bending length and
-    /// the arc it took disagreed with the run's natural curvature
-    /// (`physics/natural.rs`).
-    pub arc_refused: bool,
+    /// Which arc the fit could take: a fitted one, or, in a frame longer
+    /// than its bending length, the run's natural one (`physics/natural.rs`).
+    pub arc: ArcChoice,
+}
+
+/// Which uniform-curvature term a frame's fit may take beside the modes.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ArcChoice {
+    /// By BIC, the modes alone or an arc fitted beside them.
+    Free,
+    /// By BIC, the modes alone or beside the run's natural arc, fixed.
+    Natural(NaturalArc),
+}
+
+/// A run's natural curvature, as its frames shorter than their bending
+/// length show it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NaturalArc {
+    /// The curvature (1/mm).
+    pub kappa_per_mm: f64,
+    /// Per view (setup order), the arc's projection `c` (1/mm): the view
+    /// sees `c h(x)`, [`fit::arc_shape`]'s `h` at `kappa_per_mm`.
+    pub projection_per_mm: Vec<f64>,
 }
 
 impl FrameResult {
@@ -103,27 +123,26 @@ pub fn frame_physics(
     let refit = Refit {
         all_modes: &all_modes,
         caps: &caps,
-        arc: true,
+        arc: &ArcChoice::Free,
     };
     frame_physics_capped(f, setup, modes, rho_floor, &refit, tilt_rad)
 }
 
 /// How a frame is (re)fitted: at most `caps[v]` modes in view `v`, all of
-/// them where `all_modes[v]`, and the arc family among the choices only
-/// where `arc`.
+/// them where `all_modes[v]`, and `arc` beside them.
 struct Refit<'a> {
     all_modes: &'a [bool],
     caps: &'a [usize],
-    arc: bool,
+    arc: &'a ArcChoice,
 }
 
 impl Refit<'_> {
     /// `r`'s own choices but `caps` and `all_modes`.
-    fn like<'a>(r: &FrameResult, all_modes: &'a [bool], caps: &'a [usize]) -> Refit<'a> {
+    fn like<'a>(r: &'a FrameResult, all_modes: &'a [bool], caps: &'a [usize]) -> Refit<'a> {
         Refit {
             all_modes,
             caps,
-            arc: !r.arc_refused,
+            arc: &r.arc,
         }
     }
 }
@@ -250,56 +269,10 @@ fn frame_physics_capped(
                 Some((points, tip_x, most, choice))
             })
             .collect();
-        // The frame's views take the arc together or neither does (both
-        // see one wire): by the sum of their scores.
-        let fit_all = |kappa: f64| -> (Vec<Option<ModeFit>>, f64) {
-            let families: Vec<Option<fit::Families>> = views
-                .iter()
-                .map(|v| {
-                    let (points, tip_x, most, choice) = v.as_ref()?;
-                    fit::fit_families(points, *tip_x, (*most, *choice), rho_floor, kappa)
-                })
-                .collect();
-            let total = |arc: bool| -> f64 {
-                families
-                    .iter()
-                    .flatten()
-                    .filter_map(|f| {
-                        let own = if arc {
-                            f.arc.as_ref().or(f.plain.as_ref())
-                        } else {
-                            f.plain.as_ref()
-                        };
-                        own.map(|x| x.1)
-                    })
-                    .sum()
-            };
-            let arc = refit.arc
-                && families.iter().flatten().any(|f| f.arc.is_some())
-                && (natural || total(true) < total(false));
-            let next = arc_curvature(&families);
-            let fits = families
-                .into_iter()
-                .map(|f| {
-                    let f = f?;
-                    let own = if arc { f.arc.or(f.plain) } else { f.plain };
-                    own.map(|x| x.0)
-                })
-                .collect();
-            (fits, next)
-        };
-        // The views' arcs are projections of one: their curvature from
-        // both views' amplitudes of the arc alone, and the views fitted
-        // again with it, whichever family the fit before chose (it chose
-        // against a parabola, which a tip turned by half a radian is not).
-        let (mut fits, mut kappa) = fit_all(0.0);
-        for _ in 0..ARC_ITERATIONS {
-            if kappa == 0.0 || !refit.arc {
-                break;
-            }
-            (fits, kappa) = fit_all(kappa);
+        match refit.arc {
+            ArcChoice::Free => fit_free_arc(&views, rho_floor, natural),
+            ArcChoice::Natural(arc) => fit_natural_arc(&views, rho_floor, arc),
         }
-        fits
     };
     let front = setup.camera.front_view();
     let energies = match (fits.get(front), fits.get(1 - front)) {
@@ -320,8 +293,91 @@ fn frame_physics_capped(
         too_short,
         basis_limited: false,
         all_modes: all_modes.to_vec(),
-        arc_refused: !refit.arc,
+        arc: refit.arc.clone(),
     }
+}
+
+/// The views' fits by BIC, the modes alone or a fitted arc beside them:
+/// the frame's views take the arc together or neither does (both see one
+/// wire), by the sum of their scores, always where the frame shows the
+/// wire's natural shape (`natural`).
+fn fit_free_arc(views: &[Option<ViewRows>], rho_floor: f64, natural: bool) -> Vec<Option<ModeFit>> {
+    let fit_all = |kappa: f64| -> (Vec<Option<ModeFit>>, f64) {
+        let families: Vec<Option<fit::Families>> = views
+            .iter()
+            .map(|v| {
+                let (points, tip_x, most, choice) = v.as_ref()?;
+                fit::fit_families(points, *tip_x, (*most, *choice), rho_floor, kappa)
+            })
+            .collect();
+        let arc = families.iter().flatten().any(|f| f.arc.is_some())
+            && (natural
+                || total_score(&families, |f| &f.arc) < total_score(&families, |f| &f.plain));
+        let next = arc_curvature(&families);
+        (
+            take_family(families, |f| if arc { f.arc.or(f.plain) } else { f.plain }),
+            next,
+        )
+    };
+    // The views' arcs are projections of one: their curvature from both
+    // views' amplitudes of the arc alone, and the views fitted again with
+    // it, whichever family the fit before chose (it chose against a
+    // parabola, which a tip turned by half a radian is not).
+    let (mut fits, mut kappa) = fit_all(0.0);
+    for _ in 0..ARC_ITERATIONS {
+        if kappa == 0.0 {
+            break;
+        }
+        (fits, kappa) = fit_all(kappa);
+    }
+    fits
+}
+
+/// The views' fits by BIC, the modes alone or beside the run's natural
+/// arc (fixed), the frame's views together by the sum of their scores.
+fn fit_natural_arc(
+    views: &[Option<ViewRows>],
+    rho_floor: f64,
+    arc: &NaturalArc,
+) -> Vec<Option<ModeFit>> {
+    let families: Vec<Option<fit::Families>> = views
+        .iter()
+        .zip(arc.projection_per_mm.iter().chain(std::iter::repeat(&0.0)))
+        .map(|(v, &c)| {
+            let (points, tip_x, most, choice) = v.as_ref()?;
+            let natural = (c, arc.kappa_per_mm);
+            fit::fit_families_beside(points, *tip_x, (*most, *choice), rho_floor, natural)
+        })
+        .collect();
+    let keep = total_score(&families, |f| &f.natural) < total_score(&families, |f| &f.plain);
+    take_family(
+        families,
+        |f| if keep { f.natural.or(f.plain) } else { f.plain },
+    )
+}
+
+/// The sum over the views of one family's scores, each view's own where it
+/// has none of that family.
+fn total_score(
+    families: &[Option<fit::Families>],
+    family: impl Fn(&fit::Families) -> &Option<(ModeFit, f64)>,
+) -> f64 {
+    families
+        .iter()
+        .flatten()
+        .filter_map(|f| family(f).as_ref().or(f.plain.as_ref()).map(|x| x.1))
+        .sum()
+}
+
+/// Each view's fit of the family `pick` takes.
+fn take_family(
+    families: Vec<Option<fit::Families>>,
+    pick: impl Fn(fit::Families) -> Option<(ModeFit, f64)>,
+) -> Vec<Option<ModeFit>> {
+    families
+        .into_iter()
+        .map(|f| pick(f?).map(|x| x.0))
+        .collect()
 }
 
 /// A view's fit whose largest candidate's residuals correlate so much more

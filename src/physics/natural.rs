@@ -1,20 +1,20 @@
 //! A naturally curved wire's curvature belongs to its material: one wire,
 //! drawn along its own axis, shows the same natural curvature in every
-//! frame of a run. Frames shorter than their bending length show it
-//! undisturbed (they take the arc whenever a view fits one: the parent
-//! module's `natural_shape`); a longer frame's arc, chosen by BIC, is that
-//! curvature only if it agrees with it, amplified by the compression by
-//! `1 / (1 - (L / L_c)^3)`, 1.7 % at 2 l below a critical length of 7.8 l.
-//! An arc that disagrees has been chosen by the noise or by a shape that is
-//! not the wire's natural one (the paper's model's initial arc, relaxed),
-//! and the frame is fitted again without it (docs/benchmarks.md, session
-//! 18).
+//! frame of a run, and its moment-free tip keeps it. Frames shorter than
+//! their bending length show it undisturbed (they take the arc whenever a
+//! view fits one: the parent module's `natural_shape`), and give it. A
+//! longer frame either keeps it at its free end, beside the modes that
+//! carry the load's bend, or has let it go (the paper's model's initial
+//! arc relaxes within its first step): BIC chooses between the modes
+//! beside the natural arc and the modes alone. An arc fitted freely
+//! beside the few modes the noise allows would take up the load's bend
+//! too (docs/pipeline.md, the fit).
 
 use rayon::prelude::*;
 
-use super::fit::{ModeFit, MODE_T_MIN};
+use super::fit::ModeFit;
 use super::nozzle::usable;
-use super::{natural_shape, refitted, FrameResult, Refit};
+use super::{natural_shape, refitted, ArcChoice, FrameResult, NaturalArc, Refit};
 use crate::config::ModesConfig;
 use crate::recording::format::Setup;
 
@@ -69,10 +69,54 @@ pub(super) fn combine(values: &[(f64, f64)]) -> Option<(f64, f64)> {
     Some((mean, inflation / weight.sqrt()))
 }
 
-/// Fit again, without the arc, every frame longer than its bending length
-/// whose arc's curvature stands more than [`MODE_T_MIN`] combined standard
-/// errors from the run's natural curvature (its shorter frames' arcs,
-/// [`combine`]d). A run whose short frames took no arc keeps BIC's choice.
+/// The run's natural curvature, when its frames shorter than their
+/// bending length measure one: at least half of those fitted took the arc
+/// (a straight wire's take it only where noise makes one), their
+/// curvatures [`combine`]d, and each view's projection from its
+/// amplitudes likewise; `None` otherwise.
+fn natural_arc(results: &[FrameResult], setup: &Setup) -> Option<NaturalArc> {
+    let short: Vec<&FrameResult> = results
+        .iter()
+        .filter(|r| r.energies.is_some() && natural_shape(&r.measurement, setup))
+        .collect();
+    let arcs: Vec<&FrameResult> = short
+        .iter()
+        .copied()
+        .filter(|r| arc_curvature_se(&r.fits).is_some())
+        .collect();
+    if 2 * arcs.len() < short.len() {
+        return None;
+    }
+    let curvatures: Vec<(f64, f64)> = arcs
+        .iter()
+        .filter_map(|r| arc_curvature_se(&r.fits))
+        .collect();
+    let (kappa, _) = combine(&curvatures)?;
+    let views = setup.camera.view.len();
+    let projection_per_mm = (0..views)
+        .map(|v| {
+            let amplitudes: Vec<(f64, f64)> = arcs
+                .iter()
+                .filter_map(|r| r.fits.get(v)?.as_ref())
+                .map(|f| {
+                    let x2 = f.x_tip_mm.powi(2);
+                    (f.arc_mm / x2, f.covariance_mm2[(0, 0)].max(0.0).sqrt() / x2)
+                })
+                .collect();
+            combine(&amplitudes).map_or(0.0, |c| c.0)
+        })
+        .collect();
+    Some(NaturalArc {
+        kappa_per_mm: kappa,
+        projection_per_mm,
+    })
+}
+
+/// Fit again every frame longer than its bending length of a run with a
+/// natural curvature ([`natural_arc`]): by BIC, the modes alone (the shape
+/// has relaxed: a straight wire's initial arc) or beside the natural arc,
+/// kept at its free end, fixed (a fitted arc would take up the load's
+/// bend too: the module's comment).
 pub(super) fn keep_arcs_natural(
     results: &mut [FrameResult],
     setup: &Setup,
@@ -80,29 +124,20 @@ pub(super) fn keep_arcs_natural(
     rho_floor: f64,
     tilt_rad: &[f64],
 ) {
-    let short: Vec<(f64, f64)> = results
-        .iter()
-        .filter(|r| natural_shape(&r.measurement, setup))
-        .filter_map(|r| arc_curvature_se(&r.fits))
-        .collect();
-    let Some((natural, natural_se)) = combine(&short) else {
+    let Some(natural) = natural_arc(results, setup) else {
         return;
     };
+    let arc = ArcChoice::Natural(natural);
     results.par_iter_mut().for_each(|r| {
-        if natural_shape(&r.measurement, setup) {
+        if natural_shape(&r.measurement, setup) || r.energies.is_none() {
             return;
         }
-        let Some((kappa, se)) = arc_curvature_se(&r.fits) else {
-            return;
+        let refit = Refit {
+            all_modes: &r.all_modes.clone(),
+            caps: &vec![modes.max_modes; r.fits.len()],
+            arc: &arc,
         };
-        if (kappa - natural).abs() > MODE_T_MIN * se.hypot(natural_se) {
-            let refit = Refit {
-                all_modes: &r.all_modes.clone(),
-                caps: &vec![modes.max_modes; r.fits.len()],
-                arc: false,
-            };
-            *r = refitted(r, setup, modes, rho_floor, &refit, tilt_rad);
-        }
+        *r = refitted(r, setup, modes, rho_floor, &refit, tilt_rad);
     });
 }
 

@@ -14,8 +14,10 @@
 //! y'      = sin theta
 //! ```
 //!
-//! with `theta = x = y = 0` at the nozzle (s = 0) and `kappa = kappa' = C = 0`
-//! at the free tip (s = L). `F_s`, `F_n` are the tangential and normal
+//! with `theta = x = y = 0` at the nozzle (s = 0) and `kappa = kappa_n`,
+//! `kappa' = C = 0` at the free tip (s = L), `kappa_n` the wire's uniform
+//! natural curvature (0 for a straight wire): the moment `B (kappa -
+//! kappa_n)` vanishes there, and its derivative is `B kappa'` all along. `F_s`, `F_n` are the tangential and normal
 //! components of the load per unit length ([`NodeLoad`]): resistive-force
 //! drag `F = -v_s e_s - r v_n e_n` for the simulator, or a dead axial load
 //! `F = -q e_x` for the static (heavy-column) reference.
@@ -202,13 +204,14 @@ pub fn midpoints(s: &[f64], u: &[NodeState], loads: &[NodeLoad]) -> Vec<NodeStat
 /// `s[i]` is node i's arc length (decreasing from the tip to the nozzle),
 /// `u[i]` its state and `loads[i]` its load; `mid_loads[i]`, the load at
 /// interval i's midpoint, selects Hermite-Simpson (the trapezoidal rule
-/// without it). Writes `residual` (length `6 n`, in equation order) and
+/// without it). `natural_curvature` (1/l) is the tip's curvature. Writes `residual` (length `6 n`, in equation order) and
 /// the blocks of `jacobian`.
 pub fn assemble(
     s: &[f64],
     u: &[NodeState],
     loads: &[NodeLoad],
     mid_loads: Option<&[NodeLoad]>,
+    natural_curvature: f64,
     residual: &mut Vec<f64>,
     mut jacobian: Option<&mut BlockSystem>,
 ) {
@@ -217,11 +220,12 @@ pub fn assemble(
     residual.clear();
     residual.resize(NVAR * n, 0.0);
 
-    // Tip: kappa = kappa' = C = 0.
+    // Tip: moment-free (kappa = natural_curvature), kappa' = C = 0.
     let tip = [KAPPA, DKAPPA, FORCE];
     for (row, &var) in tip.iter().enumerate() {
         residual[row] = u[0][var];
     }
+    residual[0] -= natural_curvature;
     // Nozzle: clamped at the origin.
     let nozzle = [THETA, X, Y];
     for (c, &var) in nozzle.iter().enumerate() {
@@ -345,7 +349,15 @@ mod tests {
         let mid = [drag(9.0, -6.5, -1.5), drag(9.0, -3.0, -0.4)];
         let mut residual = Vec::new();
         let mut jac = BlockSystem::default();
-        assemble(&s, &base, &loads, Some(&mid), &mut residual, Some(&mut jac));
+        assemble(
+            &s,
+            &base,
+            &loads,
+            Some(&mid),
+            0.3,
+            &mut residual,
+            Some(&mut jac),
+        );
         for node in 0..3 {
             for v in 0..NVAR {
                 let eps = 1e-6;
@@ -353,8 +365,8 @@ mod tests {
                 up[node][v] += eps;
                 down[node][v] -= eps;
                 let (mut rp, mut rm) = (Vec::new(), Vec::new());
-                assemble(&s, &up, &loads, Some(&mid), &mut rp, None);
-                assemble(&s, &down, &loads, Some(&mid), &mut rm, None);
+                assemble(&s, &up, &loads, Some(&mid), 0.3, &mut rp, None);
+                assemble(&s, &down, &loads, Some(&mid), 0.3, &mut rm, None);
                 for (i, (a, b)) in jac.intervals.iter().enumerate() {
                     let block = if node == i {
                         a

@@ -57,8 +57,11 @@
 //! interpolated between steps.
 //!
 //! # Initial condition
-//! At `t = 1` the beam of length 1 is the circular arc `theta = kappa0 s`.
-//! It does not satisfy `kappa(L) = 0`; the first step relaxes it.
+//! At `t = 1` the beam of length 1 is the circular arc
+//! `theta = (kappa_n + kappa0) s`, the wire's natural arc (`kappa_n`, 0 for
+//! the paper's straight wire) bent by the perturbation `kappa0`. It does
+//! not satisfy the free tip's `kappa(L) = kappa_n` unless `kappa0 = 0`; the
+//! first step relaxes it.
 
 pub mod blocks;
 pub mod elastica;
@@ -101,8 +104,15 @@ impl Scheme {
 /// Settings of one simulation, all dimensionless.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SimParams {
-    /// Initial uniform curvature at `t = 1` (1/l).
+    /// Initial uniform curvature at `t = 1` (1/l), beyond the natural one:
+    /// the paper's perturbation of the straight beam.
     pub kappa0: f64,
+    /// The wire's uniform natural (intrinsic) curvature (1/l); 0 for a
+    /// straight wire, the paper's. Its bending moment is
+    /// `B (kappa - natural_curvature)`, so the free tip keeps
+    /// `kappa = natural_curvature` and the balance is otherwise unchanged
+    /// (a uniform natural curvature drops out of the moment's derivative).
+    pub natural_curvature: f64,
     /// Last time (l/U); the first is 1.
     pub t_end: f64,
     /// Spacing of the output rows (l/U); without `tol`, also the fixed
@@ -126,6 +136,7 @@ impl Default for SimParams {
     fn default() -> Self {
         Self {
             kappa0: 0.001,
+            natural_curvature: 0.0,
             t_end: 70.0,
             dt: DEFAULT_DT,
             tol: Some(DEFAULT_TOL),
@@ -224,6 +235,12 @@ impl SimParams {
             }
         };
         check("kappa0", self.kappa0, true, "must be finite")?;
+        check(
+            "natural_curvature",
+            self.natural_curvature,
+            true,
+            "must be finite",
+        )?;
         check(
             "t_end",
             self.t_end,
@@ -334,7 +351,7 @@ pub fn dead_load_determinant_sign(length: f64, q: f64, resolution: f64, space: S
     let mid = (space == Space::HermiteSimpson).then_some(&mid_loads[..]);
     let mut residual = Vec::new();
     let mut system = BlockSystem::default();
-    elastica::assemble(&s, &u, &loads, mid, &mut residual, Some(&mut system));
+    elastica::assemble(&s, &u, &loads, mid, 0.0, &mut residual, Some(&mut system));
     let mut lu = BlockLu::default();
     match system.factorize_into(&mut lu) {
         Ok(()) => lu.log_det().0,

@@ -149,7 +149,7 @@ pub fn material_mesh(length: f64, h: f64) -> (Vec<f64>, usize) {
     (s, n_material)
 }
 
-/// The initial condition at `t = 1`: a circular arc of curvature `kappa0`,
+/// The initial condition at `t = 1`: a circular arc of curvature `kappa0` (1/l),
 /// with the straight beam's force `C = L - s` as a first guess (and, for
 /// Hermite-Simpson, the arc's midpoints).
 pub fn initial_arc(kappa0: f64, h: f64, space: Space) -> BeamState {

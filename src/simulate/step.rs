@@ -30,6 +30,7 @@ fn newton(
     u: &mut [NodeState],
     loads: &[NodeLoad],
     mid_loads: Option<&[NodeLoad]>,
+    natural_curvature: f64,
     ws: &mut Workspace,
 ) -> Result<u32, NewtonFailure> {
     const MAX_ITERATIONS: u32 = 25;
@@ -44,6 +45,7 @@ fn newton(
             u,
             loads,
             mid_loads,
+            natural_curvature,
             &mut ws.residual,
             refresh.then_some(&mut ws.system),
         );
@@ -115,12 +117,14 @@ fn extrapolation_weights(times: &[f64], t: f64) -> [f64; 3] {
 }
 
 impl Integrator {
-    /// Start at `t = 1` from the circular arc.
+    /// Start at `t = 1` from the circular arc of the natural curvature
+    /// plus kappa0.
     pub fn new(params: SimParams) -> Result<Self, SimError> {
         params.validate()?;
         let h = 1.0 / params.resolution;
+        let arc = params.natural_curvature + params.kappa0;
         Ok(Self {
-            history: VecDeque::from([initial_arc(params.kappa0, h, params.space)]),
+            history: VecDeque::from([initial_arc(arc, h, params.space)]),
             h,
             // The first step: dt when fixed; with a tolerance a short one.
             next_dt: match params.tol {
@@ -256,6 +260,7 @@ impl Integrator {
             &mut guess,
             &loads,
             hermite.then_some(&mid_loads[..]),
+            self.params.natural_curvature,
             ws,
         );
         let mid = if hermite && result.is_ok() {

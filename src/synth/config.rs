@@ -74,8 +74,15 @@ pub struct CampaignConfig {
     pub speeds_mm_s: Vec<f64>,
     /// Repeats at each speed.
     pub repeats: u32,
-    /// Initial curvature at t* = 1 (1/l), drawn log-uniformly in this range.
+    /// Initial curvature at t* = 1 beyond the natural one (1/l), drawn
+    /// log-uniformly in this range, either sign.
     pub kappa0_range: [f64; 2],
+    /// The wire's natural (intrinsic) curvature (1/l), drawn log-uniformly
+    /// in this range, either sign; `[0, 0]` (the default): a straight wire.
+    /// A naturally curved wire keeps its free end's curvature for ever,
+    /// where the initial arc of a straight one relaxes within its first
+    /// step.
+    pub natural_curvature_range: [f64; 2],
     /// Relative standard deviation of the true speed around the nominal one.
     pub speed_error: f64,
     /// Motor ramp time constant (s).
@@ -91,6 +98,7 @@ impl Default for CampaignConfig {
             speeds_mm_s: (0..7).map(|i| 90.0 + 45.0 * i as f64).collect(),
             repeats: 2,
             kappa0_range: [1e-3, 1e-1],
+            natural_curvature_range: [0.0, 0.0],
             speed_error: 0.01,
             motor_tau_s: 0.03,
             plane_angle_deg_range: [15.0, 75.0],
@@ -367,6 +375,14 @@ impl SynthConfig {
             if !(lo.is_finite() && hi.is_finite() && 0.0 < lo && lo <= hi) {
                 return Err(format!("{name} = [{lo}, {hi}]: must be 0 < low <= high"));
             }
+        }
+        let [n_lo, n_hi] = self.campaign.natural_curvature_range;
+        let straight = n_lo == 0.0 && n_hi == 0.0;
+        let ranged = n_lo.is_finite() && n_hi.is_finite() && 0.0 < n_lo && n_lo <= n_hi;
+        if !(straight || ranged) {
+            return Err(format!(
+                "campaign.natural_curvature_range = [{n_lo}, {n_hi}]: must be [0, 0] (a straight wire) or 0 < low <= high"
+            ));
         }
         if self.camera.exposure_s > 1.0 / self.camera.fps {
             return Err(format!(

@@ -141,7 +141,7 @@ pub fn run_motion(cfg: &SynthConfig, plan: &RunPlan) -> Result<WireMotion, Synth
         cfg.zeta_n_s_mm2(),
         cfg.campaign.motor_tau_s,
         cfg.rig.extrusion_length_mm,
-        plan.kappa0_star,
+        plan.curvature,
         plan.plane_angle_rad,
         SimSettings {
             dt: cfg.simulation.dt,
@@ -424,7 +424,8 @@ fn write_run(
         nominal_speed_mm_s: plan.nominal_speed_mm_s,
         speed_mm_s: plan.speed_mm_s,
         bending_length_mm: motion.bending_length_mm,
-        kappa0_star: plan.kappa0_star,
+        kappa0_star: plan.curvature.kappa0_star,
+        natural_curvature_star: plan.curvature.natural_star,
         sync_offset_s: plan.led_daq_time_s - plan.led_video_time_s,
         led_video_time_s: plan.led_video_time_s,
         led_daq_time_s: plan.led_daq_time_s,

@@ -8,6 +8,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
 use super::render::{Dust, TankEdge};
+use super::wire::WireCurvature;
 use super::SynthConfig;
 use crate::recording::format::View;
 
@@ -24,8 +25,8 @@ pub struct RunPlan {
     pub repeat: u32,
     /// True steady speed (mm/s).
     pub speed_mm_s: f64,
-    /// Initial curvature (1/l).
-    pub kappa0_star: f64,
+    /// The wire's curvatures (1/l).
+    pub curvature: WireCurvature,
     /// Deformation plane's angle to the front view's plane (rad).
     pub plane_angle_rad: f64,
     /// Video time of the LED's switch-on (s).
@@ -70,6 +71,9 @@ pub(super) const PLAN: u64 = 0;
 pub(super) const DAQ: u64 = 1;
 
 pub(super) const FRAME: u64 = 2;
+
+/// The natural curvature's stream: past every frame's.
+const NATURAL: u64 = 0xFFFF_FFFF;
 
 pub(super) fn uniform(rng: &mut impl Rng, [lo, hi]: [f64; 2]) -> f64 {
     lo + (hi - lo) * rng.random::<f64>()
@@ -118,7 +122,10 @@ pub fn plan_runs(cfg: &SynthConfig, seed: u64) -> Vec<RunPlan> {
                 nominal_speed_mm_s: nominal,
                 repeat,
                 speed_mm_s: speed,
-                kappa0_star: kappa0,
+                curvature: WireCurvature {
+                    kappa0_star: kappa0,
+                    natural_star: natural_curvature(cfg, seed, index),
+                },
                 plane_angle_rad: plane,
                 led_video_time_s: uniform(&mut rng, cfg.camera.pre_roll_s_range),
                 post_roll_s: uniform(&mut rng, cfg.camera.post_roll_s_range),
@@ -133,6 +140,23 @@ pub fn plan_runs(cfg: &SynthConfig, seed: u64) -> Vec<RunPlan> {
         }
     }
     plans
+}
+
+/// A run's natural curvature (1/l): log-uniform in its range, either
+/// sign, from a stream of its own (a straight wire draws nothing, so every
+/// other draw is the same as before natural curvatures were).
+fn natural_curvature(cfg: &SynthConfig, seed: u64, run: usize) -> f64 {
+    let [lo, hi] = cfg.campaign.natural_curvature_range;
+    if hi == 0.0 {
+        return 0.0;
+    }
+    let mut rng = stream(seed, run, NATURAL);
+    let k = (lo.ln() + (hi.ln() - lo.ln()) * rng.random::<f64>()).exp();
+    if rng.random::<bool>() {
+        k
+    } else {
+        -k
+    }
 }
 
 pub(super) fn plan_view(cfg: &SynthConfig, view: &View, rng: &mut impl Rng) -> ViewPlan {

@@ -34,8 +34,12 @@ pub struct RunTruth {
     pub speed_mm_s: f64,
     /// l = (B / (zeta U))^(1/3) with the true speed (mm).
     pub bending_length_mm: f64,
-    /// Initial curvature at t* = 1 (1/l).
+    /// Initial curvature at t* = 1 beyond the natural one (1/l).
     pub kappa0_star: f64,
+    /// The wire's natural curvature (1/l); written only when the wire has
+    /// one (a straight wire's truth.json is as before).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub natural_curvature_star: f64,
     /// DAQ time minus video time of the LED's switch-on (s).
     pub sync_offset_s: f64,
     /// Video time of the switch-on (s), i.e. run time zero.
@@ -144,6 +148,11 @@ impl ViewTruth {
             tip_px,
         }
     }
+}
+
+/// Serde's test for a straight wire's natural curvature.
+fn is_zero(value: &f64) -> bool {
+    *value == 0.0
 }
 
 #[cfg(test)]

@@ -12,7 +12,8 @@
 //! over (five time constants, a fraction of a bending length) long before
 //! the wire bends, so the approximation never touches the bent wire.
 //! Before `t* = 1` (where the simulation starts) the wire is the
-//! simulator's initial arc of curvature `kappa0`, cut to its length.
+//! simulator's initial arc, of curvature `kappa_n + kappa0` (the natural
+//! curvature and the perturbation), cut to its length.
 //! After the stop the shape is frozen and the force decays with
 //! [`STOP_DECAY_S`].
 
@@ -37,8 +38,8 @@ pub struct WireMotion {
     pub extrusion_length_mm: f64,
     /// Run time at which the motor stops (s).
     pub stop_time_s: f64,
-    /// Initial curvature at t* = 1 (1/l).
-    pub kappa0_star: f64,
+    /// The wire's curvatures.
+    pub curvature: WireCurvature,
     /// Angle of the deformation plane to the front view's plane (rad):
     /// y = w cos(angle), z = w sin(angle) for the in-plane deflection w.
     pub plane_angle_rad: f64,
@@ -46,6 +47,23 @@ pub struct WireMotion {
     states: Vec<BeamState>,
     /// One record per state.
     records: Vec<StepRecord>,
+}
+
+/// A run's wire: its natural curvature and the perturbation of its
+/// initial shape (1/l, signed, in the deformation plane).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WireCurvature {
+    /// The initial arc's curvature beyond the natural one, at t* = 1 (1/l).
+    pub kappa0_star: f64,
+    /// The wire's uniform natural curvature (1/l); 0: a straight wire.
+    pub natural_star: f64,
+}
+
+impl WireCurvature {
+    /// The initial arc's curvature (1/l).
+    pub fn initial_star(self) -> f64 {
+        self.natural_star + self.kappa0_star
+    }
 }
 
 /// The simulator's settings for a synthetic campaign.
@@ -68,14 +86,15 @@ impl WireMotion {
         zeta_n_s_mm2: f64,
         tau_s: f64,
         extrusion_length_mm: f64,
-        kappa0_star: f64,
+        curvature: WireCurvature,
         plane_angle_rad: f64,
         sim: SimSettings,
     ) -> Result<Self, SimError> {
         let l = (bending_rigidity_n_mm2 / (zeta_n_s_mm2 * speed_mm_s)).cbrt();
         let t_end = (extrusion_length_mm / l).max(1.0) + 2.0 * sim.dt;
         let params = SimParams {
-            kappa0: kappa0_star,
+            kappa0: curvature.kappa0_star,
+            natural_curvature: curvature.natural_star,
             t_end,
             dt: sim.dt,
             // Fixed steps: a seed gives the same recordings as ever.
@@ -96,7 +115,7 @@ impl WireMotion {
             tau_s,
             extrusion_length_mm,
             stop_time_s: stop_time(speed_mm_s, tau_s, extrusion_length_mm),
-            kappa0_star,
+            curvature,
             plane_angle_rad,
             states,
             records,
@@ -174,7 +193,7 @@ impl WireMotion {
         let scale = self.bending_rigidity_n_mm2 / self.bending_length_mm;
         let ts = self.t_star(t_s);
         let energy_star = if ts <= 1.0 {
-            0.5 * self.kappa0_star.powi(2) * ts
+            0.5 * self.curvature.initial_star().powi(2) * ts
         } else {
             let (n, w) = self.bracket(ts);
             let (a, b) = (&self.states[n - 1], &self.states[n]);
@@ -210,7 +229,7 @@ impl WireMotion {
         let ts = length / l;
         let planar: Vec<[f64; 2]> = if ts <= 1.0 {
             (0..=n)
-                .map(|i| arc_point(self.kappa0_star, i as f64 * ds_star))
+                .map(|i| arc_point(self.curvature.initial_star(), i as f64 * ds_star))
                 .collect()
         } else {
             let (k, w) = self.bracket(ts);
@@ -344,7 +363,10 @@ mod tests {
             6.12e-6,
             0.03,
             225.0,
-            kappa0,
+            WireCurvature {
+                kappa0_star: kappa0,
+                natural_star: 0.0,
+            },
             0.5,
             SimSettings {
                 dt: 0.05,
