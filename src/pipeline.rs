@@ -36,7 +36,7 @@ use crate::campaign::scaling::{self, Scales};
 use crate::config::{self, ConfigError, PipelineConfig};
 use crate::measure::{self, RunError, RunMeasurement};
 use crate::model::{self, ModelComparison};
-use crate::physics::{self, RunResult};
+use crate::physics::{self, NaturalDecision, RunResult};
 pub use crate::progress::{Progress, Silent};
 use crate::recording::{self, Dataset, InputFile, RecordingError};
 use crate::results::{since, SinkError};
@@ -286,12 +286,12 @@ fn measure_run(
 }
 
 /// Fit one measured run, the wire leaving the nozzle at `tilt_rad` (per
-/// view).
+/// view), its natural arc kept as `decision` says.
 fn fit_run(
     m: RunMeasurement,
     dataset: &Dataset,
     cfg: &PipelineConfig,
-    tilt_rad: &[f64],
+    (tilt_rad, decision): (&[f64], NaturalDecision),
 ) -> Result<RunResult, RunError> {
     let run_dir = dataset.run_dir(&m.run_id);
     physics::fit_run(
@@ -301,6 +301,7 @@ fn fit_run(
         &cfg.measure.trace,
         &run_dir,
         tilt_rad,
+        decision,
     )
 }
 
@@ -313,11 +314,13 @@ pub fn process_run(
 ) -> Result<RunResult, RunError> {
     let m = measure_run(dataset, run_id, cfg, progress)?;
     let tilt_rad = physics::nozzle_tilt(&[&m], &dataset.setup);
-    fit_run(m, dataset, cfg, &tilt_rad)
+    fit_run(m, dataset, cfg, (&tilt_rad, NaturalDecision::Run))
 }
 
 /// Measure every run in parallel, then the nozzle's tilt on all the runs
-/// measured (one nozzle, one camera), then fit every run with it.
+/// measured (one nozzle, one camera), then fit every run with it; a run
+/// whose frames could not say whether its wire keeps its natural arc is
+/// fitted again as the campaign's runs together say (one wire).
 pub fn process_all(
     dataset: &Dataset,
     cfg: &PipelineConfig,
@@ -330,11 +333,11 @@ pub fn process_all(
         .collect();
     let ok: Vec<&RunMeasurement> = measured.iter().filter_map(|m| m.as_ref().ok()).collect();
     let tilt_rad = physics::nozzle_tilt(&ok, &dataset.setup);
-    measured
+    let outcomes: Vec<RunOutcome> = measured
         .into_par_iter()
         .zip(&dataset.run_ids)
-        .map(
-            |(m, id)| match m.and_then(|m| fit_run(m, dataset, cfg, &tilt_rad)) {
+        .map(|(m, id)| {
+            match m.and_then(|m| fit_run(m, dataset, cfg, (&tilt_rad, NaturalDecision::Run))) {
                 Ok(r) => RunOutcome::Ok {
                     run: Box::new(r),
                     scaled: None,
@@ -343,7 +346,53 @@ pub fn process_all(
                     run_id: id.clone(),
                     message: e.to_string(),
                 },
+            }
+        })
+        .collect();
+    settle_natural_arcs(outcomes, dataset, cfg, &tilt_rad)
+}
+
+/// The runs whose own frames left undecided whether the wire keeps its
+/// natural arc, fitted again as the campaign's runs decide together.
+fn settle_natural_arcs(
+    mut outcomes: Vec<RunOutcome>,
+    dataset: &Dataset,
+    cfg: &PipelineConfig,
+    tilt_rad: &[f64],
+) -> Vec<RunOutcome> {
+    let margin = |o: &RunOutcome| match o {
+        RunOutcome::Ok { run, .. } => run.natural_margin_bic,
+        RunOutcome::Failed { .. } => None,
+    };
+    let decision = NaturalDecision::of_campaign(outcomes.iter().filter_map(margin));
+    if decision == NaturalDecision::Run {
+        return outcomes;
+    }
+    outcomes.par_iter_mut().for_each(|o| {
+        if !margin(o).is_some_and(NaturalDecision::undecided) {
+            return;
+        }
+        let RunOutcome::Ok { run, .. } = o else {
+            return;
+        };
+        let placeholder = RunResult {
+            measurement: run.measurement.clone(),
+            frames: Vec::new(),
+            nozzle_tilt_rad: Vec::new(),
+            natural_margin_bic: None,
+        };
+        let m = std::mem::replace(run.as_mut(), placeholder).into_measurement();
+        let id = m.run_id.clone();
+        *o = match fit_run(m, dataset, cfg, (tilt_rad, decision)) {
+            Ok(r) => RunOutcome::Ok {
+                run: Box::new(r),
+                scaled: None,
             },
-        )
-        .collect()
+            Err(e) => RunOutcome::Failed {
+                run_id: id,
+                message: e.to_string(),
+            },
+        };
+    });
+    outcomes
 }

@@ -214,13 +214,13 @@ fn a_curved_wire_shorter_than_its_bending_length_is_its_arc() {
 
 #[test]
 fn a_naturally_curved_wire_keeps_its_arc_past_its_bending_length() {
-    // The curved campaign again, but the wire's curvature is its
-    // material's (its moment B (kappa - kappa_n), the free end keeping
-    // kappa_n): from 0.5 to 2 l its energy read 10 to 13 % low on seeds 5
-    // and 6 when a longer frame's fitted arc had to agree with the short
-    // frames' (a fitted arc takes up the load's bend too, and disagreed);
-    // beside the natural arc, fixed, 7.9 and 5.7 %. What is left is each
-    // run's short frames' curvature, a per cent or two off together.
+    // The curved campaign again (the same seed as above), but the wire's
+    // curvature is its material's (its moment B (kappa - kappa_n), the
+    // free end keeping kappa_n): from 0.5 to 2 l its energy read 10.3 %
+    // RMS off (seed 6: 12.5 %) when a longer frame's fitted arc had to
+    // agree with the short frames' (a fitted arc takes up the load's bend
+    // too, and disagreed); with the natural arc kept, decided on the run's
+    // frames under 2 l, 3.7 % (seeds 6 and 7: 5.6 and 3.6 %).
     let mut cfg = SynthConfig::default();
     cfg.campaign.speeds_mm_s = vec![90.0, 180.0, 360.0];
     cfg.campaign.repeats = 3;
@@ -236,7 +236,7 @@ fn a_naturally_curved_wire_keeps_its_arc_past_its_bending_length() {
         "naturally curved, 0.5 to 2 l: energy {:.1} % RMS over {n} frames",
         100.0 * all
     );
-    assert!(n >= 60 && all < 0.10, "{:.1} %", 100.0 * all);
+    assert!(n >= 60 && all < 0.05, "{:.1} %", 100.0 * all);
 }
 
 /// Every run's frames that `keep` takes: the energy's relative error and

@@ -46,6 +46,9 @@ pub struct ModeFit {
     /// measured (NaN for an exact fit): the tracer's noise where the modes
     /// follow the shape, more where they cannot.
     pub residual_correlation: f64,
+    /// The fit's score (lower is better: BIC, or GCV), comparable with the
+    /// view's other families' (its [`Families`]).
+    pub score: f64,
     /// The covariance (mm^2) of the fit's parameters from the rows' noise:
     /// the arc's amplitude first when the fit has the arc (then `modes() +
     /// 1` parameters), then the modes' amplitudes.
@@ -411,6 +414,7 @@ fn fit_significant(
             rms_mm: (c.rss / m as f64).sqrt(),
             points: m,
             residual_correlation: c.measured_correlation,
+            score: c.score,
             covariance_mm2: c.covariance,
         };
         (fit, c.score)

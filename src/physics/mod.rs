@@ -12,6 +12,9 @@ pub mod fit;
 pub mod geometry;
 pub mod modes;
 mod natural;
+
+use natural::{fit_natural_arc, within_reach};
+pub use natural::{NaturalArc, NaturalDecision};
 pub mod nozzle;
 
 use rayon::prelude::*;
@@ -57,19 +60,11 @@ pub struct FrameResult {
 pub enum ArcChoice {
     /// By BIC, the modes alone or an arc fitted beside them.
     Free,
-    /// By BIC, the modes alone or beside the run's natural arc, fixed.
+    /// The run's natural arc, fixed, beside the modes: the wire's free end
+    /// keeps its natural curvature.
     Natural(NaturalArc),
-}
-
-/// A run's natural curvature, as its frames shorter than their bending
-/// length show it.
-#[derive(Debug, Clone, PartialEq)]
-pub struct NaturalArc {
-    /// The curvature (1/mm).
-    pub kappa_per_mm: f64,
-    /// Per view (setup order), the arc's projection `c` (1/mm): the view
-    /// sees `c h(x)`, [`fit::arc_shape`]'s `h` at `kappa_per_mm`.
-    pub projection_per_mm: Vec<f64>,
+    /// The modes alone: the wire has let its arc go.
+    Relaxed,
 }
 
 impl FrameResult {
@@ -101,6 +96,20 @@ pub struct RunResult {
     /// The angle (rad) at which the wire leaves the nozzle in each view,
     /// the campaign's ([`nozzle_tilt`]), undone before the mode fit.
     pub nozzle_tilt_rad: Vec<f64>,
+    /// How strongly the run's frames under 2 l prefer its longer frames to
+    /// keep its natural arc: the BIC scores of the modes alone less those
+    /// beside the arc (positive: keep it); `None` for a run without a
+    /// natural curvature (`physics/natural.rs`).
+    pub natural_margin_bic: Option<f64>,
+}
+
+impl RunResult {
+    /// The run's measurement, its frames back in it: to fit it again.
+    pub fn into_measurement(self) -> RunMeasurement {
+        let mut m = self.measurement;
+        m.frames = self.frames.into_iter().map(|r| r.measurement).collect();
+        m
+    }
 }
 
 /// Fit and energy of one measured frame.
@@ -176,13 +185,17 @@ type ViewRows = (Vec<[f64; 2]>, f64, usize, ModeChoice);
 /// third of a radian).
 const ARC_ITERATIONS: usize = 3;
 
+/// The most `kappa x_T` of an arc in a view's fit: `sin` of the turn
+/// from the nozzle to the tip, at most 72 degrees (a quarter turn is where
+/// the arc stops being a function of x).
+const ARC_MAX_REACH: f64 = 0.95;
+
 /// The wire's curvature (1/mm) from its views' arcs fitted alone: each
 /// view sees the arc's projection on its plane, `c_v kappa / 2` in its
 /// amplitude over its length squared (`c_v` the cosine of the angle
 /// between the plane the wire bends in and the view's), and the views'
 /// planes are orthogonal, so `kappa = 2 sqrt(sum_v (a_v / x_T,v^2)^2)`;
-/// at most a turn of 0.95 rad over the longest view (a quarter turn is
-/// where the arc stops being a function of x).
+/// at most [`ARC_MAX_REACH`] over the longest view.
 fn arc_curvature(families: &[Option<fit::Families>]) -> f64 {
     let views = families.iter().flatten();
     let sq: f64 = views
@@ -190,7 +203,7 @@ fn arc_curvature(families: &[Option<fit::Families>]) -> f64 {
         .filter_map(|f| Some((f.arc_alone_mm? / f.x_tip_mm.powi(2)).powi(2)))
         .sum();
     let longest = views.map(|f| f.x_tip_mm).fold(0.0, f64::max);
-    (2.0 * sq.sqrt()).min(0.95 / longest)
+    (2.0 * sq.sqrt()).min(ARC_MAX_REACH / longest)
 }
 
 /// Whether a frame's wire is shorter than its bending length, measured on
@@ -271,13 +284,32 @@ fn frame_physics_capped(
             .collect();
         match refit.arc {
             ArcChoice::Free => fit_free_arc(&views, rho_floor, natural),
-            ArcChoice::Natural(arc) => fit_natural_arc(&views, rho_floor, arc),
+            ArcChoice::Natural(arc) if within_reach(&views, arc.kappa_per_mm) => {
+                fit_natural_arc(&views, rho_floor, arc)
+            }
+            // Beyond a function of x, the arc is BIC's, at its most.
+            ArcChoice::Natural(_) => fit_free_arc(&views, rho_floor, false),
+            ArcChoice::Relaxed => views
+                .iter()
+                .map(|v| {
+                    let (points, tip_x, most, choice) = v.as_ref()?;
+                    fit::fit_families(points, *tip_x, (*most, *choice), rho_floor, 0.0)?
+                        .plain
+                        .map(|x| x.0)
+                })
+                .collect(),
         }
     };
     let front = setup.camera.front_view();
     let energies = match (fits.get(front), fits.get(1 - front)) {
         (Some(Some(a)), Some(Some(b))) => {
-            Some(energy::energies(a, b, setup.wire.bending_rigidity_n_mm2))
+            let mut e = energy::energies(a, b, setup.wire.bending_rigidity_n_mm2);
+            if let ArcChoice::Natural(arc) = refit.arc {
+                e.energy_se_n_mm = e
+                    .energy_se_n_mm
+                    .hypot(arc.energy_share(&fits) * e.energy_n_mm);
+            }
+            Some(e)
         }
         _ => None,
     };
@@ -333,29 +365,6 @@ fn fit_free_arc(views: &[Option<ViewRows>], rho_floor: f64, natural: bool) -> Ve
     fits
 }
 
-/// The views' fits by BIC, the modes alone or beside the run's natural
-/// arc (fixed), the frame's views together by the sum of their scores.
-fn fit_natural_arc(
-    views: &[Option<ViewRows>],
-    rho_floor: f64,
-    arc: &NaturalArc,
-) -> Vec<Option<ModeFit>> {
-    let families: Vec<Option<fit::Families>> = views
-        .iter()
-        .zip(arc.projection_per_mm.iter().chain(std::iter::repeat(&0.0)))
-        .map(|(v, &c)| {
-            let (points, tip_x, most, choice) = v.as_ref()?;
-            let natural = (c, arc.kappa_per_mm);
-            fit::fit_families_beside(points, *tip_x, (*most, *choice), rho_floor, natural)
-        })
-        .collect();
-    let keep = total_score(&families, |f| &f.natural) < total_score(&families, |f| &f.plain);
-    take_family(
-        families,
-        |f| if keep { f.natural.or(f.plain) } else { f.plain },
-    )
-}
-
 /// The sum over the views of one family's scores, each view's own where it
 /// has none of that family.
 fn total_score(
@@ -370,7 +379,7 @@ fn total_score(
 }
 
 /// Each view's fit of the family `pick` takes.
-fn take_family(
+pub(super) fn take_family(
     families: Vec<Option<fit::Families>>,
     pick: impl Fn(fit::Families) -> Option<(ModeFit, f64)>,
 ) -> Vec<Option<ModeFit>> {
@@ -595,9 +604,9 @@ fn add_residual_curvature(
 
 /// Fit every frame of a measured run (in parallel), traced by a tracer
 /// with settings `trace` (its smoothing correlates the rows' errors), the
-/// wire leaving the nozzle at `tilt_rad` (per view, [`nozzle_tilt`]).
-/// Fails when no frame holds enough rows of wire for one mode: such a run
-/// says nothing.
+/// wire leaving the nozzle at `tilt_rad` (per view, [`nozzle_tilt`]), its
+/// longer frames keeping its natural arc as `decision` says. Fails when no
+/// frame holds enough rows of wire for one mode: such a run says nothing.
 pub fn fit_run(
     mut m: RunMeasurement,
     setup: &Setup,
@@ -605,16 +614,23 @@ pub fn fit_run(
     trace: &TraceSettings,
     run_dir: &std::path::Path,
     tilt_rad: &[f64],
+    decision: NaturalDecision,
 ) -> Result<RunResult, RunError> {
     let rho_floor = fit::smoothing_correlation(f64::from(trace.smoothing_px));
     let frames: Vec<FrameMeasurement> = std::mem::take(&mut m.frames);
     let tilt_rad = tilt_rad.to_vec();
-    m.warnings.extend(nozzle::warnings(&tilt_rad, setup));
+    // Once, however often the run is fitted.
+    for w in nozzle::warnings(&tilt_rad, setup) {
+        if !m.warnings.contains(&w) {
+            m.warnings.push(w);
+        }
+    }
     let mut results: Vec<FrameResult> = frames
         .into_par_iter()
         .map(|f| frame_physics(f, setup, modes, rho_floor, &tilt_rad))
         .collect();
-    natural::keep_arcs_natural(&mut results, setup, modes, rho_floor, &tilt_rad);
+    let natural_margin_bic =
+        natural::keep_arcs_natural(&mut results, setup, modes, (rho_floor, &tilt_rad), decision);
     refit_misfits(&mut results, setup, modes, rho_floor, &tilt_rad);
     keep_modes_consistent(&mut results, setup, modes, rho_floor, &tilt_rad);
     let limited = mark_basis_limited(&mut results, modes.max_modes);
@@ -630,6 +646,7 @@ pub fn fit_run(
         measurement: m,
         frames: results,
         nozzle_tilt_rad: tilt_rad,
+        natural_margin_bic,
     })
 }
 

@@ -14,8 +14,12 @@ use rayon::prelude::*;
 
 use super::fit::ModeFit;
 use super::nozzle::usable;
-use super::{natural_shape, refitted, ArcChoice, FrameResult, NaturalArc, Refit};
+use super::{
+    fit, natural_shape, refitted, take_family, ArcChoice, FrameResult, Refit, ViewRows,
+    ARC_MAX_REACH,
+};
 use crate::config::ModesConfig;
+use crate::measure::FrameMeasurement;
 use crate::recording::format::Setup;
 
 /// The curvature (1/mm) of the arc a frame's views took together, and its
@@ -91,7 +95,7 @@ fn natural_arc(results: &[FrameResult], setup: &Setup) -> Option<NaturalArc> {
         .iter()
         .filter_map(|r| arc_curvature_se(&r.fits))
         .collect();
-    let (kappa, _) = combine(&curvatures)?;
+    let (kappa, kappa_se) = combine(&curvatures)?;
     let views = setup.camera.view.len();
     let projection_per_mm = (0..views)
         .map(|v| {
@@ -108,37 +112,201 @@ fn natural_arc(results: &[FrameResult], setup: &Setup) -> Option<NaturalArc> {
         .collect();
     Some(NaturalArc {
         kappa_per_mm: kappa,
+        kappa_se_per_mm: kappa_se,
         projection_per_mm,
     })
 }
 
 /// Fit again every frame longer than its bending length of a run with a
-/// natural curvature ([`natural_arc`]): by BIC, the modes alone (the shape
-/// has relaxed: a straight wire's initial arc) or beside the natural arc,
-/// kept at its free end, fixed (a fitted arc would take up the load's
-/// bend too: the module's comment).
+/// natural curvature ([`natural_arc`], which only BIC's arcs give), all of
+/// them alike: beside the natural arc, fixed (a wire whose curvature is
+/// its material's, its free end keeping it), or with the modes alone (the
+/// shape has let the arc go, as the paper's model's initial arc does),
+/// whichever the BIC scores of the frames shorter than
+/// [`DECIDING_LENGTHS`] bending lengths prefer, summed, by
+/// [`DECISIVE_BIC`]; else each frame by its own, by as much (the modes
+/// alone without it). Frame by frame the two
+/// are told apart by noise, a run's frames together are not; a longer
+/// wire's shape, bent by its load beyond the modes the noise allows, is
+/// neither.
 pub(super) fn keep_arcs_natural(
     results: &mut [FrameResult],
     setup: &Setup,
     modes: &ModesConfig,
-    rho_floor: f64,
-    tilt_rad: &[f64],
-) {
-    let Some(natural) = natural_arc(results, setup) else {
-        return;
+    (rho_floor, tilt_rad): (f64, &[f64]),
+    decision: NaturalDecision,
+) -> Option<f64> {
+    let natural = natural_arc(results, setup)?;
+    let long: Vec<usize> = (0..results.len())
+        .filter(|&i| {
+            results[i].energies.is_some() && !natural_shape(&results[i].measurement, setup)
+        })
+        .collect();
+    let refit_all = |arc: &ArcChoice| -> Vec<FrameResult> {
+        long.par_iter()
+            .map(|&i| {
+                let r = &results[i];
+                let refit = Refit {
+                    all_modes: &r.all_modes,
+                    caps: &vec![modes.max_modes; r.fits.len()],
+                    arc,
+                };
+                refitted(r, setup, modes, rho_floor, &refit, tilt_rad)
+            })
+            .collect()
     };
-    let arc = ArcChoice::Natural(natural);
-    results.par_iter_mut().for_each(|r| {
-        if natural_shape(&r.measurement, setup) || r.energies.is_none() {
-            return;
+    let kept = refit_all(&ArcChoice::Natural(natural));
+    let relaxed = refit_all(&ArcChoice::Relaxed);
+    let b = setup.wire.bending_rigidity_n_mm2;
+    let run_score = |frames: &[FrameResult]| -> f64 {
+        frames
+            .iter()
+            .filter(|r| deciding(&r.measurement, b))
+            .map(frame_score)
+            .sum()
+    };
+    // Decisive evidence (Kass and Raftery's) either way, or each frame's
+    // own (a fast run has one or two frames under 2 l); without it, the
+    // modes alone, the paper's fit: forcing an arc on a wire that let it go
+    // costs more energy than the arc the modes miss.
+    let margin = run_score(&relaxed) - run_score(&kept);
+    let chosen: Vec<FrameResult> = if decision == NaturalDecision::Keep || margin > DECISIVE_BIC {
+        kept
+    } else if decision == NaturalDecision::Relax || margin < -DECISIVE_BIC {
+        relaxed
+    } else {
+        kept.into_iter()
+            .zip(relaxed)
+            .map(|(k, r)| {
+                if frame_score(&r) - frame_score(&k) > DECISIVE_BIC {
+                    k
+                } else {
+                    r
+                }
+            })
+            .collect()
+    };
+    for (i, r) in long.into_iter().zip(chosen) {
+        results[i] = r;
+    }
+    Some(margin)
+}
+
+/// Who decides whether a run's longer frames keep its natural arc.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NaturalDecision {
+    /// The run's own frames ([`keep_arcs_natural`]).
+    Run,
+    /// The campaign: they keep it.
+    Keep,
+    /// The campaign: they let it go.
+    Relax,
+}
+
+impl NaturalDecision {
+    /// The campaign's decision from its runs' BIC margins (`relaxed -
+    /// kept`, [`keep_arcs_natural`]'s): one wire, so one answer, when their
+    /// sum is decisive; `Run` otherwise.
+    pub fn of_campaign(margins: impl Iterator<Item = f64>) -> Self {
+        let total: f64 = margins.sum();
+        if total > DECISIVE_BIC {
+            NaturalDecision::Keep
+        } else if total < -DECISIVE_BIC {
+            NaturalDecision::Relax
+        } else {
+            NaturalDecision::Run
         }
-        let refit = Refit {
-            all_modes: &r.all_modes.clone(),
-            caps: &vec![modes.max_modes; r.fits.len()],
-            arc: &arc,
-        };
-        *r = refitted(r, setup, modes, rho_floor, &refit, tilt_rad);
-    });
+    }
+
+    /// Whether a run's own margin (BIC) left the choice to its frames.
+    pub fn undecided(margin: f64) -> bool {
+        margin.abs() <= DECISIVE_BIC
+    }
+}
+
+/// A difference of BIC scores that is very strong evidence (Kass and
+/// Raftery, 1995): a run whose frames do not give it leaves each frame to
+/// choose on its own.
+const DECISIVE_BIC: f64 = 10.0;
+
+/// A frame's score: its views' BIC (or GCV) scores summed.
+fn frame_score(r: &FrameResult) -> f64 {
+    r.fits.iter().flatten().map(|f| f.score).sum()
+}
+
+/// The frames that decide whether a run's wire keeps its natural arc are
+/// shorter than this many bending lengths (each measured on the frame
+/// itself, as `natural_shape` does).
+const DECIDING_LENGTHS: f64 = 2.0;
+
+/// Whether a frame is shorter than [`DECIDING_LENGTHS`] bending lengths
+/// `(B L / F)^(1/3)` (B in N mm^2).
+fn deciding(f: &FrameMeasurement, b_n_mm2: f64) -> bool {
+    match (f.length_mm, f.force_n) {
+        (Some(len), Some(force)) if force > 0.0 => {
+            len < DECIDING_LENGTHS * (b_n_mm2 * len / force).cbrt()
+        }
+        _ => false,
+    }
+}
+
+/// A run's natural curvature, as its frames shorter than their bending
+/// length show it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NaturalArc {
+    /// The curvature (1/mm).
+    pub kappa_per_mm: f64,
+    /// Its standard error (1/mm).
+    pub kappa_se_per_mm: f64,
+    /// Per view (setup order), the arc's projection `c` (1/mm): the view
+    /// sees `c h(x)`, [`fit::arc_shape`]'s `h` at `kappa_per_mm`.
+    pub projection_per_mm: Vec<f64>,
+}
+
+impl NaturalArc {
+    /// The relative standard error its own error gives a frame's energy
+    /// when some view of `fits` took it (fixed, so not in the fit's
+    /// covariance): `2 se / kappa`, as if the arc held all the energy (a
+    /// bound), 0 otherwise.
+    pub(super) fn energy_share(&self, fits: &[Option<ModeFit>]) -> f64 {
+        let took = fits
+            .iter()
+            .flatten()
+            .any(|f| f.arc_mm != 0.0 && !f.has_arc_parameter());
+        if took && self.kappa_per_mm != 0.0 {
+            2.0 * self.kappa_se_per_mm / self.kappa_per_mm.abs()
+        } else {
+            0.0
+        }
+    }
+}
+
+/// Whether an arc of curvature `kappa` (1/mm) is a function of x over every
+/// view ([`ARC_MAX_REACH`]).
+pub(super) fn within_reach(views: &[Option<ViewRows>], kappa: f64) -> bool {
+    views
+        .iter()
+        .flatten()
+        .all(|v| kappa.abs() * v.1 <= ARC_MAX_REACH)
+}
+
+/// The views' fits beside the run's natural arc (fixed), each view's modes
+/// alone where it has no such fit.
+pub(super) fn fit_natural_arc(
+    views: &[Option<ViewRows>],
+    rho_floor: f64,
+    arc: &NaturalArc,
+) -> Vec<Option<ModeFit>> {
+    let families: Vec<Option<fit::Families>> = views
+        .iter()
+        .zip(arc.projection_per_mm.iter().chain(std::iter::repeat(&0.0)))
+        .map(|(v, &c)| {
+            let (points, tip_x, most, choice) = v.as_ref()?;
+            let natural = (c, arc.kappa_per_mm);
+            fit::fit_families_beside(points, *tip_x, (*most, *choice), rho_floor, natural)
+        })
+        .collect();
+    take_family(families, |f| f.natural.or(f.plain))
 }
 
 #[cfg(test)]

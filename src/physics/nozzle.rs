@@ -141,9 +141,11 @@ pub fn warnings(tilt_rad: &[f64], setup: &Setup) -> Vec<String> {
 }
 
 /// Values and their standard errors combined, `(value, standard error)`:
-/// their [`weighted_median`], and the standard error of their weighted
-/// mean, inflated by their scatter when they scatter more than their own
-/// standard errors say (reduced chi-square over 1), with in quadrature the
+/// their [`weighted_median`], and its standard error: the weighted mean's,
+/// inflated by their scatter when they scatter more than their own
+/// standard errors say (reduced chi-square over 1), times `sqrt(pi / 2)`
+/// (a median of normal errors uses `2 / pi` of the information the mean
+/// does), with in quadrature the
 /// share every frame has alike: the background's, `background_frames`
 /// frames' mean, whose noise is in every frame traced on it (the weighted
 /// mean of the frames' standard errors over the root of their number).
@@ -160,7 +162,8 @@ fn combine(values: &[(f64, f64)], background_frames: usize) -> Option<(f64, f64)
     };
     let mean_se = weights.iter().map(|(_, w)| w.sqrt()).sum::<f64>() / total;
     let shared = mean_se * mean_se / background_frames.max(1) as f64;
-    Some((centre, (inflation / total + shared).sqrt()))
+    let median = std::f64::consts::FRAC_PI_2 * inflation / total;
+    Some((centre, (median + shared).sqrt()))
 }
 
 /// The finite `(value, standard error)` pairs as `(value, weight)`, the
@@ -412,14 +415,15 @@ mod tests {
 
     #[test]
     fn combined_frames_keep_the_backgrounds_share_of_their_noise() {
-        // 100 frames agreeing at 1 +/- 0.1: the weighted mean's 0.01, and
-        // the background's noise, shared by all, 0.1 / sqrt(4) over 4
+        // 100 frames agreeing at 1 +/- 0.1: the median's 0.01 sqrt(pi / 2),
+        // and the background's noise, shared by all, 0.1 / sqrt(4) over 4
         // background frames.
         let v = vec![(1.0, 0.1); 100];
         let (c, se) = combine(&v, 4).unwrap();
         assert_eq!(c, 1.0);
+        let own = 0.01 * std::f64::consts::FRAC_PI_2.sqrt();
         assert!(
-            (se - (0.01f64.powi(2) + 0.05f64.powi(2)).sqrt()).abs() < 1e-12,
+            (se - (own.powi(2) + 0.05f64.powi(2)).sqrt()).abs() < 1e-12,
             "{se}"
         );
         // Scattered twice as much as they say: the scatter counts.
@@ -427,7 +431,37 @@ mod tests {
             .map(|i| (if i % 2 == 0 { 0.8 } else { 1.2 }, 0.1))
             .collect();
         let (_, se) = combine(&v, 1_000_000).unwrap();
-        assert!((se - 0.02 * (100f64 / 99.0).sqrt()).abs() < 1e-4, "{se}");
+        let scattered = 0.02 * (100f64 / 99.0).sqrt() * std::f64::consts::FRAC_PI_2.sqrt();
+        assert!((se - scattered).abs() < 1e-4, "{se}");
+    }
+
+    /// The weighted median's stated standard error against its scatter over
+    /// 4000 sets of 25 normal values with errors of 0.05 to 0.2.
+    #[test]
+    fn the_medians_error_is_its_scatter() {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let unit = Normal::new(0.0, 1.0).unwrap();
+        let (mut centres, mut stated) = (Vec::new(), Vec::new());
+        for _ in 0..4000 {
+            let v: Vec<(f64, f64)> = (0..25)
+                .map(|i| {
+                    let se = 0.05 + 0.15 * f64::from(i) / 24.0;
+                    (se * unit.sample(&mut rng), se)
+                })
+                .collect();
+            let (c, se) = combine(&v, usize::MAX).unwrap();
+            centres.push(c);
+            stated.push(se * se);
+        }
+        let n = centres.len() as f64;
+        let scatter = (centres.iter().map(|c| c * c).sum::<f64>() / n).sqrt();
+        let said = (stated.iter().sum::<f64>() / n).sqrt();
+        assert!(
+            (said / scatter - 1.0).abs() < 0.1,
+            "stated {said}, scatter {scatter}"
+        );
     }
 
     #[test]
