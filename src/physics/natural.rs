@@ -124,11 +124,13 @@ fn natural_arc(results: &[FrameResult], setup: &Setup) -> Option<NaturalArc> {
 /// shape has let the arc go, as the paper's model's initial arc does),
 /// whichever the BIC scores of the frames shorter than
 /// [`DECIDING_LENGTHS`] bending lengths prefer, summed, by
-/// [`DECISIVE_BIC`]; else each frame by its own, by as much (the modes
-/// alone without it). Frame by frame the two
-/// are told apart by noise, a run's frames together are not; a longer
-/// wire's shape, bent by its load beyond the modes the noise allows, is
-/// neither.
+/// [`DECISIVE_BIC`], or as `decision` (the campaign's) says; else each
+/// frame by its own, by as much (the modes alone without it). Frame by
+/// frame the two are told apart by noise, a run's frames together are
+/// not; a longer wire's shape, bent by its load beyond the modes the noise
+/// allows, is neither. Returns the run's margin (the BIC scores of the
+/// modes alone less those beside the arc), `None` without a natural
+/// curvature.
 pub(super) fn keep_arcs_natural(
     results: &mut [FrameResult],
     setup: &Setup,
