@@ -124,6 +124,8 @@ fn natural_curvature_is_not_read_as_a_tilt() {
         "{err} [{lo}, {hi}] against {}",
         truth.zeta_pa_s
     );
+    // Its window's wire, its arc relaxed, is straight enough.
+    assert!(!f.doubtful, "{:?}", f.warnings);
     assert!(n >= 8 && rms < 0.05, "{:.1} %", 100.0 * rms);
     assert!(refitted > 0);
     // Past 1.25 l the synthetic wire has let its arc go (0.001 to 0.007
@@ -237,6 +239,22 @@ fn a_naturally_curved_wire_keeps_its_arc_past_its_bending_length() {
         100.0 * all
     );
     assert!(n >= 60 && all < 0.05, "{:.1} %", 100.0 * all);
+    // Its pull on the nozzle falls below zeta U L as it bends (0.955 of
+    // it at 2.1 l in the truth): the friction fit reads 9 % low, and says
+    // it may (its window's wire bent beyond what its interval allows).
+    let f = campaign.friction.as_ref().unwrap().as_ref().unwrap();
+    let zeta_err = f.zeta_pa_s / truth.zeta_pa_s - 1.0;
+    eprintln!(
+        "naturally curved: zeta {:+.1} %, doubtful {}",
+        100.0 * zeta_err,
+        f.doubtful
+    );
+    assert!(
+        f.doubtful
+            && f.warnings
+                .iter()
+                .any(|w| w.contains("friction window is bent"))
+    );
 }
 
 /// Every run's frames that `keep` takes: the energy's relative error and

@@ -328,10 +328,21 @@ pub fn from_slow_runs(
             fit.frames
         ));
     }
+    let shortening = window_shortening(&candidates, &limits, b_n_mm2);
+    let half_width = 0.5 * (fit.interval_95_pa_s[1] - fit.interval_95_pa_s[0]) / fit.zeta_pa_s;
+    let bent = 0.5 * shortening > half_width;
+    if bent {
+        warnings.push(format!(
+            "the wire in the friction window is bent: as an arc of its bending energy its ends come {:.1} % closer than its length (the median frame), and a bent wire pulls below zeta U L by up to as much (half of it on a naturally curved synthetic wire): zeta may read low by {:.1} % or more, beyond its interval's +/-{:.2} %: zeta is doubtful",
+            100.0 * shortening,
+            50.0 * shortening,
+            100.0 * half_width
+        ));
+    }
     Ok(FrictionReport {
         zeta_pa_s: fit.zeta_pa_s,
         source: ZetaSource::Fitted,
-        doubtful: fit.frames < MIN_TRUSTED_FRAMES,
+        doubtful: fit.frames < MIN_TRUSTED_FRAMES || bent,
         fit: Some(fit),
         runs: candidates.iter().map(|c| c.run_id.clone()).collect(),
         windows_s: window_times(&candidates, &limits),
@@ -528,6 +539,30 @@ fn window_points(
         })
         .collect();
     (points, bent)
+}
+
+/// The median over the friction window's frames of how much closer than
+/// its length a wire's ends are (1), as an arc of the frame's bending
+/// energy: `1 - sin(k L) / (k L)` is `(k L)^2 / 6 = E L / (3 B)` for `E =
+/// B k^2 L / 2` (B in N mm^2, E in N mm, L in mm). A wire's pull on the
+/// nozzle is its drag along itself projected on the axis, which falls
+/// with it: 0 for a straight wire.
+fn window_shortening(candidates: &[Candidates], limits: &[[f64; 2]], b_n_mm2: f64) -> f64 {
+    let shortening: Vec<f64> = candidates
+        .iter()
+        .zip(limits)
+        .flat_map(|(c, [lo, hi])| {
+            c.frames
+                .iter()
+                .filter(move |f| f.1 >= *lo && f.1 <= *hi && f.3.is_finite())
+                .map(move |f| f.3 * f.1 / (3.0 * b_n_mm2))
+        })
+        .collect();
+    if shortening.is_empty() {
+        0.0
+    } else {
+        crate::stats::median(&shortening)
+    }
 }
 
 /// A frame of the friction window whose bending energy is more than this
