@@ -17,8 +17,9 @@
 //! with `theta = x = y = 0` at the nozzle (s = 0) and `kappa = kappa_n`,
 //! `kappa' = C = 0` at the free tip (s = L), `kappa_n` the wire's uniform
 //! natural curvature (0 for a straight wire): the moment `B (kappa -
-//! kappa_n)` vanishes there, and its derivative is `B kappa'` all along. `F_s`, `F_n` are the tangential and normal
-//! components of the load per unit length ([`NodeLoad`]): resistive-force
+//! kappa_n)` vanishes there, and its derivative is `B kappa'` all along.
+//! `F_s`, `F_n` are the tangential and normal components of the load per
+//! unit length ([`NodeLoad`]): resistive-force
 //! drag `F = -v_s e_s - r v_n e_n` for the simulator, or a dead axial load
 //! `F = -q e_x` for the static (heavy-column) reference.
 //!
@@ -204,7 +205,8 @@ pub fn midpoints(s: &[f64], u: &[NodeState], loads: &[NodeLoad]) -> Vec<NodeStat
 /// `s[i]` is node i's arc length (decreasing from the tip to the nozzle),
 /// `u[i]` its state and `loads[i]` its load; `mid_loads[i]`, the load at
 /// interval i's midpoint, selects Hermite-Simpson (the trapezoidal rule
-/// without it). `natural_curvature` (1/l) is the tip's curvature. Writes `residual` (length `6 n`, in equation order) and
+/// without it). `natural_curvature` (1/l) is the tip's curvature. Writes
+/// `residual` (length `6 n`, in equation order) and
 /// the blocks of `jacobian`.
 pub fn assemble(
     s: &[f64],

@@ -149,9 +149,9 @@ pub fn material_mesh(length: f64, h: f64) -> (Vec<f64>, usize) {
     (s, n_material)
 }
 
-/// The initial condition at `t = 1`: a circular arc of curvature `kappa0` (1/l),
-/// with the straight beam's force `C = L - s` as a first guess (and, for
-/// Hermite-Simpson, the arc's midpoints).
+/// The initial condition at `t = 1`: a circular arc of curvature `kappa0`
+/// (1/l), with the straight beam's force `C = L - s` as a first guess
+/// (and, for Hermite-Simpson, the arc's midpoints).
 pub fn initial_arc(kappa0: f64, h: f64, space: Space) -> BeamState {
     let length = 1.0;
     let (s, n_material) = material_mesh(length, h);
