@@ -217,19 +217,24 @@ fn arc_curvature(families: &[Option<fit::Families>]) -> f64 {
 /// noise, and a mode, flat in curvature at its free end, has half an
 /// arc's energy for the same deflection.
 fn natural_shape(f: &FrameMeasurement, setup: &Setup) -> bool {
+    within_bending_lengths(f, setup.wire.bending_rigidity_n_mm2, 1.0)
+}
+
+/// Whether a frame is shorter than `lengths` bending lengths of a wire of
+/// rigidity `b_n_mm2` (N mm^2), measured on the frame itself
+/// ([`shorter_than_bending_lengths`]); false without a length and a force.
+fn within_bending_lengths(f: &FrameMeasurement, b_n_mm2: f64, lengths: f64) -> bool {
     match (f.length_mm, f.force_n) {
-        (Some(len), Some(force)) => {
-            shorter_than_bending_length(len, force, setup.wire.bending_rigidity_n_mm2)
-        }
+        (Some(len), Some(force)) => shorter_than_bending_lengths(len, force, b_n_mm2, lengths),
         _ => false,
     }
 }
 
-/// Whether `length_mm` is shorter than the bending length `(B L / F)^(1/3)`
-/// (mm) of a wire of rigidity `b_n_mm2` (N mm^2) pushed by `force_n` (N);
-/// false for a force or length not positive.
-fn shorter_than_bending_length(length_mm: f64, force_n: f64, b_n_mm2: f64) -> bool {
-    force_n > 0.0 && length_mm > 0.0 && length_mm < (b_n_mm2 * length_mm / force_n).cbrt()
+/// Whether `length_mm` is shorter than `lengths` bending lengths `(B L /
+/// F)^(1/3)` (mm) of a wire of rigidity `b_n_mm2` (N mm^2) pushed by
+/// `force_n` (N); false for a force or length not positive.
+fn shorter_than_bending_lengths(length_mm: f64, force_n: f64, b_n_mm2: f64, lengths: f64) -> bool {
+    force_n > 0.0 && length_mm > 0.0 && length_mm < lengths * (b_n_mm2 * length_mm / force_n).cbrt()
 }
 
 /// `r`'s frame fitted again as `refit` says.
@@ -652,17 +657,17 @@ pub fn fit_run(
 
 #[cfg(test)]
 mod tests {
-    use super::shorter_than_bending_length;
+    use super::shorter_than_bending_lengths;
 
     #[test]
     fn the_bending_length_is_read_off_the_force() {
         // B = 22 N mm^2, L = 10 mm: at 0.0022 N, l = (22 * 10 / 0.0022)^(1/3)
         // = 46.4 mm; at 0.3 N, 9.02 mm; at 0.22 N exactly 10 mm.
-        assert!(shorter_than_bending_length(10.0, 0.0022, 22.0));
-        assert!(!shorter_than_bending_length(10.0, 0.3, 22.0));
-        assert!(shorter_than_bending_length(10.0, 0.219, 22.0));
-        assert!(!shorter_than_bending_length(10.0, 0.221, 22.0));
-        assert!(!shorter_than_bending_length(10.0, 0.0, 22.0));
-        assert!(!shorter_than_bending_length(0.0, 0.1, 22.0));
+        assert!(shorter_than_bending_lengths(10.0, 0.0022, 22.0, 1.0));
+        assert!(!shorter_than_bending_lengths(10.0, 0.3, 22.0, 1.0));
+        assert!(shorter_than_bending_lengths(10.0, 0.219, 22.0, 1.0));
+        assert!(!shorter_than_bending_lengths(10.0, 0.221, 22.0, 1.0));
+        assert!(!shorter_than_bending_lengths(10.0, 0.0, 22.0, 1.0));
+        assert!(!shorter_than_bending_lengths(0.0, 0.1, 22.0, 1.0));
     }
 }

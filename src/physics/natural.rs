@@ -15,11 +15,10 @@ use rayon::prelude::*;
 use super::fit::ModeFit;
 use super::nozzle::usable;
 use super::{
-    fit, natural_shape, refitted, take_family, ArcChoice, FrameResult, Refit, ViewRows,
-    ARC_MAX_REACH,
+    fit, natural_shape, refitted, take_family, within_bending_lengths, ArcChoice, FrameResult,
+    Refit, ViewRows, ARC_MAX_REACH,
 };
 use crate::config::ModesConfig;
-use crate::measure::FrameMeasurement;
 use crate::recording::format::Setup;
 
 /// The curvature (1/mm) of the arc a frame's views took together, and its
@@ -32,13 +31,7 @@ pub(super) fn arc_curvature_se(fits: &[Option<ModeFit>]) -> Option<(f64, f64)> {
     if views.is_empty() || !views.iter().all(|f| f.has_arc_parameter()) {
         return None;
     }
-    let terms: Vec<(f64, f64)> = views
-        .iter()
-        .map(|f| {
-            let x2 = f.x_tip_mm.powi(2);
-            (f.arc_mm / x2, f.covariance_mm2[(0, 0)].max(0.0).sqrt() / x2)
-        })
-        .collect();
+    let terms: Vec<(f64, f64)> = views.iter().map(|f| arc_projection(f)).collect();
     let s = terms.iter().map(|(c, _)| c * c).sum::<f64>().sqrt();
     if s == 0.0 {
         return None;
@@ -73,6 +66,13 @@ pub(super) fn combine(values: &[(f64, f64)]) -> Option<(f64, f64)> {
     Some((mean, inflation / weight.sqrt()))
 }
 
+/// A view's arc as it sees it: its amplitude over its length squared `a_v
+/// / x_T,v^2` (1/mm) and that ratio's standard error (1/mm).
+fn arc_projection(f: &ModeFit) -> (f64, f64) {
+    let x2 = f.x_tip_mm.powi(2);
+    (f.arc_mm / x2, f.covariance_mm2[(0, 0)].max(0.0).sqrt() / x2)
+}
+
 /// The run's natural curvature, when its frames shorter than their
 /// bending length measure one: at least half of those fitted took the arc
 /// (a straight wire's take it only where noise makes one), their
@@ -83,18 +83,13 @@ fn natural_arc(results: &[FrameResult], setup: &Setup) -> Option<NaturalArc> {
         .iter()
         .filter(|r| r.energies.is_some() && natural_shape(&r.measurement, setup))
         .collect();
-    let arcs: Vec<&FrameResult> = short
+    let (arcs, curvatures): (Vec<&FrameResult>, Vec<(f64, f64)>) = short
         .iter()
-        .copied()
-        .filter(|r| arc_curvature_se(&r.fits).is_some())
-        .collect();
+        .filter_map(|r| Some((*r, arc_curvature_se(&r.fits)?)))
+        .unzip();
     if 2 * arcs.len() < short.len() {
         return None;
     }
-    let curvatures: Vec<(f64, f64)> = arcs
-        .iter()
-        .filter_map(|r| arc_curvature_se(&r.fits))
-        .collect();
     let (kappa, kappa_se) = combine(&curvatures)?;
     let views = setup.camera.view.len();
     let projection_per_mm = (0..views)
@@ -102,10 +97,7 @@ fn natural_arc(results: &[FrameResult], setup: &Setup) -> Option<NaturalArc> {
             let amplitudes: Vec<(f64, f64)> = arcs
                 .iter()
                 .filter_map(|r| r.fits.get(v)?.as_ref())
-                .map(|f| {
-                    let x2 = f.x_tip_mm.powi(2);
-                    (f.arc_mm / x2, f.covariance_mm2[(0, 0)].max(0.0).sqrt() / x2)
-                })
+                .map(arc_projection)
                 .collect();
             combine(&amplitudes).map_or(0.0, |c| c.0)
         })
@@ -163,7 +155,7 @@ pub(super) fn keep_arcs_natural(
     let run_score = |frames: &[FrameResult]| -> f64 {
         frames
             .iter()
-            .filter(|r| deciding(&r.measurement, b))
+            .filter(|r| within_bending_lengths(&r.measurement, b, DECIDING_LENGTHS))
             .map(frame_score)
             .sum()
     };
@@ -240,17 +232,6 @@ fn frame_score(r: &FrameResult) -> f64 {
 /// shorter than this many bending lengths (each measured on the frame
 /// itself, as `natural_shape` does).
 const DECIDING_LENGTHS: f64 = 2.0;
-
-/// Whether a frame is shorter than [`DECIDING_LENGTHS`] bending lengths
-/// `(B L / F)^(1/3)` (B in N mm^2).
-fn deciding(f: &FrameMeasurement, b_n_mm2: f64) -> bool {
-    match (f.length_mm, f.force_n) {
-        (Some(len), Some(force)) if force > 0.0 => {
-            len < DECIDING_LENGTHS * (b_n_mm2 * len / force).cbrt()
-        }
-        _ => false,
-    }
-}
 
 /// A run's natural curvature, as its frames shorter than their bending
 /// length show it.
