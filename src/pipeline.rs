@@ -150,9 +150,8 @@ fn fit_friction(campaign: &mut Campaign, progress: &dyn Progress) -> Option<f64>
         Ok(f) => {
             if f.doubtful {
                 campaign.problems.push(format!(
-                    "zeta rests on only {} frames (fewer than {}): every dimensionless result is doubtful",
-                    f.fit.as_ref().map_or(0, |x| x.frames),
-                    friction::MIN_TRUSTED_FRAMES
+                    "zeta is doubtful ({}): every dimensionless result is doubtful",
+                    f.doubt
                 ));
             }
             Some(f.zeta_n_s_mm2())

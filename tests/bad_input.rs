@@ -610,7 +610,11 @@ fn a_slow_run_that_buckles_is_fitted_below_five_bending_lengths_and_before_its_p
     // 7 frames: the fit is made, and called doubtful (exit 2).
     let o = fast_sample_run(|_| {});
     assert_eq!(o.code, 2, "{}", o.stderr);
-    assert!(o.stdout.contains("DOUBTFUL"), "{}", o.stdout);
+    assert!(
+        o.stdout.contains("DOUBTFUL: only") && o.stdout.contains("frames in the friction window"),
+        "{}",
+        o.stdout
+    );
     let f: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(o.out.join("friction.json")).unwrap())
             .unwrap();

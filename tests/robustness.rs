@@ -222,7 +222,8 @@ fn a_naturally_curved_wire_keeps_its_arc_past_its_bending_length() {
     // RMS off (seed 6: 12.5 %) when a longer frame's fitted arc had to
     // agree with the short frames' (a fitted arc takes up the load's bend
     // too, and disagreed); with the natural arc kept, decided on the run's
-    // frames under 2 l, 3.7 % (seeds 6 and 7: 5.6 and 3.6 %).
+    // frames under 2 l, 3.2 %; with the modes beside it bent along it
+    // (physics/bent.rs), 2.6 % (seeds 6 and 7: 4.9 and 3.5 %).
     let mut cfg = SynthConfig::default();
     cfg.campaign.speeds_mm_s = vec![90.0, 180.0, 360.0];
     cfg.campaign.repeats = 3;
@@ -239,6 +240,23 @@ fn a_naturally_curved_wire_keeps_its_arc_past_its_bending_length() {
         100.0 * all
     );
     assert!(n >= 60 && all < 0.05, "{:.1} %", 100.0 * all);
+    // From 2 to 4 l the flow has bent the arc: beside it, the plain modes
+    // (functions of the height) made the wrong shape where the arc slopes,
+    // reading up to 31 % off (11.8 % RMS); bent along it, 4.3 % RMS.
+    let mid = energy_errors(&campaign, &truth, |t, f| {
+        (2.0..=4.0).contains(&(f.length_mm / t.bending_length_mm)) && f.time_s <= t.stop_time_s
+    });
+    let mid_rms = (mid.iter().map(|(e, _)| e * e).sum::<f64>() / mid.len() as f64).sqrt();
+    eprintln!(
+        "naturally curved, 2 to 4 l: energy {:.1} % RMS over {} frames",
+        100.0 * mid_rms,
+        mid.len()
+    );
+    assert!(
+        mid.len() >= 40 && mid_rms < 0.08,
+        "{:.1} %",
+        100.0 * mid_rms
+    );
     // Its pull on the nozzle falls below zeta U L as it bends (0.955 of
     // it at 2.1 l in the truth): the friction fit reads 9 % low, and says
     // it may (its window's wire bent beyond what its interval allows).
@@ -251,6 +269,7 @@ fn a_naturally_curved_wire_keeps_its_arc_past_its_bending_length() {
     );
     assert!(
         f.doubtful
+            && f.doubt.contains("friction window is bent")
             && f.warnings
                 .iter()
                 .any(|w| w.contains("friction window is bent"))

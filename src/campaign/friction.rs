@@ -209,8 +209,12 @@ pub struct FrictionReport {
     pub fit: Option<FrictionFit>,
     /// Runs used.
     pub runs: Vec<String>,
-    /// Whether the fit rests on fewer than [`MIN_TRUSTED_FRAMES`] frames.
+    /// Whether zeta is doubtful: the fit rests on fewer than
+    /// [`MIN_TRUSTED_FRAMES`] frames, or the window's wire is bent beyond
+    /// what its interval allows.
     pub doubtful: bool,
+    /// Why, in a few words (empty when not doubtful).
+    pub doubt: String,
     /// Fit window per run: `[first, last]` time (s).
     pub windows_s: Vec<[f64; 2]>,
     /// Fit window per run: `[shortest, longest]` extruded length (mm).
@@ -238,6 +242,7 @@ impl FrictionReport {
             source: ZetaSource::Given,
             fit: None,
             doubtful: false,
+            doubt: String::new(),
             runs: vec![],
             windows_s: vec![],
             windows_mm: vec![],
@@ -339,10 +344,24 @@ pub fn from_slow_runs(
             100.0 * half_width
         ));
     }
+    let mut doubts = Vec::new();
+    if fit.frames < MIN_TRUSTED_FRAMES {
+        doubts.push(format!(
+            "only {} frames in the friction window (fewer than {MIN_TRUSTED_FRAMES})",
+            fit.frames
+        ));
+    }
+    if bent {
+        doubts.push(format!(
+            "the wire in the friction window is bent (zeta may read low by {:.1} % or more)",
+            50.0 * shortening
+        ));
+    }
     Ok(FrictionReport {
         zeta_pa_s: fit.zeta_pa_s,
         source: ZetaSource::Fitted,
-        doubtful: fit.frames < MIN_TRUSTED_FRAMES || bent,
+        doubtful: !doubts.is_empty(),
+        doubt: doubts.join("; "),
         fit: Some(fit),
         runs: candidates.iter().map(|c| c.run_id.clone()).collect(),
         windows_s: window_times(&candidates, &limits),

@@ -25,7 +25,7 @@ pub fn summary_lines(campaign: &Campaign, elapsed_s: f64) -> Vec<String> {
                 fit.interval_95_pa_s[1],
                 fit.frames,
                 f.runs.join(", "),
-                if f.doubtful { "; DOUBTFUL: too few frames" } else { "" }
+                if f.doubtful { format!("; DOUBTFUL: {}", f.doubt) } else { String::new() }
             ),
                 None => format!("zeta = {:.4} Pa s, as given in pipeline.toml", f.zeta_pa_s),
             }

@@ -20,6 +20,9 @@
 
 use nalgebra::{DMatrix, DVector};
 
+use std::sync::Arc;
+
+use crate::physics::bent::BentModes;
 use crate::physics::modes::{self, Mode, MAX_MODES};
 
 /// A fitted view.
@@ -38,6 +41,10 @@ pub struct ModeFit {
     /// The arc's curvature (1/mm), 0 for a parabola.
     pub arc_kappa_per_mm: f64,
     modes: Vec<Mode>,
+    /// The modes bent along the natural arc ([`BentModes`]) when the fit
+    /// is the modes beside it ([`Families::natural`]); the plain modes
+    /// otherwise.
+    bent: Option<Arc<BentModes>>,
     /// RMS residual (mm).
     pub rms_mm: f64,
     /// Points fitted.
@@ -106,19 +113,33 @@ impl ModeFit {
         self.amplitudes.len()
     }
 
+    /// Each mode's `[shape, slope, curvature]` (1, 1/mm, 1/mm^2 per mm of
+    /// amplitude) at `x` (mm) into `out`, one per mode.
+    fn basis(&self, x_mm: f64, out: &mut [[f64; 3]]) {
+        match &self.bent {
+            Some(bent) => bent.eval_all(x_mm, out),
+            None => {
+                let x_t = self.x_tip_mm;
+                modes::eval_all(&self.modes, x_mm / x_t, out);
+                for v in out.iter_mut() {
+                    *v = [v[0], v[1] / x_t, v[2] / (x_t * x_t)];
+                }
+            }
+        }
+    }
+
     /// `[w, dw/dx, d2w/dx2]` (mm, 1, 1/mm) at `x` (mm).
     pub fn eval(&self, x_mm: f64) -> [f64; 3] {
-        let xi = x_mm / self.x_tip_mm;
         let mut values = [[0.0; 3]; MAX_MODES];
         let values = &mut values[..self.modes.len()];
-        modes::eval_all(&self.modes, xi, values);
+        self.basis(x_mm, values);
         let h = arc_shape(x_mm, self.arc_kappa_per_mm);
         let scale = self.arc_mm / self.x_tip_mm.powi(2);
         let mut out = [scale * h[0], scale * h[1], scale * h[2]];
         for (a, [p, d, c]) in self.amplitudes.iter().zip(values.iter()) {
             out[0] += a * p;
-            out[1] += a * d / self.x_tip_mm;
-            out[2] += a * c / self.x_tip_mm.powi(2);
+            out[1] += a * d;
+            out[2] += a * c;
         }
         out
     }
@@ -130,13 +151,13 @@ impl ModeFit {
         let x2 = self.x_tip_mm.powi(2);
         let mut values = [[0.0; 3]; MAX_MODES];
         let values = &mut values[..n];
-        modes::eval_all(&self.modes, x_mm / self.x_tip_mm, values);
+        self.basis(x_mm, values);
         let arc = self
             .has_arc_parameter()
             .then(|| arc_shape(x_mm, self.arc_kappa_per_mm)[2] / x2);
         DVector::from_iterator(
             self.covariance_mm2.nrows(),
-            arc.into_iter().chain(values.iter().map(|v| v[2] / x2)),
+            arc.into_iter().chain(values.iter().map(|v| v[2])),
         )
     }
 
@@ -314,7 +335,10 @@ pub fn fit_families(
 /// wire's natural curvature `natural = (c, kappa)`, `c h(x)` (mm, `c` in
 /// 1/mm the arc's projection on the view, [`arc_shape`]'s `h` at `kappa`
 /// 1/mm), whose amplitude is not fitted ([`Families::natural`], scored on
-/// the modes' own effective rows, so it compares with them).
+/// the modes' own effective rows, so it compares with them). The modes
+/// beside it are bent along it ([`BentModes`]): the flow bends a curved
+/// wire along the arc's normal, which the plain modes, functions of the
+/// height, do not follow where the arc slopes.
 pub fn fit_families_beside(
     points: &[[f64; 2]],
     x_tip_mm: f64,
@@ -411,6 +435,7 @@ fn fit_significant(
             arc_mm,
             arc_kappa_per_mm: if c.arc { arc_kappa } else { 0.0 },
             modes: all[..n].to_vec(),
+            bent: None,
             rms_mm: (c.rss / m as f64).sqrt(),
             points: m,
             residual_correlation: c.measured_correlation,
@@ -419,15 +444,26 @@ fn fit_significant(
         };
         (fit, c.score)
     };
-    // The modes beside the natural arc: fitted to what the arc leaves.
+    // The modes beside the natural arc, bent along it: fitted to what the
+    // arc leaves.
     let natural = natural.and_then(|c| {
         let effective = plain.as_ref().map(|p| (p.m_eff, p.measured_correlation));
+        let bent = Arc::new(BentModes::new(arc_kappa, x_tip_mm, most));
+        let mut design = DMatrix::zeros(m, most);
+        let mut values = [[0.0; 3]; MAX_MODES];
+        for (i, p) in data.iter().enumerate() {
+            bent.eval_all(p[0], &mut values[..most]);
+            for (j, v) in values[..most].iter().enumerate() {
+                design[(i, j)] = v[0];
+            }
+        }
         let shape = |x: f64| c * arc_shape(x, arc_kappa)[0];
         let rest = DVector::from_iterator(m, data.iter().map(|p| p[1] - shape(p[0])));
-        let fit = Candidates::choose(design(None, most), &rest, settings, false, effective);
+        let fit = Candidates::choose(design, &rest, settings, false, effective);
         fit.map(into_fit).map(|(mut fit, score)| {
             fit.arc_mm = c * x_tip_mm * x_tip_mm;
             fit.arc_kappa_per_mm = arc_kappa;
+            fit.bent = Some(bent);
             (fit, score)
         })
     });

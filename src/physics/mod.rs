@@ -6,6 +6,7 @@
 //! the bending energy of the 3-D centreline ([`energy`]), and the rule that
 //! says whether a force history buckled ([`buckling`]).
 
+pub mod bent;
 pub mod buckling;
 pub mod energy;
 pub mod fit;
