@@ -26,20 +26,14 @@
 //! (`scripts/fit-natural-centreline.py`, docs/benchmarks.md, session 20).
 //!
 //! `u = cos(kappa s) C(s) + sin(kappa s) S(s)` with `C`, `S` the integrals
-//! of `delta cos(kappa t)` and `delta sin(kappa t)`, tabulated at
-//! [`PANELS`] panels of a [`GAUSS_POINTS`]-point Gauss rule and completed
-//! inside a panel by the same rule. With `N = u' cos + kappa u sin`, whose
-//! derivative is `delta' cos(kappa s)`, the derivatives in `x` are
-//! `psi' = N / cos^3` and `psi'' = delta' / cos^3 + 3 kappa N sin / cos^5`.
+//! of `delta cos(kappa t)` and `delta sin(kappa t)`, in closed form
+//! ([`crate::physics::modes::Mode::slope_moments`], with the mode itself
+//! from the same sine and exponentials). With `N = u' cos +
+//! kappa u sin`, whose derivative is `delta' cos(kappa s)`, the derivatives
+//! in `x` are `psi' = N / cos^3` and `psi'' = delta' / cos^3 + 3 kappa N
+//! sin / cos^5`.
 
-use crate::physics::modes::{self, MAX_MODES};
-
-/// Panels of the cumulative integrals along `[0, s_T]`: ten modes have
-/// five half-waves there, and a 4-point rule on 32 panels integrates them
-/// to 1e-12 of their scale.
-const PANELS: usize = 32;
-/// Points of the Gauss rule per panel.
-const GAUSS_POINTS: usize = 4;
+use crate::physics::modes::{self, Parts, MAX_MODES};
 
 /// The first `n` modes bent along an arc of curvature `kappa` (1/mm) up
 /// to the height `x_T` (mm): each mode's lateral shape (dimensionless per
@@ -49,11 +43,6 @@ pub struct BentModes {
     kappa: f64,
     s_tip: f64,
     n: usize,
-    /// `C_n` and `S_n` (dimensionless) at the panels' starts, panel-major:
-    /// `[panel * n + mode]`.
-    cos_sums: Vec<f64>,
-    sin_sums: Vec<f64>,
-    rule: Vec<(f64, f64)>,
 }
 
 impl BentModes {
@@ -61,50 +50,16 @@ impl BentModes {
     /// `kappa` (1/mm, either sign) whose tip is at the height `x_tip_mm`
     /// (mm), with `|kappa| x_T < 1` (the arc a function of the height).
     pub fn new(kappa: f64, x_tip_mm: f64, n: usize) -> Self {
-        let n = n.min(MAX_MODES);
         let kappa = kappa.abs();
-        let reach = (kappa * x_tip_mm).min(1.0 - 1e-9);
         let s_tip = if kappa * x_tip_mm < 1e-9 {
             x_tip_mm
         } else {
-            reach.asin() / kappa
+            (kappa * x_tip_mm).min(1.0 - 1e-9).asin() / kappa
         };
-        let rule = modes::gauss_legendre(GAUSS_POINTS);
-        let mut bent = Self {
+        Self {
             kappa,
             s_tip,
-            n,
-            cos_sums: vec![0.0; (PANELS + 1) * n],
-            sin_sums: vec![0.0; (PANELS + 1) * n],
-            rule,
-        };
-        let h = s_tip / PANELS as f64;
-        let mut sums = [(0.0, 0.0); MAX_MODES];
-        for panel in 0..PANELS {
-            let a = panel as f64 * h;
-            bent.add_integrals(a, a + h, &mut sums[..n]);
-            for (i, &(c, s)) in sums[..n].iter().enumerate() {
-                bent.cos_sums[(panel + 1) * n + i] = c;
-                bent.sin_sums[(panel + 1) * n + i] = s;
-            }
-        }
-        bent
-    }
-
-    /// The integrals of `delta_n cos(kappa t)` and `delta_n sin(kappa t)`
-    /// over `[a, b]` (mm), added to `sums`.
-    fn add_integrals(&self, a: f64, b: f64, sums: &mut [(f64, f64)]) {
-        let mut values = [[0.0; 3]; MAX_MODES];
-        let values = &mut values[..self.n];
-        for &(node, weight) in &self.rule {
-            let t = 0.5 * (a + b) + 0.5 * (b - a) * node;
-            let w = 0.5 * (b - a) * weight / self.s_tip;
-            modes::eval_all(&modes::first_modes()[..self.n], t / self.s_tip, values);
-            let (sin, cos) = (self.kappa * t).sin_cos();
-            for (sum, v) in sums.iter_mut().zip(values.iter()) {
-                sum.0 += w * v[1] * cos;
-                sum.1 += w * v[1] * sin;
-            }
+            n: n.min(MAX_MODES),
         }
     }
 
@@ -124,22 +79,15 @@ impl BentModes {
         let n = out.len();
         assert!(n <= self.n, "{n} bent modes asked of {}", self.n);
         let s = self.arc_length(x_mm).clamp(0.0, self.s_tip);
-        let h = self.s_tip / PANELS as f64;
-        let panel = ((s / h) as usize).min(PANELS - 1);
-        let mut sums = [(0.0, 0.0); MAX_MODES];
-        for (i, sum) in sums[..self.n].iter_mut().enumerate() {
-            *sum = (
-                self.cos_sums[panel * self.n + i],
-                self.sin_sums[panel * self.n + i],
-            );
-        }
-        self.add_integrals(panel as f64 * h, s, &mut sums[..self.n]);
-        let mut values = [[0.0; 3]; MAX_MODES];
-        let values = &mut values[..n];
-        modes::eval_all(&modes::first_modes()[..n], s / self.s_tip, values);
+        let xi = s / self.s_tip;
         let k = self.kappa;
         let (sin, cos) = (k * s).sin_cos();
-        for ((o, v), &(c_int, s_int)) in out.iter_mut().zip(values.iter()).zip(sums.iter()) {
+        let b = k * self.s_tip;
+        let modes = &modes::first_modes()[..n];
+        let mut parts = [Parts::default(); MAX_MODES];
+        modes::parts_all(modes, xi, &mut parts[..n]);
+        for ((o, mode), p) in out.iter_mut().zip(modes).zip(parts) {
+            let (v, (c_int, s_int)) = mode.eval_with_moments(p, b, (sin, cos));
             let delta = v[1] / self.s_tip;
             let delta_prime = v[2] / (self.s_tip * self.s_tip);
             let u = cos * c_int + sin * s_int;
@@ -173,9 +121,8 @@ mod tests {
             for (o, mode) in out.iter().zip(first_modes()) {
                 let [p, d, c] = mode.eval(x / x_t);
                 let scale = mode.eval(1.0)[0].abs().max(1.0);
-                // The values come from the integrated slope, to 1e-9 of the
-                // mode's scale (3e-10 measured); the derivatives are exact.
-                assert!((o[0] - p).abs() < 1e-9 * scale, "{x}: {} {p}", o[0]);
+                // The values are the slope's integral in closed form.
+                assert!((o[0] - p).abs() < 1e-12 * scale, "{x}: {} {p}", o[0]);
                 assert!((o[1] - d / x_t).abs() < 1e-12 * scale * mode.beta / x_t);
                 let curvature_scale = scale * (mode.beta / x_t).powi(2);
                 assert!((o[2] - c / (x_t * x_t)).abs() < 1e-12 * curvature_scale);

@@ -59,6 +59,8 @@ pub struct Mode {
     /// `e^(-(n - 1/2) pi)`, where [`eval_all`] starts the growing
     /// exponentials of the modes from this one on.
     growth_base: f64,
+    /// `e^-beta`, the growing exponential at the clamp.
+    growth_at_zero: f64,
 }
 
 /// `e^-pi`, the step of [`eval_all`]'s growing exponentials from mode to
@@ -79,6 +81,7 @@ impl Mode {
             grow,
             offset: b - (n as f64 - 0.5) * std::f64::consts::PI,
             growth_base: (-((n as f64 - 0.5) * std::f64::consts::PI)).exp(),
+            growth_at_zero: e,
         }
     }
 
@@ -103,6 +106,69 @@ impl Mode {
         let bx = b * xi;
         let (sin, cos) = bx.sin_cos();
         self.combine(sin, cos, (-bx).exp(), (b * (xi - 1.0)).exp())
+    }
+
+    /// This mode's [`Parts`] at `xi`, on its own.
+    fn parts(&self, xi: f64) -> Parts {
+        let bx = self.beta * xi;
+        let (sin, cos) = bx.sin_cos();
+        Parts {
+            sin,
+            cos,
+            decay: (-bx).exp(),
+            growth: (self.beta * (xi - 1.0)).exp(),
+        }
+    }
+
+    /// The integrals from 0 to `xi` of `phi'(t) cos(b t)` and `phi'(t)
+    /// sin(b t)` (dimensionless), in closed form, for `0 <= b < beta`
+    /// (`sin_cos_b` is `(sin(b xi), cos(b xi))`): `phi'` is a sum of
+    /// `e^(beta (t - 1))`, `e^(-beta t)`, `sin(beta t)` and `cos(beta t)`,
+    /// each of whose products with `cos(b t)` and `sin(b t)` integrates to
+    /// elementary functions, every one bounded (no growing exponential
+    /// stands alone). For `b = 0` the first is `phi(xi)`.
+    pub fn slope_moments(&self, xi: f64, b: f64, sin_cos_b: (f64, f64)) -> (f64, f64) {
+        self.eval_with_moments(self.parts(xi), b, sin_cos_b).1
+    }
+
+    /// [`Mode::eval`] and [`Mode::slope_moments`] at once, from the mode's
+    /// [`Parts`] at `xi` ([`parts_all`]).
+    pub fn eval_with_moments(
+        &self,
+        parts: Parts,
+        b: f64,
+        sin_cos_b: (f64, f64),
+    ) -> ([f64; 3], (f64, f64)) {
+        let beta = self.beta;
+        let (sb, cb) = sin_cos_b;
+        let Parts {
+            sin: sn,
+            cos: cs,
+            decay,
+            growth: grow_end,
+        } = parts;
+        let r2 = beta * beta + b * b;
+        let grow_start = self.growth_at_zero;
+        let values = self.combine(sn, cs, decay, grow_end);
+        // e^(beta (t - 1)) and e^(-beta t) against cos(b t) and sin(b t).
+        let up_c = (grow_end * (beta * cb + b * sb) - grow_start * beta) / r2;
+        let up_s = (grow_end * (beta * sb - b * cb) + grow_start * b) / r2;
+        let down_c = (decay * (-beta * cb + b * sb) + beta) / r2;
+        let down_s = (decay * (-beta * sb - b * cb) + b) / r2;
+        // sin and cos of (beta -+ b) xi, and their integrals.
+        let (p, q) = (beta - b, beta + b);
+        let (sp, cp) = (sn * cb - cs * sb, cs * cb + sn * sb);
+        let (sq, cq) = (sn * cb + cs * sb, cs * cb - sn * sb);
+        let sin_cos = 0.5 * ((1.0 - cp) / p + (1.0 - cq) / q);
+        let cos_cos = 0.5 * (sp / p + sq / q);
+        let sin_sin = 0.5 * (sp / p - sq / q);
+        let cos_sin = 0.5 * ((1.0 - cq) / q - (1.0 - cp) / p);
+        let down = 0.5 * (1.0 + self.sigma);
+        let moments = (
+            beta * (self.grow * up_c - down * down_c + sin_cos + self.sigma * cos_cos),
+            beta * (self.grow * up_s - down * down_s + sin_sin + self.sigma * cos_sin),
+        );
+        (values, moments)
     }
 
     /// The textbook form, for comparison only: loses ~12 digits at n = 10.
@@ -142,6 +208,27 @@ pub fn first_modes() -> &'static [Mode; MAX_MODES] {
 /// largest term (1e-14 of each mode's scale; the test asks 1e-13).
 pub fn eval_all(modes: &[Mode], xi: f64, out: &mut [[f64; 3]]) {
     assert_eq!(modes.len(), out.len(), "a value per mode");
+    let mut parts = [Parts::default(); MAX_MODES];
+    let parts = &mut parts[..modes.len()];
+    parts_all(modes, xi, parts);
+    for ((o, m), p) in out.iter_mut().zip(modes).zip(parts.iter()) {
+        *o = m.combine(p.sin, p.cos, p.decay, p.growth);
+    }
+}
+
+/// What a mode is made of at `xi`: `sin(beta xi)`, `cos(beta xi)`,
+/// `e^(-beta xi)` and `e^(beta (xi - 1))`.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Parts {
+    sin: f64,
+    cos: f64,
+    decay: f64,
+    growth: f64,
+}
+
+/// Every mode's [`Parts`] at `xi`, sharing the work as [`eval_all`] says.
+pub fn parts_all(modes: &[Mode], xi: f64, out: &mut [Parts]) {
+    assert_eq!(modes.len(), out.len(), "parts per mode");
     // The modes from the first one past mode 1 must follow each other
     // (n, n + 1, ...) to share; mode 1 (beta far from pi / 2) goes alone.
     let start = modes.iter().position(|m| m.n >= 2);
@@ -153,12 +240,12 @@ pub fn eval_all(modes: &[Mode], xi: f64, out: &mut [[f64; 3]]) {
     });
     let Some(k0) = shared.filter(|&k| modes.len() - k >= 2) else {
         for (o, m) in out.iter_mut().zip(modes) {
-            *o = m.eval(xi);
+            *o = m.parts(xi);
         }
         return;
     };
     for (o, m) in out[..k0].iter_mut().zip(&modes[..k0]) {
-        *o = m.eval(xi);
+        *o = m.parts(xi);
     }
     let pi = std::f64::consts::PI;
     let eta = 1.0 - xi;
@@ -191,9 +278,12 @@ pub fn eval_all(modes: &[Mode], xi: f64, out: &mut [[f64; 3]]) {
         let (sin_a, cos_a, decay_a) = angle;
         let (d, e) = (m.offset * xi, m.offset * eta);
         let (sin_d, cos_d) = small_sin_cos(d);
-        let sin = sin_a * cos_d + cos_a * sin_d;
-        let cos = cos_a * cos_d - sin_a * sin_d;
-        *o = m.combine(sin, cos, decay_a * small_exp(-d), growth_a * small_exp(-e));
+        *o = Parts {
+            sin: sin_a * cos_d + cos_a * sin_d,
+            cos: cos_a * cos_d - sin_a * sin_d,
+            decay: decay_a * small_exp(-d),
+            growth: growth_a * small_exp(-e),
+        };
     }
 }
 
@@ -328,6 +418,33 @@ pub fn composite_gauss(a: f64, b: f64, panels: usize, order: usize) -> Vec<(f64,
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The closed-form moments of every mode's slope against cos(b t) and
+    /// sin(b t) are the integrals a 16-panel, 8-point Gauss rule makes, for
+    /// b from 0 to pi / 2 (an arc turning a quarter turn) and xi across
+    /// [0, 1].
+    #[test]
+    fn slope_moments_are_the_integrals() {
+        for mode in first_modes() {
+            for b in [0.0, 0.3, 1.0, 1.5] {
+                for xi in [0.0, 0.1, 0.37, 0.8, 1.0] {
+                    let (c, s) = mode.slope_moments(xi, b, (b * xi).sin_cos());
+                    let (mut c_q, mut s_q) = (0.0, 0.0);
+                    for (t, w) in composite_gauss(0.0, xi, 16, 8) {
+                        let d = mode.eval(t)[1];
+                        c_q += w * d * (b * t).cos();
+                        s_q += w * d * (b * t).sin();
+                    }
+                    let scale = mode.beta;
+                    assert!(
+                        (c - c_q).abs() < 1e-11 * scale && (s - s_q).abs() < 1e-11 * scale,
+                        "mode {} b {b} xi {xi}: ({c}, {s}) against ({c_q}, {s_q})",
+                        mode.n
+                    );
+                }
+            }
+        }
+    }
 
     #[test]
     fn eigenvalues_to_machine_precision() {
