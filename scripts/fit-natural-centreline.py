@@ -15,24 +15,21 @@ not the small-slope one) is printed as its error against the truth's (%):
 whether the model can hold the shape, free of the camera's noise, blur and
 pixels (docs/benchmarks.md, session 20).
 """
+import importlib.util
 import json
 import math
 import sys
 import tomllib
+from pathlib import Path
 
 import numpy as np
 
-BETAS = [1.8751040687119611, 4.6940911329739, 7.854757438237613]
-
-
-def phi(n, xi, d=0):
-    b = BETAS[n]
-    s = (np.cosh(b) + np.cos(b)) / (np.sinh(b) + np.sin(b))
-    if d == 0:
-        return np.cosh(b * xi) - np.cos(b * xi) - s * (np.sinh(b * xi) - np.sin(b * xi))
-    if d == 1:
-        return b * (np.sinh(b * xi) + np.sin(b * xi) - s * (np.cosh(b * xi) - np.cos(b * xi)))
-    return b * b * (np.cosh(b * xi) + np.cos(b * xi) - s * (np.sinh(b * xi) + np.sin(b * xi)))
+# The cantilever modes (phi and its first two derivatives), from the sibling script.
+_spec = importlib.util.spec_from_file_location(
+    "fit_true_centreline", Path(__file__).with_name("fit-true-centreline.py"))
+_modes = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(_modes)
+phi = _modes.phi
 
 
 def arc(x, k, d):

@@ -25,6 +25,8 @@ def phi(n, xi, d=0):
     s = (np.cosh(b) + np.cos(b)) / (np.sinh(b) + np.sin(b))
     if d == 0:
         return np.cosh(b * xi) - np.cos(b * xi) - s * (np.sinh(b * xi) - np.sin(b * xi))
+    if d == 1:
+        return b * (np.sinh(b * xi) + np.sin(b * xi) - s * (np.cosh(b * xi) - np.cos(b * xi)))
     return b * b * (np.cosh(b * xi) + np.cos(b * xi) - s * (np.sinh(b * xi) + np.sin(b * xi)))
 
 

@@ -222,8 +222,8 @@ fn a_naturally_curved_wire_keeps_its_arc_past_its_bending_length() {
     // RMS off (seed 6: 12.5 %) when a longer frame's fitted arc had to
     // agree with the short frames' (a fitted arc takes up the load's bend
     // too, and disagreed); with the natural arc kept, decided on the run's
-    // frames under 2 l, 3.2 %; with the modes beside it bent along it
-    // (physics/bent.rs), 2.6 % (seeds 6 and 7: 4.9 and 3.5 %).
+    // frames under 2 l, and the modes beside it bent along it
+    // (physics/bent.rs), under 5 % (docs/benchmarks.md, sessions 19-20).
     let mut cfg = SynthConfig::default();
     cfg.campaign.speeds_mm_s = vec![90.0, 180.0, 360.0];
     cfg.campaign.repeats = 3;
@@ -241,8 +241,8 @@ fn a_naturally_curved_wire_keeps_its_arc_past_its_bending_length() {
     );
     assert!(n >= 60 && all < 0.05, "{:.1} %", 100.0 * all);
     // From 2 to 4 l the flow has bent the arc: beside it, the plain modes
-    // (functions of the height) made the wrong shape where the arc slopes,
-    // reading up to 31 % off (11.8 % RMS); bent along it, 4.3 % RMS.
+    // (functions of the height) made the wrong shape where the arc slopes;
+    // bent along it, they hold it (docs/benchmarks.md, session 20).
     let mid = energy_errors(&campaign, &truth, |t, f| {
         (2.0..=4.0).contains(&(f.length_mm / t.bending_length_mm)) && f.time_s <= t.stop_time_s
     });

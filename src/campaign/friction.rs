@@ -327,11 +327,15 @@ pub fn from_slow_runs(
         cfg.seed,
     )
     .ok_or(FrictionError::TooFewFrames)?;
+    // Why zeta is doubtful, in a few words; the warnings say it in full.
+    let mut doubts = Vec::new();
     if fit.frames < MIN_TRUSTED_FRAMES {
-        warnings.push(format!(
-            "only {} frames in the friction window (fewer than {MIN_TRUSTED_FRAMES}): zeta is doubtful",
+        let few = format!(
+            "only {} frames in the friction window (fewer than {MIN_TRUSTED_FRAMES})",
             fit.frames
-        ));
+        );
+        warnings.push(format!("{few}: zeta is doubtful"));
+        doubts.push(few);
     }
     let shortening = window_shortening(&candidates, &limits, b_n_mm2);
     let half_width = 0.5 * (fit.interval_95_pa_s[1] - fit.interval_95_pa_s[0]) / fit.zeta_pa_s;
@@ -343,15 +347,6 @@ pub fn from_slow_runs(
             50.0 * shortening,
             100.0 * half_width
         ));
-    }
-    let mut doubts = Vec::new();
-    if fit.frames < MIN_TRUSTED_FRAMES {
-        doubts.push(format!(
-            "only {} frames in the friction window (fewer than {MIN_TRUSTED_FRAMES})",
-            fit.frames
-        ));
-    }
-    if bent {
         doubts.push(format!(
             "the wire in the friction window is bent (zeta may read low by {:.1} % or more)",
             50.0 * shortening

@@ -19,11 +19,10 @@
 //!
 //! Beside the arc `h(x)`, the plain modes `phi_n(x / x_T)` make the wrong
 //! shape where the arc slopes: their sum with the arc has the curvature
-//! `kappa ((1 + h'^2) / (1 + w'^2))^(3/2)` at the tip, not `kappa`. On the
-//! noise-free centrelines of a synthetic wire of 0.45 / l, the energy of
-//! that sum read 4.5 to 15 % high from 1.6 to 2.1 l with 1 to 3 modes;
-//! bent along the arc, within 1.5 % with two
-//! (`scripts/fit-natural-centreline.py`, docs/benchmarks.md, session 20).
+//! `kappa ((1 + h'^2) / (1 + w'^2))^(3/2)` at the tip, not `kappa`, and the
+//! energy of a naturally curved wire past 1.5 l read high whatever the
+//! number of modes (`scripts/fit-natural-centreline.py`; docs/benchmarks.md,
+//! session 20).
 //!
 //! `u = cos(kappa s) C(s) + sin(kappa s) S(s)` with `C`, `S` the integrals
 //! of `delta cos(kappa t)` and `delta sin(kappa t)`, in closed form
@@ -171,8 +170,8 @@ mod tests {
     /// rad against its arc's 0.88), 1.9 l long, its exact centreline traced
     /// every 0.5 mm in two views at 35 degrees to its plane: the arc
     /// (fixed) and two bent modes give the energy `B/2 integral (kappa +
-    /// delta')^2 ds` within 1.5 % (-1.0 %); the plain modes beside the arc
-    /// read it 5 % high or more (+9.3 %).
+    /// delta')^2 ds` within 1.5 %; the plain modes beside the arc read it 5 %
+    /// high or more (docs/benchmarks.md, session 20).
     #[test]
     fn a_bent_wire_is_fitted_by_its_arc_and_bent_modes() {
         use crate::physics::energy::energies;

@@ -102,10 +102,8 @@ impl Mode {
 
     /// `[phi, dphi/dxi, d2phi/dxi2]` at `xi`, stably.
     pub fn eval(&self, xi: f64) -> [f64; 3] {
-        let b = self.beta;
-        let bx = b * xi;
-        let (sin, cos) = bx.sin_cos();
-        self.combine(sin, cos, (-bx).exp(), (b * (xi - 1.0)).exp())
+        let p = self.parts(xi);
+        self.combine(p.sin, p.cos, p.decay, p.growth)
     }
 
     /// This mode's [`Parts`] at `xi`, on its own.
