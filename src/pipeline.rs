@@ -35,7 +35,7 @@ use crate::campaign::master;
 use crate::campaign::scaling::{self, Scales};
 use crate::config::{self, ConfigError, PipelineConfig};
 use crate::measure::{self, RunError, RunMeasurement};
-use crate::model::{self, ModelComparison};
+use crate::model::{self, ModelComparison, ModelSettings};
 use crate::physics::{self, NaturalDecision, RunResult};
 pub use crate::progress::{Progress, Silent};
 use crate::recording::{self, Dataset, InputFile, RecordingError};
@@ -143,7 +143,10 @@ fn fit_friction(campaign: &mut Campaign, progress: &dyn Progress) -> Option<f64>
     let b = campaign.dataset.setup.wire.bending_rigidity_n_mm2;
     let friction = match cfg.zeta_pa_s {
         Some(z) => Ok(FrictionReport::given(z, cfg)),
-        None => friction::from_slow_runs(&campaign.scaled_runs(), b, cfg),
+        None => {
+            let sim = ModelSettings::from_config(&campaign.config.simulation);
+            friction::from_slow_runs(&campaign.scaled_runs(), b, cfg, &sim)
+        }
     };
     campaign.times.friction_s = since(t);
     let zeta = match &friction {

@@ -227,6 +227,92 @@ fn tip_length_and_speed() {
 }
 
 #[test]
+fn a_slanted_tip_is_found_on_the_wire() {
+    // A naturally curved wire (0.3 to 0.5 /l) at 90 mm/s: its tip turns
+    // to 50 degrees from the axis before it leaves the views. Past a
+    // slanted end a row's darkest pixel is off the line, on the blur of its
+    // side, and the rows of the tip's fall lean toward the wire upstream:
+    // the tip was placed beside the wire (docs/benchmarks.md, session 21)
+    // and the length fell behind as the tip turned, and the speed (and
+    // zeta) with it.
+    let mut cfg = SynthConfig::default();
+    cfg.campaign.speeds_mm_s = vec![90.0];
+    cfg.campaign.repeats = 2;
+    cfg.campaign.kappa0_range = [1e-3, 1e-2];
+    cfg.campaign.natural_curvature_range = [0.3, 0.5];
+    let c = make(&cfg, 6);
+    let (mut along, mut across) = (Vec::new(), Vec::new());
+    for m in &c.runs {
+        let t = truth_of(&c.truth, &m.run_id);
+        let mut lengths = Vec::new();
+        for f in &m.frames {
+            let truth = &t.frames[f.index];
+            let Some(length) = f.length_mm else { continue };
+            if truth.length_mm > 10.0 {
+                lengths.push((truth.length_mm, length));
+            }
+            for (trace, view) in f.traces.iter().zip(&truth.views) {
+                let (Some(tip), Some(true_tip)) = (trace.tip_px, view.tip_px) else {
+                    continue;
+                };
+                // The wire's direction at the tip from the truth's columns
+                // six rows apart, two rows above the tip.
+                let cols: Vec<f64> = view.cols.iter().flatten().copied().collect();
+                let n = cols.len();
+                if n < 10 || view.overhang {
+                    continue;
+                }
+                let slope = (cols[n - 2] - cols[n - 8]) / 6.0;
+                if slope.atan().to_degrees().abs() < 20.0 {
+                    continue;
+                }
+                let norm = slope.hypot(1.0);
+                let (dc, dr) = (tip[0] - true_tip[0], tip[1] - true_tip[1]);
+                along.push((dc * slope + dr) / norm);
+                across.push((dr * slope - dc) / norm);
+            }
+        }
+        // The measured length grows as the true one does: the least-squares
+        // slope of one on the other.
+        let (mx, my) = mean_pair(&lengths);
+        let (sxy, sxx) = lengths.iter().fold((0.0, 0.0), |(a, b), (x, y)| {
+            (a + (x - mx) * (y - my), b + (x - mx).powi(2))
+        });
+        let growth = sxy / sxx - 1.0;
+        let speed = m.measured_speed_mm_s.unwrap() / t.speed_mm_s - 1.0;
+        eprintln!(
+            "run {}: length grows {:+.2} % off the truth's over {} frames, speed {:+.2} %",
+            m.run_id,
+            100.0 * growth,
+            lengths.len(),
+            100.0 * speed
+        );
+        assert!(
+            growth.abs() < 0.005 && speed.abs() < 0.005,
+            "{growth} {speed}"
+        );
+    }
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    eprintln!(
+        "{} slanted tips: along the wire {:+.2} px, across {:+.2} px on average",
+        along.len(),
+        mean(&along),
+        mean(&across)
+    );
+    assert!(along.len() >= 40);
+    assert!(mean(&along).abs() < 0.2 && mean(&across).abs() < 0.3);
+}
+
+/// The means of the pairs' first and second members.
+fn mean_pair(pairs: &[(f64, f64)]) -> (f64, f64) {
+    let n = pairs.len() as f64;
+    let (a, b) = pairs
+        .iter()
+        .fold((0.0, 0.0), |(a, b), p| (a + p.0, b + p.1));
+    (a / n, b / n)
+}
+
+#[test]
 fn overhanging_wire_is_flagged() {
     // Fast and long: past about 14 bending lengths the tip curls up and a
     // row crosses the wire twice.

@@ -258,22 +258,42 @@ fn a_naturally_curved_wire_keeps_its_arc_past_its_bending_length() {
         100.0 * mid_rms
     );
     // Its pull on the nozzle falls below zeta U L as it bends (0.955 of
-    // it at 2.1 l in the truth): the friction fit reads 9 % low, and says
-    // it may (its window's wire bent beyond what its interval allows).
+    // it at 2.1 l in the truth): taken as a straight wire's, zeta read 9 %
+    // low and was called doubtful. Fitted to C0 = zeta U L g(L/l), g from
+    // each slow run's measured natural curvature (campaign/pull.rs), it is
+    // within 1 % (the tip's place on a slanted wire, docs/benchmarks.md
+    // session 21) and its interval holds the truth.
     let f = campaign.friction.as_ref().unwrap().as_ref().unwrap();
     let zeta_err = f.zeta_pa_s / truth.zeta_pa_s - 1.0;
+    let [lo, hi] = f.fit.as_ref().unwrap().interval_95_pa_s;
+    let c = f
+        .curvature
+        .as_ref()
+        .expect("the slow runs' natural curvature taken");
+    let uncorrected = c.uncorrected_zeta_pa_s / truth.zeta_pa_s - 1.0;
     eprintln!(
-        "naturally curved: zeta {:+.1} %, doubtful {}",
+        "naturally curved: zeta {:+.2} % ({:+.1} % as a straight wire's), interval {lo:.4} to {hi:.4}, natural curvature {:?} /l",
         100.0 * zeta_err,
-        f.doubtful
+        100.0 * uncorrected,
+        c.natural_curvature_star
     );
+    assert!(uncorrected < -0.05, "{uncorrected}");
+    assert!(zeta_err.abs() < 0.01, "{zeta_err}");
     assert!(
-        f.doubtful
-            && f.doubt.contains("friction window is bent")
-            && f.warnings
-                .iter()
-                .any(|w| w.contains("friction window is bent"))
+        lo <= truth.zeta_pa_s && truth.zeta_pa_s <= hi,
+        "[{lo}, {hi}]"
     );
+    assert!(!f.doubtful, "{}", f.doubt);
+    // Each slow run's curvature as measured, against its truth.
+    for (id, k) in f.runs.iter().zip(&c.natural_curvature_star) {
+        let t = truth.runs.iter().find(|r| &r.run_id == id).unwrap();
+        let rel = k / t.natural_curvature_star.abs() - 1.0;
+        assert!(
+            rel.abs() < 0.1,
+            "{id}: {k} /l against {}",
+            t.natural_curvature_star
+        );
+    }
 }
 
 /// Every run's frames that `keep` takes: the energy's relative error and

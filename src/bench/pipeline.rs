@@ -14,8 +14,9 @@ use rayon::prelude::*;
 use super::pareto;
 use super::table::{self, Column, Shown, Table};
 use crate::campaign::{friction, scaling};
-use crate::config::{FrictionConfig, ModesConfig, PipelineConfig};
+use crate::config::{FrictionConfig, ModesConfig, PipelineConfig, SimulationConfig};
 use crate::measure::MeasureSettings;
+use crate::model::ModelSettings;
 use crate::physics::fit::ModeChoice;
 use crate::physics::RunResult;
 use crate::pipeline;
@@ -347,6 +348,7 @@ pub fn bench_setting(dataset: &Dataset, truth: &Truth, setting: &Setting) -> Res
         &refs,
         truth.bending_rigidity_n_mm2,
         &FrictionConfig::default(),
+        &ModelSettings::from_config(&SimulationConfig::default()),
     ) {
         Ok(f) => ((f.zeta_pa_s / truth.zeta_pa_s - 1.0).abs(), f.zeta_pa_s),
         Err(_) => (f64::NAN, truth.zeta_pa_s),

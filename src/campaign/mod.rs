@@ -1,7 +1,8 @@
 //! What only a whole campaign gives: the friction coefficient from the slow
-//! runs ([`friction`]), each run's scaling by its bending length, and the
+//! runs ([`friction`], a naturally curved wire's pull from [`pull`]), each run's scaling by its bending length, and the
 //! master curves with their collapse ([`master`]).
 
 pub mod friction;
 pub mod master;
+pub mod pull;
 pub mod scaling;

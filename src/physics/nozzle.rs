@@ -70,34 +70,80 @@ const TILT_MAX_MODES: usize = 6;
 /// than `TILT_MAX_FRACTION` of the extrusion (at least `TILT_MIN_ROWS`
 /// rows; the `TILT_FALLBACK_FRAMES` shortest when none is), the weighted
 /// median of each frame's [`frame_tilt`] by its inverse variance
-/// ([`combine`]). `None` where no frame qualifies.
+/// ([`combine`]), each frame's arc the curvature its views' first fits see
+/// in quadrature. `None` where no frame qualifies.
 fn run_slopes(m: &RunMeasurement, setup: &Setup) -> Vec<Option<(f64, f64)>> {
     let views = &setup.camera.view;
     let short_mm = TILT_MAX_FRACTION * setup.wire.extrusion_length_mm;
-    (0..views.len())
+    // A frame's view, when it takes part: its length (mm), points and tip
+    // x (mm).
+    let view_of = |f: &crate::measure::FrameMeasurement, v: usize| {
+        if f.flags.iter().any(|x| x.spoils_shape()) {
+            return None;
+        }
+        let t = f.traces.get(v)?;
+        let length = f.length_mm?;
+        let (points, tip_x) = super::view_points(t, &views[v], 0.0)?;
+        (t.raw_points.len() >= TILT_MIN_ROWS).then_some((length, points, tip_x))
+    };
+    let chosen: Vec<Vec<usize>> = (0..views.len())
         .map(|v| {
-            let mut usable: Vec<(f64, Vec<[f64; 2]>, f64)> = m
+            let mut usable: Vec<(f64, usize)> = m
                 .frames
                 .iter()
-                .filter(|f| !f.flags.iter().any(|x| x.spoils_shape()))
-                .filter_map(|f| {
-                    let t = f.traces.get(v)?;
-                    let length = f.length_mm?;
-                    let (points, tip_x) = super::view_points(t, &views[v], 0.0)?;
-                    (t.raw_points.len() >= TILT_MIN_ROWS).then_some((length, points, tip_x))
-                })
+                .enumerate()
+                .filter_map(|(i, f)| Some((view_of(f, v)?.0, i)))
                 .collect();
             usable.sort_by(|a, b| a.0.total_cmp(&b.0));
             let short = usable.iter().filter(|u| u.0 <= short_mm).count();
-            let slopes: Vec<(f64, f64)> = usable
+            usable
                 .iter()
                 .take(short.max(TILT_FALLBACK_FRAMES))
-                .filter_map(|(_, pts, tip_x)| frame_tilt(pts, *tip_x))
+                .map(|u| u.1)
+                .collect()
+        })
+        .collect();
+    // Each chosen frame's first fit in every view: the views see the arc's
+    // projections on orthogonal planes, so its curvature is theirs in
+    // quadrature, and each view's second fit takes that whole arc.
+    let mut firsts: std::collections::BTreeMap<usize, Vec<Option<FirstFit>>> =
+        std::collections::BTreeMap::new();
+    for &i in chosen.iter().flatten() {
+        firsts.entry(i).or_insert_with(|| {
+            (0..views.len())
+                .map(|v| {
+                    let (_, points, tip_x) = view_of(&m.frames[i], v)?;
+                    let first = slope_fit(&points, tip_x, 0.0, None)?;
+                    Some((points, tip_x, first))
+                })
+                .collect()
+        });
+    }
+    chosen
+        .iter()
+        .enumerate()
+        .map(|(v, frames)| {
+            let slopes: Vec<(f64, f64)> = frames
+                .iter()
+                .filter_map(|i| {
+                    let fits = &firsts[i];
+                    let (points, tip_x, first) = fits[v].as_ref()?;
+                    let kappa = fits
+                        .iter()
+                        .flatten()
+                        .map(|f| f.2.kappa_per_mm)
+                        .fold(0.0, f64::hypot);
+                    frame_tilt(points, *tip_x, first, kappa)
+                })
                 .collect();
             combine(&slopes, m.video_edge.first_lit_frame)
         })
         .collect()
 }
+
+/// A frame's view in [`run_slopes`]: its points and tip x (mm) and their
+/// first [`slope_fit`].
+type FirstFit = (Vec<[f64; 2]>, f64, SlopeFit);
 
 /// The angle (rad) at which the wire leaves the nozzle in each view, from
 /// the campaign's measured runs: one nozzle and one camera, so one angle,
@@ -217,15 +263,23 @@ fn correlation_inflation(residuals: &[f64]) -> f64 {
 /// independent rows (the residuals' lag-one correlation `rho` counts
 /// `m (1 - rho) / (1 + rho)` of `m`, and inflates the standard error); then,
 /// on the points turned by that slope (the rotation's second order), with
-/// the arc of the curvature found and one mode more: a shape the criterion
-/// finds just short of the wire's leans on the slope, and one mode more is
-/// unbiased at the cost of noise, which the frames average.
-fn frame_tilt(points: &[[f64; 2]], tip_x: f64) -> Option<(f64, f64)> {
-    let first = slope_fit(points, tip_x, 0.0, None)?;
+/// the arc at `kappa_per_mm` (the wire's, from every view's first fit) and
+/// one mode more: a shape the criterion finds just short of the wire's
+/// leans on the slope, and one mode more is unbiased at the cost of noise,
+/// which the frames average. The first fit is `first`, on `points`. A
+/// view sees a fraction of the wire's arc, not an arc of the curvature it
+/// sees: where `kappa x` nears 1 the two differ, and the difference leans
+/// on the slope (a degree on a 0.45 /l wire at 1.8 l, the tests).
+fn frame_tilt(
+    points: &[[f64; 2]],
+    tip_x: f64,
+    first: &SlopeFit,
+    kappa_per_mm: f64,
+) -> Option<(f64, f64)> {
     let angle = first.slope.atan();
     let mut turned = points.to_vec();
     untilt(&mut turned, angle);
-    let second = slope_fit(&turned, tip_x, first.kappa_per_mm, Some(first.modes + 1))?;
+    let second = slope_fit(&turned, tip_x, kappa_per_mm, Some(first.modes + 1))?;
     Some(((angle + second.slope.atan()).tan(), second.se))
 }
 
@@ -361,6 +415,46 @@ mod tests {
         pts
     }
 
+    /// A frame's tilt in a view that sees the whole of its arc.
+    fn one_view_tilt(points: &[[f64; 2]], tip_x: f64) -> Option<(f64, f64)> {
+        let first = slope_fit(points, tip_x, 0.0, None)?;
+        frame_tilt(points, tip_x, &first, first.kappa_per_mm.abs())
+    }
+
+    #[test]
+    fn an_arc_seen_at_an_angle_is_fitted_at_its_own_curvature() {
+        // A naturally curved wire of 0.0133 /mm (0.45 /l at l = 34 mm) over
+        // 60 mm, bending in a plane at 53 degrees to the view's: the view
+        // sees 0.6 of its arc, 0.6 (1 - sqrt(1 - (k x)^2)) / k, no tilt,
+        // noise 0.02 mm. Fitted beside the arc of the views' curvature in
+        // quadrature (the 3-D one) the tilt is unbiased; beside an arc of
+        // the view's own projected curvature (0.6 k, another shape where
+        // k x nears 1) it leans by many standard errors.
+        let (k, c) = (0.0133, 0.6);
+        let shape = |x: f64| c * (1.0 - (1.0 - (k * x).powi(2)).sqrt()) / k;
+        let (mut whole, mut projected) = (Vec::new(), Vec::new());
+        for seed in 0..40 {
+            let pts = frame(0.0, 60.0, 0.1, 0.02, shape, seed);
+            let first = slope_fit(&pts, 60.0, 0.0, None).unwrap();
+            whole.push(frame_tilt(&pts, 60.0, &first, k).unwrap());
+            projected.push(frame_tilt(&pts, 60.0, &first, first.kappa_per_mm.abs()).unwrap());
+        }
+        let (mean, _, se) = spread(&whole);
+        let (lean, _, _) = spread(&projected);
+        let bound = 3.0 * se / 40f64.sqrt();
+        eprintln!(
+            "tilt beside the 3-D arc {:+.4} deg, beside the projected one {:+.4} deg (a frame's standard error {:.4} deg)",
+            mean.atan().to_degrees(),
+            lean.atan().to_degrees(),
+            se.atan().to_degrees()
+        );
+        assert!(mean.abs() < bound, "{mean} +/- {se}");
+        assert!(
+            lean.abs() > bound,
+            "the projected arc's tilt {lean}, bound {bound}"
+        );
+    }
+
     /// The mean, standard deviation and mean standard error of
     /// `(value, standard error)` pairs.
     fn spread(v: &[(f64, f64)]) -> (f64, f64, f64) {
@@ -388,7 +482,9 @@ mod tests {
         ];
         for (name, shape) in shapes {
             let v: Vec<(f64, f64)> = (0..40)
-                .map(|seed| frame_tilt(&frame(0.02, 40.0, 0.1, 0.02, &shape, seed), 40.0).unwrap())
+                .map(|seed| {
+                    one_view_tilt(&frame(0.02, 40.0, 0.1, 0.02, &shape, seed), 40.0).unwrap()
+                })
                 .collect();
             let (mean, sd, se) = spread(&v);
             assert!(
@@ -409,7 +505,7 @@ mod tests {
         let angle = 3f64.to_radians();
         tilt(&mut pts, angle);
         let tip = pts.last().unwrap()[0];
-        let (slope, _) = frame_tilt(&pts, tip).unwrap();
+        let (slope, _) = one_view_tilt(&pts, tip).unwrap();
         assert!((slope.atan() - angle).abs() < 1e-6, "{slope}");
     }
 

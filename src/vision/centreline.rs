@@ -85,6 +85,74 @@ pub(super) fn trace_rows(
     (trace, peaks, last_row)
 }
 
+/// A wire's centreline continued past its last traced row: the
+/// least-squares polynomial in the row (px) through its last rows.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Continuation {
+    /// The last row (px) the polynomial went through.
+    last_row: f64,
+    /// Its coefficients in the row from `last_row`, lowest power first.
+    coefficients: Vec<f64>,
+}
+
+impl Continuation {
+    /// The centreline through the last rows of `points` (`[col, row]`, rows
+    /// increasing): a quadratic through as many as [`local_quadratic`]'s
+    /// window at `half` (fewer on a steep wire, whose column changes
+    /// fast), a line through fewer than six, the last column through
+    /// fewer than two; `None` without a point.
+    pub fn through(points: &[[f64; 2]], half: usize) -> Option<Self> {
+        let &[last_col, last_row] = points.last()?;
+        let n = points.len();
+        let slope = if n >= 3 {
+            (points[n - 1][0] - points[n - 3][0]) / (points[n - 1][1] - points[n - 3][1])
+        } else {
+            0.0
+        };
+        let half = (half as f64 / (1.0 + slope * slope)).round() as usize;
+        let tail = &points[n.saturating_sub(2 * half + 1)..];
+        let terms = match tail.len() {
+            0..=1 => {
+                return Some(Self {
+                    last_row,
+                    coefficients: vec![last_col],
+                })
+            }
+            2..=5 => 2,
+            _ => 3,
+        };
+        let a = nalgebra::DMatrix::from_fn(tail.len(), terms, |i, k| {
+            (tail[i][1] - last_row).powi(k as i32)
+        });
+        let b = nalgebra::DVector::from_iterator(tail.len(), tail.iter().map(|p| p[0]));
+        let c = a.svd(true, true).solve(&b, 1e-12).ok()?;
+        Some(Self {
+            last_row,
+            coefficients: c.iter().copied().collect(),
+        })
+    }
+
+    /// The column (px) at `row` (px).
+    pub fn at(&self, row: f64) -> f64 {
+        let x = row - self.last_row;
+        self.coefficients
+            .iter()
+            .rev()
+            .fold(0.0, |acc, c| acc * x + c)
+    }
+
+    /// The column's rate of change with the row at `row` (px/px).
+    pub fn slope_at(&self, row: f64) -> f64 {
+        let x = row - self.last_row;
+        self.coefficients
+            .iter()
+            .enumerate()
+            .skip(1)
+            .rev()
+            .fold(0.0, |acc, (k, c)| acc * x + k as f64 * c)
+    }
+}
+
 /// Smooth per-row positions `[col, row]` along the wire: each column is
 /// replaced by the value at its row of the least-squares quadratic through
 /// the rows within `half` of it (fewer at the ends, and never across a gap

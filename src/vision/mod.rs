@@ -139,8 +139,9 @@ pub fn first_row(view: &View) -> i64 {
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct ViewTrace {
     /// `[col, row]` of the centreline in each traced row (px, full frame),
-    /// from the nozzle down, smoothed along the wire by the local quadratic
-    /// fit; rows the wire crosses twice are left out.
+    /// from the nozzle down to the tip's fall (`fall_row`), smoothed along
+    /// the wire by the local quadratic fit; rows the wire crosses twice are
+    /// left out.
     pub points: Vec<[f64; 2]>,
     /// The same before the smoothing along the wire: each row on its own,
     /// so its errors are independent from row to row (what the mode fit's
@@ -237,18 +238,23 @@ fn trace_samples<T: Grey>(
     let (mut trace, peaks, last_row) = trace_rows(&mut smooth, &wire, first, settings);
     let offset = |[c, r]: [f64; 2]| [c + f64::from(c0), r + f64::from(r0)];
     trace.points = trace.points.into_iter().map(offset).collect();
-    let found = tip::tip(&mut smooth, &peaks, last_row);
+    let found = tip::tip(&mut smooth, &peaks, last_row, settings.fit_half_rows);
     trace.tip_px = found.map(|(px, _)| offset(px));
     trace.raw_points = trace.points.clone();
-    if settings.fit_half_rows > 0 {
-        trace.points = local_quadratic(&trace.points, settings.fit_half_rows);
-    }
-    // Rows past the tip hold only its blur.
+    // Rows past the tip hold only its blur. The rows from the fall on saw
+    // the wire for part of the exposure only: their darkest pixel leans
+    // toward the wire upstream (sideways on a slanted wire), so the
+    // centreline stops before them and goes on straight to the tip, which
+    // lies on its continuation.
     if let Some(([_, tip_row], fall_row)) = found {
         let tip_row = tip_row + f64::from(r0);
-        trace.points.retain(|p| p[1] <= tip_row);
+        let fall = (fall_row + f64::from(r0)).min(tip_row);
         trace.raw_points.retain(|p| p[1] <= tip_row);
-        trace.fall_row = Some((fall_row + f64::from(r0)).min(tip_row));
+        trace.points.retain(|p| p[1] < fall);
+        trace.fall_row = Some(fall);
+    }
+    if settings.fit_half_rows > 0 {
+        trace.points = local_quadratic(&trace.points, settings.fit_half_rows);
     }
     trace
 }

@@ -1,6 +1,8 @@
 //! The longitudinal friction coefficient from the slow runs: before the
-//! wire buckles, straight or naturally curved, the extrusion force is
-//! `C0 = zeta U L(t)`, a line through the origin in `U L`.
+//! wire buckles the extrusion force is `C0 = zeta U L(t)`, a line through
+//! the origin in `U L`; a naturally curved wire pulls a little less,
+//! `zeta U L g(L / l)` with the factor `g` its natural curvature gives
+//! (`campaign/pull.rs`).
 //!
 //! The fit gives each run its own offset and all one slope (the
 //! within-run slope): a bias of the measured length that is constant over a
@@ -21,158 +23,21 @@
 //! replacement, within each the frames in moving blocks and the run's
 //! speed from its standard error.
 
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
-
+use crate::campaign::pull::PullFactor;
 use crate::campaign::scaling::ScaledRun;
 use crate::config::FrictionConfig;
+use crate::model::ModelSettings;
+use crate::physics::ArcChoice;
 
-/// One frame's contribution: the product U L (mm^2/s) and the force (N).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Point {
-    /// U L (mm^2/s).
-    pub u_l_mm2_s: f64,
-    /// Extrusion force (N).
-    pub force_n: f64,
-}
-
-/// The fit.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
-pub struct FrictionFit {
-    /// zeta (Pa s = N s/m^2 = 1e-6 N s/mm^2).
-    pub zeta_pa_s: f64,
-    /// Standard error of the slope from the residuals, as if independent (Pa s).
-    pub standard_error_pa_s: f64,
-    /// 95 % bootstrap interval (Pa s).
-    pub interval_95_pa_s: [f64; 2],
-    /// Bootstrap resamples.
-    pub bootstrap_samples: usize,
-    /// Frames per bootstrap block.
-    pub block_frames: usize,
-    /// Frames used, over all runs.
-    pub frames: usize,
-    /// RMS of the force residuals (N).
-    pub residual_rms_n: f64,
-}
-
-/// The slope of force against U L within runs (N s/mm^2): each run its own
-/// offset, so a length bias constant over a run (where its tip is placed
-/// in the blur, a tare error) does not bias zeta.
-fn within_slope(groups: &[&[Point]]) -> Option<f64> {
-    let (mut sxx, mut sxy) = (0.0, 0.0);
-    for g in groups.iter().filter(|g| g.len() >= 2) {
-        let (mx, my) = means(g);
-        for p in g.iter() {
-            sxx += (p.u_l_mm2_s - mx).powi(2);
-            sxy += (p.u_l_mm2_s - mx) * (p.force_n - my);
-        }
-    }
-    (sxx > 0.0).then(|| sxy / sxx)
-}
-
-/// A run's mean U L (mm^2/s) and mean force (N); zeros when empty.
-fn means(run: &[Point]) -> (f64, f64) {
-    let n = run.len().max(1) as f64;
-    (
-        run.iter().map(|p| p.u_l_mm2_s).sum::<f64>() / n,
-        run.iter().map(|p| p.force_n).sum::<f64>() / n,
-    )
-}
+mod bootstrap;
+mod curved;
+pub use bootstrap::{fit, FrictionFit, Point};
+use bootstrap::{run_residuals, within_slope};
+pub use curved::CurvatureCorrection;
+use curved::{correction, widen, Pull};
 
 /// Pa s per N s/mm^2.
 pub const PA_S_PER_N_S_MM2: f64 = 1e6;
-
-/// Fit zeta over `runs` (each a run's frames in time order), whose speeds
-/// have relative standard errors `speed_rel_se` (one per run; empty: none).
-/// The bootstrap draws runs with replacement, frames in moving blocks, and
-/// each drawn run's speed from its error, so the interval holds both.
-pub fn fit(
-    runs: &[Vec<Point>],
-    speed_rel_se: &[f64],
-    block_frames: usize,
-    samples: usize,
-    seed: u64,
-) -> Option<FrictionFit> {
-    let all: Vec<Point> = runs.iter().flatten().copied().collect();
-    if all.len() < 3 {
-        return None;
-    }
-    let groups: Vec<&[Point]> = runs.iter().map(|r| r.as_slice()).collect();
-    let zeta = within_slope(&groups)?;
-    // Residuals about each run's own line.
-    let mut rss = 0.0;
-    let mut sxx = 0.0;
-    for g in &groups {
-        let (mx, _) = means(g);
-        for (p, r) in g.iter().zip(run_residuals(g, zeta)) {
-            rss += r.powi(2);
-            sxx += (p.u_l_mm2_s - mx).powi(2);
-        }
-    }
-    let n = all.len();
-    // One slope and one offset per run are fitted: that many fewer degrees of freedom.
-    let fitted = 1 + groups.iter().filter(|g| !g.is_empty()).count();
-    let se = (rss / n.saturating_sub(fitted).max(1) as f64 / sxx).sqrt();
-
-    let block = block_frames.max(1);
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut estimates = Vec::with_capacity(samples);
-    let mut resample = Vec::with_capacity(n);
-    let mut bounds: Vec<usize> = Vec::with_capacity(runs.len() + 1);
-    for _ in 0..samples {
-        resample.clear();
-        bounds.clear();
-        bounds.push(0);
-        for _ in 0..runs.len() {
-            let i = rng.random_range(0..runs.len());
-            let run = &runs[i];
-            if run.is_empty() {
-                continue;
-            }
-            // The run's speed as it might have been measured.
-            let rel = speed_rel_se
-                .get(i)
-                .copied()
-                .filter(|e| e.is_finite())
-                .unwrap_or(0.0);
-            let factor = 1.0 + rel * rng.sample::<f64, _>(rand_distr::StandardNormal);
-            // Moving blocks of frames, as many as the run has frames.
-            let b = block.min(run.len());
-            let mut taken = 0;
-            let from = resample.len();
-            while taken < run.len() {
-                let start = rng.random_range(0..=run.len() - b);
-                let take = b.min(run.len() - taken);
-                resample.extend_from_slice(&run[start..start + take]);
-                taken += take;
-            }
-            for p in &mut resample[from..] {
-                p.u_l_mm2_s *= factor;
-            }
-            bounds.push(resample.len());
-        }
-        let groups: Vec<&[Point]> = bounds.windows(2).map(|w| &resample[w[0]..w[1]]).collect();
-        if let Some(z) = within_slope(&groups) {
-            estimates.push(z);
-        }
-    }
-    estimates.sort_by(f64::total_cmp);
-    let at = |q: f64| estimates[((estimates.len() - 1) as f64 * q).round() as usize];
-    let interval = if estimates.is_empty() {
-        [f64::NAN; 2]
-    } else {
-        [at(0.025), at(0.975)]
-    };
-    Some(FrictionFit {
-        zeta_pa_s: zeta * PA_S_PER_N_S_MM2,
-        standard_error_pa_s: se * PA_S_PER_N_S_MM2,
-        interval_95_pa_s: interval.map(|z| z * PA_S_PER_N_S_MM2),
-        bootstrap_samples: estimates.len(),
-        block_frames: block,
-        frames: n,
-        residual_rms_n: (rss / n as f64).sqrt(),
-    })
-}
 
 /// Where the campaign's zeta came from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
@@ -215,6 +80,9 @@ pub struct FrictionReport {
     pub doubtful: bool,
     /// Why, in a few words (empty when not doubtful).
     pub doubt: String,
+    /// How the fit took the natural curvature of the runs that have one;
+    /// `None` when every run's wire is straight (or zeta was given).
+    pub curvature: Option<CurvatureCorrection>,
     /// Fit window per run: `[first, last]` time (s).
     pub windows_s: Vec<[f64; 2]>,
     /// Fit window per run: `[shortest, longest]` extruded length (mm).
@@ -243,6 +111,7 @@ impl FrictionReport {
             fit: None,
             doubtful: false,
             doubt: String::new(),
+            curvature: None,
             runs: vec![],
             windows_s: vec![],
             windows_mm: vec![],
@@ -277,6 +146,10 @@ struct Candidates {
     /// Per frame: time (s), length (mm), force (N), bending energy (N mm;
     /// NaN where not measured).
     frames: Vec<(f64, f64, f64, f64)>,
+    /// The natural curvature its longer frames keep (1/mm) and its
+    /// standard error (1/mm); `None` for a straight wire, or one that has
+    /// let its arc go.
+    natural_per_mm: Option<(f64, f64)>,
 }
 
 /// Fit zeta from the slow runs: every run at the slowest nominal speed (or
@@ -286,13 +159,16 @@ struct Candidates {
 /// `cfg.min_length_l` and `cfg.max_length_l` bending lengths, and before
 /// the force peak of a run that buckles. The bending length needs zeta, so
 /// the window is iterated from a first guess (the lengths up to half the
-/// critical length, or half the longest), to a fixed point. Outliers
-/// (beyond `OUTLIER_SIGMAS` robust sigmas of the force residual) are left
-/// out; a run without a measured speed is left out.
+/// critical length, or half the longest), to a fixed point, and so is
+/// the pull factor of a run whose wire keeps a natural arc (simulated at
+/// `sim`'s settings). Outliers (beyond `OUTLIER_SIGMAS` robust sigmas of
+/// the force residual) are left out; a run without a measured speed is
+/// left out.
 pub fn from_slow_runs(
     runs: &[ScaledRun],
     b_n_mm2: f64,
     cfg: &FrictionConfig,
+    sim: &ModelSettings,
 ) -> Result<FrictionReport, FrictionError> {
     let mut warnings = Vec::new();
     let chosen = choose_runs(runs, cfg, &mut warnings);
@@ -300,8 +176,19 @@ pub fn from_slow_runs(
         return Err(FrictionError::NoSlowRun);
     }
     let candidates = candidates_of(&chosen, cfg, &mut warnings);
-    let limits = settle_window(&candidates, b_n_mm2, cfg).ok_or(FrictionError::TooFewFrames)?;
-    let (points, bent) = window_points(&candidates, &limits, Some((b_n_mm2, cfg.max_length_l)));
+    let pull = Pull {
+        b_n_mm2,
+        max_length_l: cfg.max_length_l,
+        sim,
+    };
+    let Window {
+        limits,
+        factors,
+        failures,
+    } = settle_window(&candidates, &pull, cfg).ok_or(FrictionError::TooFewFrames)?;
+    warnings.extend(failures);
+    let steady = Some((b_n_mm2, cfg.max_length_l));
+    let (points, bent) = window_points(&candidates, &limits, &factors, steady);
     if bent > 0 {
         warnings.push(format!(
             "{bent} frame(s) of the friction window left out as bent (bending energy over {SHAPE_FACTOR} times the window's median and {SHAPE_FLOOR_STAR} B/l: an initial arc relaxing, or the bend before buckling)"
@@ -319,7 +206,7 @@ pub fn from_slow_runs(
         ));
     }
     let rel_se: Vec<f64> = candidates.iter().map(|c| c.speed_rel_se).collect();
-    let fit = fit(
+    let mut fit = fit(
         &kept,
         &rel_se,
         cfg.block_frames,
@@ -327,6 +214,10 @@ pub fn from_slow_runs(
         cfg.seed,
     )
     .ok_or(FrictionError::TooFewFrames)?;
+    let curvature = correction(&candidates, (&limits, &factors), &pull, &mut warnings);
+    if let Some(c) = &curvature {
+        widen(&mut fit, c.curvature_shift_pa_s);
+    }
     // Why zeta is doubtful, in a few words; the warnings say it in full.
     let mut doubts = Vec::new();
     if fit.frames < MIN_TRUSTED_FRAMES {
@@ -337,7 +228,7 @@ pub fn from_slow_runs(
         warnings.push(format!("{few}: zeta is doubtful"));
         doubts.push(few);
     }
-    let shortening = window_shortening(&candidates, &limits, b_n_mm2);
+    let shortening = window_shortening(&candidates, (&limits, &factors), b_n_mm2);
     let half_width = 0.5 * (fit.interval_95_pa_s[1] - fit.interval_95_pa_s[0]) / fit.zeta_pa_s;
     let bent = 0.5 * shortening > half_width;
     if bent {
@@ -357,6 +248,7 @@ pub fn from_slow_runs(
         source: ZetaSource::Fitted,
         doubtful: !doubts.is_empty(),
         doubt: doubts.join("; "),
+        curvature,
         fit: Some(fit),
         runs: candidates.iter().map(|c| c.run_id.clone()).collect(),
         windows_s: window_times(&candidates, &limits),
@@ -452,44 +344,69 @@ fn candidates_of(
             speed_rel_se: m.speed_se_mm_s.map_or(0.0, |se| se / u),
             first_guess_mm,
             frames,
+            natural_per_mm: r.run.frames.iter().find_map(|f| match &f.arc {
+                ArcChoice::Natural(a) => Some((a.kappa_per_mm, a.kappa_se_per_mm)),
+                _ => None,
+            }),
         });
     }
     candidates
 }
 
-/// The length window (mm) of each run at the fixed point of: fit zeta on
-/// the window, the window from the bending length that zeta gives. `None`
-/// when a pass has fewer than 3 points.
-fn settle_window(
-    candidates: &[Candidates],
-    b_n_mm2: f64,
-    cfg: &FrictionConfig,
-) -> Option<Vec<[f64; 2]>> {
-    let mut limits: Vec<[f64; 2]> = candidates.iter().map(|c| c.first_guess_mm).collect();
+/// The friction window at its fixed point: each run's length window (mm),
+/// its pull factor, and the runs whose pull could not be simulated.
+struct Window {
+    limits: Vec<[f64; 2]>,
+    factors: Vec<PullFactor>,
+    failures: Vec<String>,
+}
+
+/// The length window (mm) of each run, and its pull factor, at the fixed
+/// point of: fit zeta on the window, the window and the factor from the
+/// bending length that zeta gives. `None` when a pass has fewer than 3
+/// points.
+fn settle_window(candidates: &[Candidates], pull: &Pull, cfg: &FrictionConfig) -> Option<Window> {
+    let mut window = Window {
+        limits: candidates.iter().map(|c| c.first_guess_mm).collect(),
+        factors: vec![PullFactor::straight(); candidates.len()],
+        failures: Vec::new(),
+    };
     let mut settled_once = false;
     for _ in 0..MAX_PASSES {
         // The first guess is not from l: no frame is left out as bent.
-        let steady = settled_once.then_some((b_n_mm2, cfg.max_length_l));
-        let (points, _) = window_points(candidates, &limits, steady);
+        let steady = settled_once.then_some((pull.b_n_mm2, cfg.max_length_l));
+        let (points, _) = window_points(candidates, &window.limits, &window.factors, steady);
         let Some(zeta) = robust_slope(&points) else {
             break;
         };
         let new_limits: Vec<[f64; 2]> = candidates
             .iter()
             .map(|c| {
-                let l = crate::campaign::master::bending_length_mm(b_n_mm2, zeta, c.speed_mm_s);
+                let l =
+                    crate::campaign::master::bending_length_mm(pull.b_n_mm2, zeta, c.speed_mm_s);
                 [cfg.min_length_l * l, cfg.max_length_l * l]
             })
             .collect();
-        let settled = new_limits == limits;
-        limits = new_limits;
+        // The factors move zeta a little, which moves them less: the
+        // lengths settle to rounding, not to the bit.
+        let settled = new_limits
+            .iter()
+            .flatten()
+            .zip(window.limits.iter().flatten())
+            .all(|(a, b)| (a - b).abs() <= SETTLED * b.abs());
+        (window.factors, window.failures) = pull.factors(candidates, zeta, 0.0);
+        window.limits = new_limits;
         settled_once = true;
         if settled {
             break;
         }
     }
-    settled_once.then_some(limits)
+    settled_once.then_some(window)
 }
+
+/// The window's lengths have settled when a pass moves none by more than
+/// this fraction.
+const SETTLED: f64 = 1e-9;
 
 /// Per run, the times (s) of the first and last frame inside its window.
 fn window_times(candidates: &[Candidates], limits: &[[f64; 2]]) -> Vec<[f64; 2]> {
@@ -511,7 +428,8 @@ fn window_times(candidates: &[Candidates], limits: &[[f64; 2]]) -> Vec<[f64; 2]>
         .collect()
 }
 
-/// The points of each run inside its length window `[lo, hi]` (mm), and
+/// The points of each run inside its length window `[lo, hi]` (mm), its
+/// `U L` times its pull factor, and
 /// how many frames there were left out as bent: with `steady` (B in
 /// N mm^2 and the window's upper end in bending lengths, so that the
 /// window gives l), those whose bending energy is over
@@ -519,13 +437,15 @@ fn window_times(candidates: &[Candidates], limits: &[[f64; 2]]) -> Vec<[f64; 2]>
 fn window_points(
     candidates: &[Candidates],
     limits: &[[f64; 2]],
+    factors: &[PullFactor],
     steady: Option<(f64, f64)>,
 ) -> (Vec<Vec<Point>>, usize) {
     let mut bent = 0;
     let points = candidates
         .iter()
         .zip(limits)
-        .map(|(c, [lo, hi])| {
+        .zip(factors)
+        .map(|((c, [lo, hi]), g)| {
             let inside: Vec<&(f64, f64, f64, f64)> = c
                 .frames
                 .iter()
@@ -544,7 +464,7 @@ fn window_points(
                 .iter()
                 .filter(|f| f.3.is_nan() || f.3 <= most)
                 .map(|f| Point {
-                    u_l_mm2_s: c.speed_mm_s * f.1,
+                    u_l_mm2_s: c.speed_mm_s * f.1 * g.at_length_mm(f.1),
                     force_n: f.2,
                 })
                 .collect();
@@ -560,12 +480,19 @@ fn window_points(
 /// energy: `1 - sin(k L) / (k L)` is `(k L)^2 / 6 = E L / (3 B)` for `E =
 /// B k^2 L / 2` (B in N mm^2, E in N mm, L in mm). A wire's pull on the
 /// nozzle is its drag along itself projected on the axis, which falls
-/// with it: 0 for a straight wire.
-fn window_shortening(candidates: &[Candidates], limits: &[[f64; 2]], b_n_mm2: f64) -> f64 {
+/// with it: 0 for a straight wire. Runs whose pull factor takes their
+/// natural arc are left out: their bend is in their fit.
+fn window_shortening(
+    candidates: &[Candidates],
+    (limits, factors): (&[[f64; 2]], &[PullFactor]),
+    b_n_mm2: f64,
+) -> f64 {
     let shortening: Vec<f64> = candidates
         .iter()
         .zip(limits)
-        .flat_map(|(c, [lo, hi])| {
+        .zip(factors)
+        .filter(|(_, g)| g.is_straight())
+        .flat_map(|((c, [lo, hi]), _)| {
             c.frames
                 .iter()
                 .filter(move |f| f.1 >= *lo && f.1 <= *hi && f.3.is_finite())
@@ -589,14 +516,6 @@ const SHAPE_FACTOR: f64 = 2.0;
 /// bent: a straight wire's measured energy is noise, and a wire this
 /// little bent pulls at the nozzle as a straight one does.
 const SHAPE_FLOOR_STAR: f64 = 1e-3;
-
-/// Each run's residuals about its own line of slope `zeta` (N).
-fn run_residuals(run: &[Point], zeta: f64) -> Vec<f64> {
-    let (mx, my) = means(run);
-    run.iter()
-        .map(|p| p.force_n - my - zeta * (p.u_l_mm2_s - mx))
-        .collect()
-}
 
 /// Each run's points without the outliers of the fit (each run its own
 /// offset, one slope).
@@ -641,72 +560,35 @@ mod tests {
     use super::*;
 
     #[test]
-    fn a_straight_wire_gives_back_its_zeta() {
-        // C0 = zeta U L with zeta = 6.12 Pa s = 6.12e-6 N s/mm^2 at 90 mm/s:
-        // at L = 200 mm the force is 6.12e-6 * 90 * 200 = 0.110 N, by hand.
-        let zeta = 6.12e-6;
-        let mut rng = ChaCha8Rng::seed_from_u64(1);
-        let runs: Vec<Vec<Point>> = (0..2)
-            .map(|_| {
-                (10..75)
-                    .map(|k| {
-                        let l = 3.0 * k as f64;
-                        let noise = 0.002 * (rng.random::<f64>() - 0.5);
-                        Point {
-                            u_l_mm2_s: 90.0 * l,
-                            force_n: zeta * 90.0 * l + noise,
-                        }
-                    })
-                    .collect()
+    fn a_bent_window_is_doubted_unless_its_bend_is_a_natural_arc() {
+        // A wire bent as an arc of 0.4 /l (l = 30 mm, B = 20 N mm^2), from
+        // 40 to 100 mm: its energy B k^2 L / 2, its ends closer than its
+        // length by (k L)^2 / 6, at the median frame (70 mm) 0.1452 by hand.
+        let (b, k) = (20.0, 0.4 / 30.0);
+        let frames: Vec<(f64, f64, f64, f64)> = (40..=100)
+            .step_by(2)
+            .map(|len| {
+                let len = f64::from(len);
+                (len / 90.0, len, 1e-3 * len, 0.5 * b * k * k * len)
             })
             .collect();
-        assert!((zeta * 90.0 * 200.0 - 0.110).abs() < 5e-4);
-        let f = fit(&runs, &[], 5, 400, 7).unwrap();
-        assert!((f.zeta_pa_s - 6.12).abs() < 0.02, "{f:?}");
-        assert!(
-            f.interval_95_pa_s[0] < 6.12 && 6.12 < f.interval_95_pa_s[1],
-            "{f:?}"
-        );
-        assert_eq!(f.frames, 130);
-    }
-
-    #[test]
-    fn the_standard_error_is_the_spread_of_zeta_over_repeated_campaigns() {
-        // Four runs of 8 frames with white force noise: 5 parameters (one
-        // slope, four offsets), 27 degrees of freedom. Over 4000 campaigns
-        // the mean squared standard error must match the variance of the
-        // fitted zeta (n - 1 degrees of freedom would make it 13 % low).
-        let zeta = 6.12e-6;
-        let mut rng = ChaCha8Rng::seed_from_u64(3);
-        let (mut estimates, mut se2) = (Vec::new(), 0.0);
-        let trials = 4000;
-        for _ in 0..trials {
-            let runs: Vec<Vec<Point>> = (0..4)
-                .map(|r| {
-                    let offset = 0.01 * r as f64;
-                    (0..8)
-                        .map(|k| {
-                            let ul = 90.0 * (30.0 + 20.0 * k as f64);
-                            let noise: f64 = rng.sample(rand_distr::StandardNormal);
-                            Point {
-                                u_l_mm2_s: ul,
-                                force_n: zeta * ul + offset + 0.002 * noise,
-                            }
-                        })
-                        .collect()
-                })
-                .collect();
-            let f = fit(&runs, &[], 1, 1, 1).unwrap();
-            estimates.push(f.zeta_pa_s);
-            se2 += f.standard_error_pa_s.powi(2) / trials as f64;
-        }
-        let (mean, sd) = crate::stats::mean_std(&estimates);
-        let var = sd.unwrap().powi(2);
-        assert!((mean.unwrap() / 6.12 - 1.0).abs() < 0.01);
-        assert!(
-            (se2 / var - 1.0).abs() < 0.07,
-            "mean SE^2 / variance = {}",
-            se2 / var
-        );
+        let run = |natural_per_mm| Candidates {
+            run_id: "u090_r01".into(),
+            speed_mm_s: 90.0,
+            speed_rel_se: 0.0,
+            first_guess_mm: [0.0, 50.0],
+            frames: frames.clone(),
+            natural_per_mm,
+        };
+        let limits = [[30.0, 150.0]];
+        let straight = [PullFactor::straight()];
+        let s = window_shortening(&[run(None)], (&limits, &straight), b);
+        assert!((s - 0.1452).abs() < 1e-4, "{s}");
+        // The same bend as the run's natural arc, in its pull factor: not
+        // a bend the fit leaves out.
+        let sim = ModelSettings::from_config(&crate::config::SimulationConfig::default());
+        let curved = [PullFactor::simulate(k, 30.0, 4.0, &sim).unwrap()];
+        let s = window_shortening(&[run(Some((k, 0.0)))], (&limits, &curved), b);
+        assert_eq!(s, 0.0);
     }
 }
