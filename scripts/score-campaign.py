@@ -9,6 +9,10 @@ issues use:
 
 - zeta's relative error and whether its 95 % interval holds the truth;
 - the largest critical-length error (l) over the runs that buckle in both;
+- per nominal speed, each run's measured speed error (%, summary.csv's
+  `speed_mm_s` against the truth's); at the slowest, how much slower than
+  the true length the measured one grows (%: the least-squares slope of
+  one on the other over the frames longer than 10 mm, before the stop);
 - straight frames (truth energy under 0.005 B/l, 1 to 6 l long): how many,
   how many measured more than 0.005 B/l off, and the worst (B/l);
 - bent frames (truth energy over 0.05 B/l): RMS relative energy error;
@@ -46,6 +50,41 @@ def rms(values):
     return math.sqrt(sum(v * v for v in values) / len(values)) if values else float("nan")
 
 
+def slope(pairs):
+    mx = sum(p[0] for p in pairs) / len(pairs)
+    my = sum(p[1] for p in pairs) / len(pairs)
+    sxx = sum((p[0] - mx) ** 2 for p in pairs)
+    return sum((p[0] - mx) * (p[1] - my) for p in pairs) / sxx
+
+
+def speeds_and_growth(truth, out, summary):
+    """Each run's speed error by nominal speed; the slowest runs' length growth."""
+    by_speed = {}
+    for r in truth["runs"]:
+        row = summary.get(r["run_id"])
+        if row and row["speed_mm_s"]:
+            err = 100 * (float(row["speed_mm_s"]) / r["speed_mm_s"] - 1)
+            by_speed.setdefault(r["nominal_speed_mm_s"], []).append(err)
+    for u in sorted(by_speed):
+        print(f"speed at {u:g} mm/s: errors " + ", ".join(f"{e:+.2f}" for e in by_speed[u]) + " %")
+    slowest = min(r["nominal_speed_mm_s"] for r in truth["runs"])
+    growth = []
+    for r in truth["runs"]:
+        if r["nominal_speed_mm_s"] != slowest:
+            continue
+        frames = {f["frame"]: f for f in r["frames"]}
+        try:
+            rows = list(csv.DictReader(open(f"{out}/runs/{r['run_id']}/timeseries.csv")))
+        except FileNotFoundError:
+            continue
+        pairs = [(frames[int(x["frame"])]["length_mm"], float(x["length_mm"])) for x in rows
+                 if x["length_mm"] and float(x["time_s"]) <= r["stop_time_s"]
+                 and frames[int(x["frame"])]["length_mm"] > 10]
+        if len(pairs) > 2:
+            growth.append(100 * (slope(pairs) - 1))
+    print(f"length growth at {slowest:g} mm/s: " + ", ".join(f"{g:+.2f}" for g in growth) + " %")
+
+
 def main(data, out):
     truth = json.load(open(f"{data}/truth.json"))
     b = truth["bending_rigidity_n_mm2"]
@@ -60,6 +99,7 @@ def main(data, out):
            for r in truth["runs"]
            if r["critical_length_star"] and summary.get(r["run_id"], {}).get("critical_length_star")]
     print(f"critical length: largest error {max(lcr) if lcr else math.nan:.3f} l over {len(lcr)} runs")
+    speeds_and_growth(truth, out, summary)
 
     straight, bent, after, after_unflagged = [], [], [], []
     short, short_steady, short_se, mid = {}, [], [], []

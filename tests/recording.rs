@@ -274,11 +274,7 @@ fn a_slanted_tip_is_found_on_the_wire() {
         }
         // The measured length grows as the true one does: the least-squares
         // slope of one on the other.
-        let (mx, my) = mean_pair(&lengths);
-        let (sxy, sxx) = lengths.iter().fold((0.0, 0.0), |(a, b), (x, y)| {
-            (a + (x - mx) * (y - my), b + (x - mx).powi(2))
-        });
-        let growth = sxy / sxx - 1.0;
+        let growth = spaghetti::stats::line_fit(&lengths).unwrap().slope - 1.0;
         let speed = m.measured_speed_mm_s.unwrap() / t.speed_mm_s - 1.0;
         eprintln!(
             "run {}: length grows {:+.2} % off the truth's over {} frames, speed {:+.2} %",
@@ -301,15 +297,6 @@ fn a_slanted_tip_is_found_on_the_wire() {
     );
     assert!(along.len() >= 40);
     assert!(mean(&along).abs() < 0.2 && mean(&across).abs() < 0.3);
-}
-
-/// The means of the pairs' first and second members.
-fn mean_pair(pairs: &[(f64, f64)]) -> (f64, f64) {
-    let n = pairs.len() as f64;
-    let (a, b) = pairs
-        .iter()
-        .fold((0.0, 0.0), |(a, b), p| (a + p.0, b + p.1));
-    (a / n, b / n)
 }
 
 #[test]

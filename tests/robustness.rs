@@ -257,12 +257,12 @@ fn a_naturally_curved_wire_keeps_its_arc_past_its_bending_length() {
         "{:.1} %",
         100.0 * mid_rms
     );
-    // Its pull on the nozzle falls below zeta U L as it bends (0.955 of
-    // it at 2.1 l in the truth): taken as a straight wire's, zeta read 9 %
-    // low and was called doubtful. Fitted to C0 = zeta U L g(L/l), g from
-    // each slow run's measured natural curvature (campaign/pull.rs), it is
-    // within 1 % (the tip's place on a slanted wire, docs/benchmarks.md
-    // session 21) and its interval holds the truth.
+    // Its pull on the nozzle falls below zeta U L as it bends: taken as a
+    // straight wire's, zeta reads several per cent low. Fitted to C0 =
+    // zeta U L g(L/l), g from each slow run's measured natural curvature
+    // (campaign/pull.rs), it is within 1 % (what is left is the tip's place
+    // on a slanted wire, docs/benchmarks.md session 21) and its interval
+    // holds the truth.
     let f = campaign.friction.as_ref().unwrap().as_ref().unwrap();
     let zeta_err = f.zeta_pa_s / truth.zeta_pa_s - 1.0;
     let [lo, hi] = f.fit.as_ref().unwrap().interval_95_pa_s;

@@ -98,10 +98,9 @@ fn four_rigs_of_different_kappa0_sit_on_the_model_s_curve() {
         );
         // Four rigs checked at once: 2.5 sigmas is a 95 % chance for all
         // four together (Bonferroni), where 2 would fail a calibrated
-        // uncertainty one time in five. Each rig sits below the model
-        // (-0.6 to -2.1 sigmas): its truth does (0.006 to 0.009 l, the
-        // model's mesh against the synthetic truth's), and the measured
-        // peak by 0.007 to 0.024 l more (docs/benchmarks.md, session 21).
+        // uncertainty one time in five. Each rig sits below the model: its
+        // truth does (the model's mesh against the synthetic truth's), and
+        // the measured peak a little more (docs/benchmarks.md, session 21).
         assert!(
             off.abs() < 2.5,
             "rig {seed}: the model's curve at the true kappa0 is {off:+.2} sigmas from the point \

@@ -269,7 +269,7 @@ fn correlation_inflation(residuals: &[f64]) -> f64 {
 /// which the frames average. The first fit is `first`, on `points`. A
 /// view sees a fraction of the wire's arc, not an arc of the curvature it
 /// sees: where `kappa x` nears 1 the two differ, and the difference leans
-/// on the slope (a degree on a 0.45 /l wire at 1.8 l, the tests).
+/// on the slope (the tests).
 fn frame_tilt(
     points: &[[f64; 2]],
     tip_x: f64,

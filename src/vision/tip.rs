@@ -4,7 +4,7 @@
 //! ridge along the centreline continued past the fall: on a slanted wire
 //! a row's darkest pixel beyond the end is off the line, on the blur of
 //! its side, and darker than the line's continuation, so the row peaks
-//! would put the tip too far down (half a pixel at 45 degrees).
+//! would put the tip too far down (docs/benchmarks.md, session 21).
 
 use super::centreline::Continuation;
 use super::smooth::{self, Smoothed};

@@ -5,6 +5,7 @@
 use rayon::prelude::*;
 
 use super::{robust_slope, window_points, Candidates, FrictionFit, PA_S_PER_N_S_MM2};
+use crate::campaign::master::bending_length_mm;
 use crate::campaign::pull::PullFactor;
 use crate::model::ModelSettings;
 
@@ -48,13 +49,10 @@ impl Pull<'_> {
                 let Some((kappa, se)) = c.natural_per_mm else {
                     return Ok(PullFactor::straight());
                 };
-                let l = crate::campaign::master::bending_length_mm(self.b_n_mm2, zeta, c.speed_mm_s);
-                PullFactor::simulate(kappa.abs() + shift * se, l, self.max_length_l, self.sim).map_err(|e| {
-                    format!(
-                        "run {}: the pull of its natural curvature could not be simulated ({e}): taken as a straight wire's",
-                        c.run_id
-                    )
-                })
+                let l = bending_length_mm(self.b_n_mm2, zeta, c.speed_mm_s);
+                let kappa = kappa.abs() + shift * se;
+                PullFactor::simulate(kappa, l, self.max_length_l, self.sim)
+                    .map_err(|e| not_simulated(&c.run_id, &e))
             })
             .collect();
         let mut failures = Vec::new();
@@ -71,14 +69,22 @@ impl Pull<'_> {
     }
 }
 
-/// How the fit took the runs' natural curvature: zeta on the same window
-/// with every factor a straight wire's, and with every run's curvature one
-/// standard error larger (both said in `warnings`); `None` when every
-/// run's wire is straight.
+/// Why run `run_id`'s pull was taken as a straight wire's.
+fn not_simulated(run_id: &str, e: &crate::simulate::SimError) -> String {
+    format!(
+        "run {run_id}: the pull of its natural curvature could not be simulated ({e}): taken as a straight wire's"
+    )
+}
+
+/// How the fit took the runs' natural curvature, the fit's zeta (N
+/// s/mm^2) on `factors` given: zeta on the same window with every factor
+/// a straight wire's, and with every run's curvature one standard error
+/// larger (both said in `warnings`); `None` when every run's wire is
+/// straight.
 pub(super) fn correction(
     candidates: &[Candidates],
     (limits, factors): (&[[f64; 2]], &[PullFactor]),
-    pull: &Pull,
+    (pull, zeta): (&Pull, f64),
     warnings: &mut Vec<String>,
 ) -> Option<CurvatureCorrection> {
     if factors.iter().all(PullFactor::is_straight) {
@@ -86,7 +92,6 @@ pub(super) fn correction(
     }
     let steady = Some((pull.b_n_mm2, pull.max_length_l));
     let slope = |f: &[PullFactor]| robust_slope(&window_points(candidates, limits, f, steady).0);
-    let zeta = slope(factors)?;
     let uncorrected = slope(&vec![PullFactor::straight(); candidates.len()])?;
     let (larger, _) = pull.factors(candidates, zeta, 1.0);
     let shift = (slope(&larger)? - zeta).abs();

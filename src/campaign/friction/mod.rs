@@ -131,7 +131,7 @@ pub const MIN_TRUSTED_FRAMES: usize = 12;
 /// median absolute deviations) is an outlier: left out of the fit.
 const OUTLIER_SIGMAS: f64 = 5.0;
 
-/// The window's passes at most (it converges in two or three).
+/// The window's passes at most (it converges in a few).
 const MAX_PASSES: usize = 20;
 
 /// One slow run's candidates for the window: `(time (s), length (mm),
@@ -154,8 +154,8 @@ struct Candidates {
 
 /// Fit zeta from the slow runs: every run at the slowest nominal speed (or
 /// those `cfg.runs` names), over the frames of the pre-buckling regime,
-/// where `C0 = zeta U L` holds whether the wire is straight or naturally
-/// curved: after `cfg.min_time_s` (the motor's ramp), between
+/// where `C0 = zeta U L` holds (times the pull factor of a naturally
+/// curved wire): after `cfg.min_time_s` (the motor's ramp), between
 /// `cfg.min_length_l` and `cfg.max_length_l` bending lengths, and before
 /// the force peak of a run that buckles. The bending length needs zeta, so
 /// the window is iterated from a first guess (the lengths up to half the
@@ -214,7 +214,13 @@ pub fn from_slow_runs(
         cfg.seed,
     )
     .ok_or(FrictionError::TooFewFrames)?;
-    let curvature = correction(&candidates, (&limits, &factors), &pull, &mut warnings);
+    let zeta = fit.zeta_pa_s / PA_S_PER_N_S_MM2;
+    let curvature = correction(
+        &candidates,
+        (&limits, &factors),
+        (&pull, zeta),
+        &mut warnings,
+    );
     if let Some(c) = &curvature {
         widen(&mut fit, c.curvature_shift_pa_s);
     }
@@ -429,8 +435,8 @@ fn window_times(candidates: &[Candidates], limits: &[[f64; 2]]) -> Vec<[f64; 2]>
 }
 
 /// The points of each run inside its length window `[lo, hi]` (mm), its
-/// `U L` times its pull factor, and
-/// how many frames there were left out as bent: with `steady` (B in
+/// `U L` times its pull factor, and how many frames there were left out
+/// as bent: with `steady` (B in
 /// N mm^2 and the window's upper end in bending lengths, so that the
 /// window gives l), those whose bending energy is over
 /// [`SHAPE_FACTOR`] times the window's median and [`SHAPE_FLOOR_STAR`].
