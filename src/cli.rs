@@ -104,6 +104,10 @@ The closing summary goes to stdout; progress, notes and errors to stderr.")]
         /// drawn by the seed from the ranges docs/pipeline.md lists.
         #[arg(long)]
         random_rig: bool,
+        /// With --random-rig: the same rig with a naturally curved wire
+        /// (0.1 to 0.5 /l).
+        #[arg(long, requires = "random_rig")]
+        curved: bool,
     },
     /// Measure speed against error and print the tables.
     Bench {

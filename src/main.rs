@@ -74,7 +74,8 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             seed,
             config,
             random_rig,
-        } => synth(&out, seed, config.as_deref(), random_rig),
+            curved,
+        } => synth(&out, seed, config.as_deref(), (random_rig, curved)),
         Command::Bench {
             target,
             out,
@@ -218,11 +219,12 @@ fn synth(
     out: &Path,
     seed: u64,
     config: Option<&Path>,
-    random_rig: bool,
+    (random_rig, curved): (bool, bool),
 ) -> anyhow::Result<ExitCode> {
     use spaghetti::synth;
     let cfg = match config {
         Some(path) => synth::SynthConfig::load(path)?,
+        None if random_rig && curved => synth::rig::random_curved_rig(seed),
         None if random_rig => synth::rig::random_rig(seed),
         None => synth::SynthConfig::default(),
     };

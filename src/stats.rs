@@ -106,6 +106,74 @@ pub fn median_f32(values: &[f32]) -> f32 {
     f32::from_bits(key(k) as u32)
 }
 
+/// The lag-one correlation of neighbouring residuals `r` (rows of a
+/// trace, frames of a run); `None` for an exact fit.
+pub fn lag_one_correlation(r: &[f64]) -> Option<f64> {
+    let num: f64 = r.windows(2).map(|p| p[0] * p[1]).sum();
+    let den: f64 = r.iter().map(|v| v * v).sum();
+    (den > 0.0).then(|| num / den)
+}
+
+/// How much errors correlated as `residuals` are (lag-one correlation
+/// `rho`, at least 0, at most 0.95) inflate a least-squares variance:
+/// `(1 + rho) / (1 - rho)`, neighbours counting as one (the tracer smooths
+/// over a row or two and the lens blurs; the force estimator's window
+/// spans frames).
+pub fn correlation_inflation(residuals: &[f64]) -> f64 {
+    let rho = lag_one_correlation(residuals).map_or(0.0, |r| r.clamp(0.0, 0.95));
+    (1.0 + rho) / (1.0 - rho)
+}
+
+/// Independent measurements `(value, standard error)` of one quantity
+/// whose standard errors may understate their disagreement (each holds an
+/// error of its own that its standard error does not see), combined as
+/// `(value, standard error)`: the DerSimonian-Laird random-effects mean.
+/// The spread `tau^2` beyond their standard errors is estimated from
+/// Cochran's `Q` (0 when they agree as well as they say), and each is
+/// weighted by `1 / (se^2 + tau^2)`: where they agree, the
+/// inverse-variance mean; where they do not, no one of them outweighs the
+/// rest by its own precision alone. The standard error is Knapp and
+/// Hartung's, from the weighted scatter about the mean, where that is
+/// larger than the weights' own (the "modified" rule: `tau^2` from a few
+/// measurements is itself uncertain, and their scatter shows it). Pairs
+/// that are not finite, or whose error is not positive, are left out;
+/// `None` when none is left.
+pub fn random_effects_mean(values: &[(f64, f64)]) -> Option<(f64, f64)> {
+    let v: Vec<(f64, f64)> = values
+        .iter()
+        .copied()
+        .filter(|(x, se)| x.is_finite() && se.is_finite() && *se > 0.0)
+        .collect();
+    if v.is_empty() {
+        return None;
+    }
+    // The weighted mean at a spread tau^2, its weights' total, and the
+    // weighted squares about it.
+    let mean = |tau2: f64| {
+        let w: Vec<f64> = v.iter().map(|(_, se)| 1.0 / (se * se + tau2)).collect();
+        let total: f64 = w.iter().sum();
+        let m = v.iter().zip(&w).map(|((x, _), w)| x * w).sum::<f64>() / total;
+        let q: f64 = v
+            .iter()
+            .zip(&w)
+            .map(|((x, _), w)| w * (x - m).powi(2))
+            .sum();
+        (m, total, q, w)
+    };
+    let freedom = (v.len() - 1) as f64;
+    let (_, total, q, w) = mean(0.0);
+    let scale = total - w.iter().map(|w| w * w).sum::<f64>() / total;
+    let excess = q - freedom;
+    let tau2 = if excess > 0.0 && scale > 0.0 {
+        excess / scale
+    } else {
+        0.0
+    };
+    let (value, total, q, _) = mean(tau2);
+    let scatter = if freedom > 0.0 { q / freedom } else { 0.0 };
+    Some((value, (scatter.max(1.0) / total).sqrt()))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -129,6 +197,61 @@ mod tests {
             (line.slope_se - 3f64.sqrt()).abs() < 1e-12,
             "{}",
             line.slope_se
+        );
+    }
+
+    #[test]
+    fn the_random_effects_mean_by_hand() {
+        // Agreeing better than they say (Q = 0.2 < 1): the inverse-variance
+        // mean, (1 * 4 + 1.5 * 1) / 5, and its error 1 / sqrt(5), the
+        // weights' own, above the scatter's sqrt(0.2 / 5).
+        let (m, se) = random_effects_mean(&[(1.0, 0.5), (1.5, 1.0)]).unwrap();
+        assert!((m - 1.1).abs() < 1e-15 && (se - 0.2f64.sqrt()).abs() < 1e-15);
+        // 0 and 4, each +/- 1: Q = 8 over 1 degree of freedom and the scale
+        // W - sum w^2 / W = 1, so tau^2 = 7; the mean 2, its weights' error
+        // sqrt(8 / 2) = 2, as the scatter's.
+        let (m, se) = random_effects_mean(&[(0.0, 1.0), (4.0, 1.0)]).unwrap();
+        assert!(
+            (m - 2.0).abs() < 1e-15 && (se - 2.0).abs() < 1e-14,
+            "{m} {se}"
+        );
+        assert_eq!(random_effects_mean(&[(1.0, 0.0), (f64::NAN, 1.0)]), None);
+        assert_eq!(random_effects_mean(&[(3.0, 0.5)]), Some((3.0, 0.5)));
+    }
+
+    /// Nine measurements whose stated errors (0.05 to 0.4) miss an error
+    /// of 0.2 each holds of its own, over 4000 such sets: the
+    /// random-effects mean states its scatter, where the inverse-variance
+    /// mean's error falls far short of it.
+    #[test]
+    fn the_random_effects_error_is_its_scatter() {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let unit = Normal::new(0.0, 1.0).unwrap();
+        let (mut sq, mut stated, mut fixed) = (0.0, 0.0, 0.0);
+        let sets = 4000;
+        for _ in 0..sets {
+            let v: Vec<(f64, f64)> = (0..9)
+                .map(|i| {
+                    let se = 0.05 + 0.35 * f64::from(i) / 8.0;
+                    (se * unit.sample(&mut rng) + 0.2 * unit.sample(&mut rng), se)
+                })
+                .collect();
+            let (m, se) = random_effects_mean(&v).unwrap();
+            sq += m * m;
+            stated += se * se;
+            fixed += 1.0 / v.iter().map(|(_, se)| se.powi(-2)).sum::<f64>();
+        }
+        let n = sets as f64;
+        let (scatter, said, fixed) = ((sq / n).sqrt(), (stated / n).sqrt(), (fixed / n).sqrt());
+        assert!(
+            (said / scatter - 1.0).abs() < 0.15,
+            "stated {said}, scatter {scatter}"
+        );
+        assert!(
+            fixed < 0.5 * scatter,
+            "inverse-variance {fixed}, scatter {scatter}"
         );
     }
 

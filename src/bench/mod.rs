@@ -31,6 +31,9 @@ pub enum Target {
     /// The pipeline on random rigs, each against its truth (about 10 s a
     /// rig: 3 to 4 min for the default 20).
     Robustness,
+    /// The same random rigs with naturally curved wires (0.1 to 0.5 /l),
+    /// each against its truth (as long).
+    RobustnessCurved,
     /// The whole `run` against decoding its frames alone, 1 and 2 threads
     /// (about 5 s).
     Run,
@@ -59,7 +62,10 @@ pub fn command(target: Target, data: &Path, out: &Path, campaigns: u64) -> anyho
         run::command(data, out)?;
     }
     if all || target == Target::Robustness {
-        robustness::command(campaigns, out)?;
+        robustness::command(campaigns, out, false)?;
+    }
+    if target == Target::RobustnessCurved {
+        robustness::command(campaigns, out, true)?;
     }
     if all || target == Target::Codec {
         codec::command(data, out)?;

@@ -90,9 +90,14 @@ pub struct RigScore {
 
 /// Make rig `seed` in `dir`, run the pipeline on it, score it.
 pub fn score_rig(seed: u64, dir: &Path) -> Result<RigScore, String> {
-    let cfg = rig::random_rig(seed);
+    score_config(seed, &rig::random_rig(seed), dir)
+}
+
+/// Make the campaign `cfg` of seed `seed` in `dir`, run the pipeline on
+/// it, score it.
+pub fn score_config(seed: u64, cfg: &synth::SynthConfig, dir: &Path) -> Result<RigScore, String> {
     let data = dir.join(format!("rig{seed}"));
-    let truth = synth::write_campaign(&cfg, seed, "bench robustness", &data, &Silent)
+    let truth = synth::write_campaign(cfg, seed, "bench robustness", &data, &Silent)
         .map_err(|e| e.to_string())?;
     let pc = PipelineConfig {
         data: data.clone(),
@@ -100,7 +105,7 @@ pub fn score_rig(seed: u64, dir: &Path) -> Result<RigScore, String> {
         ..PipelineConfig::default()
     };
     let campaign = pipeline::run(&pc, &Silent).map_err(|e| e.to_string())?;
-    score_campaign(seed, &cfg, &truth, &campaign)
+    score_campaign(seed, cfg, &truth, &campaign)
 }
 
 /// The errors of `campaign`, the pipeline's results on the synthetic
@@ -476,12 +481,19 @@ impl Table for RigScore {
 
 /// `spaghetti bench robustness`: rigs 1 to `campaigns` scored, a line
 /// each, then each error's distribution over them; `out/bench_robustness.csv`.
-pub fn command(campaigns: u64, out: &Path) -> anyhow::Result<()> {
+/// With `curved`, their naturally curved twins ([`rig::random_curved_rig`])
+/// and `out/bench_robustness_curved.csv`.
+pub fn command(campaigns: u64, out: &Path, curved: bool) -> anyhow::Result<()> {
     let work = tempfile::tempdir()?;
     println!("{}", table::header::<RigScore>());
     let mut rows = Vec::new();
     for seed in 1..=campaigns {
-        match score_rig(seed, work.path()) {
+        let cfg = if curved {
+            rig::random_curved_rig(seed)
+        } else {
+            rig::random_rig(seed)
+        };
+        match score_config(seed, &cfg, work.path()) {
             Ok(r) => {
                 println!("{}", table::line(&r));
                 rows.push(r);
@@ -492,7 +504,11 @@ pub fn command(campaigns: u64, out: &Path) -> anyhow::Result<()> {
         let _ = std::fs::remove_dir_all(work.path().join(format!("rig{seed}")));
     }
     distributions(&rows);
-    let path = out.join("bench_robustness.csv");
+    let path = out.join(if curved {
+        "bench_robustness_curved.csv"
+    } else {
+        "bench_robustness.csv"
+    });
     table::write_csv(&path, &rows)?;
     eprintln!("wrote {}", path.display());
     Ok(())

@@ -11,9 +11,19 @@
 //! clock's error. It is taken within the gap (the LED's verdict stands),
 //! and only there: inside an exposure the LED's own resolution is finer
 //! than a length's bias (a fraction of a pixel) over the speed.
+//!
+//! Only where the force is proportional to the length, as the frames show
+//! it: a naturally curved wire, dragged along its arc, pulls less than
+//! `zeta U L` as it lengthens (the friction fit's pull factor), and the
+//! lines through a force that bends below the length's cross zero apart
+//! by up to a gap on a random rig's curved wire. Where the force against
+//! the length curves by more than its noise, the LED's verdict stands
+//! alone.
+
+use nalgebra::{Matrix3, Vector3};
 
 use crate::recording::force_fit::ForceFit;
-use crate::stats::line_fit;
+use crate::stats::{correlation_inflation, line_fit};
 
 use super::{Flag, FrameMeasurement};
 use crate::recording::format::Setup;
@@ -92,6 +102,14 @@ pub(super) fn clock_shift(
     if lengths.len() < MIN_FRAMES {
         return None;
     }
+    let pairs: Vec<(f64, f64)> = lengths
+        .iter()
+        .zip(&forces)
+        .map(|(l, f)| (l.1, f.1))
+        .collect();
+    if !proportional(&pairs) {
+        return None;
+    }
     let (length, force) = (line_fit(&lengths)?, line_fit(&forces)?);
     if !(length.slope > 0.0 && force.slope > 0.0) {
         return None;
@@ -104,4 +122,80 @@ pub(super) fn clock_shift(
     shift
         .is_finite()
         .then(|| (weight * shift.clamp(-half_gap_s, half_gap_s), 2.0 * se))
+}
+
+/// The force against the length curves when its quadratic term stands this
+/// many standard errors out (as a mode must, [`crate::physics::fit::MODE_T_MIN`]).
+const PROPORTIONAL_T: f64 = 3.0;
+
+/// Whether the forces (N) at the frames' lengths (mm), `(length, force)`
+/// pairs, lie on a line, up to their noise: the quadratic term of
+/// `F = c0 + c1 u + c2 u^2` (`u` the length centred and scaled) within
+/// [`PROPORTIONAL_T`] standard errors of 0, the residuals' correlation
+/// from frame to frame (the force estimator's window may span frames)
+/// counted. True with too few pairs to tell.
+fn proportional(pairs: &[(f64, f64)]) -> bool {
+    let n = pairs.len();
+    if n < 4 {
+        return true;
+    }
+    let mean = pairs.iter().map(|p| p.0).sum::<f64>() / n as f64;
+    let scale = pairs.iter().map(|p| (p.0 - mean).abs()).fold(0.0, f64::max);
+    if scale <= 0.0 {
+        return true;
+    }
+    let row = |l: f64| {
+        let u = (l - mean) / scale;
+        Vector3::new(1.0, u, u * u)
+    };
+    let (mut ata, mut atb) = (Matrix3::zeros(), Vector3::zeros());
+    for &(l, f) in pairs {
+        let a = row(l);
+        ata += a * a.transpose();
+        atb += a * f;
+    }
+    let Some(inverse) = ata.try_inverse() else {
+        return true;
+    };
+    let c = inverse * atb;
+    let residuals: Vec<f64> = pairs.iter().map(|&(l, f)| f - row(l).dot(&c)).collect();
+    let rss: f64 = residuals.iter().map(|r| r * r).sum();
+    let variance = rss / (n - 3) as f64 * correlation_inflation(&residuals);
+    let se = (variance * inverse[(2, 2)]).sqrt();
+    // A standard error that is not a number tells nothing: a line.
+    let curved = c[2].abs() > PROPORTIONAL_T * se;
+    !curved
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Forces along 60 frames, with noise of 0.2 % of the last: on the
+    /// line a straight wire pulls (with an offset, a clock's error) the
+    /// test passes; a pull that falls 4 % below that line across the
+    /// window, as a naturally curved wire's does, fails it; three frames
+    /// cannot tell.
+    #[test]
+    fn a_force_bending_below_the_length_is_not_proportional() {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let noise = Normal::new(0.0, 0.002 * 0.03).unwrap();
+        let lengths: Vec<f64> = (0..60).map(|i| 40.0 + f64::from(i)).collect();
+        let straight: Vec<(f64, f64)> = lengths
+            .iter()
+            .map(|&l| (l, 3e-4 * (l + 1.5) + noise.sample(&mut rng)))
+            .collect();
+        assert!(proportional(&straight));
+        let curved: Vec<(f64, f64)> = lengths
+            .iter()
+            .map(|&l| {
+                let g = 1.0 - 0.04 * ((l - 40.0) / 59.0).powi(2);
+                (l, 3e-4 * l * g + noise.sample(&mut rng))
+            })
+            .collect();
+        assert!(!proportional(&curved));
+        assert!(proportional(&straight[..3]));
+    }
 }

@@ -24,6 +24,7 @@ use std::sync::Arc;
 
 use crate::physics::bent::BentModes;
 use crate::physics::modes::{self, Mode, MAX_MODES};
+use crate::stats::lag_one_correlation;
 
 /// A fitted view.
 #[derive(Debug, Clone)]
@@ -541,14 +542,6 @@ fn effective_rows(
         None => m as f64,
     };
     (m_eff, measured)
-}
-
-/// The lag-one correlation of neighbouring rows' residuals `r`; `None`
-/// for an exact fit.
-pub(crate) fn lag_one_correlation(r: &[f64]) -> Option<f64> {
-    let num: f64 = r.windows(2).map(|p| p[0] * p[1]).sum();
-    let den: f64 = r.iter().map(|v| v * v).sum();
-    (den > 0.0).then(|| num / den)
 }
 
 /// The arc comes with at most this many columns in all (it and two

@@ -14,15 +14,17 @@
 //! each early frame's slope at the nozzle is taken beside the frame's own
 //! clamped shape over its whole length; the frames are combined by their
 //! standard errors, the background's noise, which every frame of a run
-//! shares, included, and the runs likewise; and the tilt is turned back
+//! shares, included; the runs by their random-effects mean, which allows
+//! for what a run's frames share beyond it; and the tilt is turned back
 //! only where it stands out of that noise.
 
 use nalgebra::{DMatrix, DVector};
 
 use crate::measure::RunMeasurement;
-use crate::physics::fit::{arc_shape, lag_one_correlation, NestedFits, ROWS_PER_MODE};
+use crate::physics::fit::{arc_shape, NestedFits, ROWS_PER_MODE};
 use crate::physics::modes::{self, MAX_MODES};
 use crate::recording::format::Setup;
+use crate::stats::{self, correlation_inflation};
 
 /// Points `[x, y]` (mm from the nozzle) turned by `-angle` (rad): a wire
 /// leaving the nozzle at `angle` to x comes to leave it along x.
@@ -147,9 +149,17 @@ type FirstFit = (Vec<[f64; 2]>, f64, SlopeFit);
 
 /// The angle (rad) at which the wire leaves the nozzle in each view, from
 /// the campaign's measured runs: one nozzle and one camera, so one angle,
-/// the runs' [`run_slopes`] combined ([`combine`]; each run's background
-/// its own), kept where it stands `TILT_T_MIN` standard errors out. Zero
-/// where it does not, or no run measured it.
+/// the runs' [`run_slopes`] combined, kept where it stands `TILT_T_MIN`
+/// standard errors out. Zero where it does not, or no run measured it.
+///
+/// The runs are combined by their random-effects mean
+/// ([`stats::random_effects_mean`]), not by their standard errors alone:
+/// a run's frames share more than its background (one wire, one plane of
+/// bending, shapes that change slowly from frame to frame), so a run's
+/// standard error can understate its error, most on a naturally curved
+/// wire, whose arc the modes beside it hold least well. Weighted by their
+/// own errors, the most precise run outweighed the rest and put its own
+/// error into the tilt (docs/benchmarks.md, session 22).
 pub fn nozzle_tilt(runs: &[&RunMeasurement], setup: &Setup) -> Vec<f64> {
     let slopes: Vec<Vec<Option<(f64, f64)>>> = runs.iter().map(|m| run_slopes(m, setup)).collect();
     (0..setup.camera.view.len())
@@ -158,13 +168,18 @@ pub fn nozzle_tilt(runs: &[&RunMeasurement], setup: &Setup) -> Vec<f64> {
                 .iter()
                 .filter_map(|s| s.get(v).copied().flatten())
                 .collect();
-            // Each run's background is its own: nothing shared across runs.
-            match combine(&per_run, usize::MAX) {
-                Some((slope, se)) if slope.abs() >= TILT_T_MIN * se => slope.atan(),
-                _ => 0.0,
-            }
+            campaign_tilt(&per_run)
         })
         .collect()
+}
+
+/// [`nozzle_tilt`]'s angle (rad) from one view's runs' slopes and their
+/// standard errors.
+fn campaign_tilt(per_run: &[(f64, f64)]) -> f64 {
+    match stats::random_effects_mean(per_run) {
+        Some((slope, se)) if slope.abs() >= TILT_T_MIN * se => slope.atan(),
+        _ => 0.0,
+    }
 }
 
 /// The run's messages on its tilts (rad, per view): one beyond
@@ -241,15 +256,6 @@ fn weighted_median(values: &[(f64, f64)]) -> Option<f64> {
         }
     }
     None
-}
-
-/// How much rows' errors correlated as `residuals` are (lag-one
-/// correlation `rho`, at least 0, at most 0.95) inflate a least-squares
-/// variance: `(1 + rho) / (1 - rho)`, neighbouring rows counting as one
-/// (the tracer smooths over a row or two, and the lens blurs).
-fn correlation_inflation(residuals: &[f64]) -> f64 {
-    let rho = lag_one_correlation(residuals).map_or(0.0, |r| r.clamp(0.0, 0.95));
-    (1.0 + rho) / (1.0 - rho)
 }
 
 /// The slope at the nozzle (1) of one frame's view, `[x, y]` points (mm
@@ -558,6 +564,78 @@ mod tests {
             (said / scatter - 1.0).abs() < 0.1,
             "stated {said}, scatter {scatter}"
         );
+    }
+
+    /// The runs' slopes (degrees, standard errors) of a naturally curved
+    /// synthetic campaign's mirror view (seed 8 of docs/benchmarks.md's
+    /// session 21), whose nozzle is straight: the most precise run reads
+    /// 3.1 of its standard errors off, and weighted by their own errors the
+    /// runs' median was that run, 3.0 standard errors out. Their scatter
+    /// says the runs' errors exceed what they state, and the campaign's
+    /// tilt stays 0. Nine runs that agree on a tilt of 0.5 degrees as well
+    /// as they say keep it.
+    #[test]
+    fn a_tilt_is_turned_back_only_where_the_runs_agree_on_it() {
+        let runs_deg: [(f64, f64); 9] = [
+            (0.16, 0.38),
+            (-0.72, 0.23),
+            (-0.35, 0.36),
+            (-0.96, 1.09),
+            (-0.92, 0.60),
+            (-0.20, 0.50),
+            (2.30, 1.76),
+            (2.07, 2.31),
+            (-0.08, 1.00),
+        ];
+        let slopes: Vec<(f64, f64)> = runs_deg
+            .iter()
+            .map(|&(a, se)| (a.to_radians().tan(), se.to_radians().tan()))
+            .collect();
+        let (median, se) = combine(&slopes, usize::MAX).unwrap();
+        assert!(median.abs() >= 2.9 * se, "{median} {se}");
+        assert_eq!(campaign_tilt(&slopes), 0.0);
+        let agreeing: Vec<(f64, f64)> = (0..9)
+            .map(|i| {
+                let a = 0.5 + 0.1 * (f64::from(i) - 4.0) / 4.0;
+                (a.to_radians().tan(), 0.1f64.to_radians().tan())
+            })
+            .collect();
+        let kept = campaign_tilt(&agreeing).to_degrees();
+        assert!((kept - 0.5).abs() < 1e-5, "{kept}");
+    }
+
+    /// Nine runs' slopes whose stated errors (0.05 to 0.4 degrees) miss an
+    /// error of 0.2 degrees each holds of its own (their wire's shape), on
+    /// a straight nozzle, over 4000 campaigns: weighted by their own
+    /// errors, their median stood 3 of its errors out in more than one
+    /// campaign in ten; their random-effects mean stands out in a few in
+    /// a hundred.
+    #[test]
+    fn runs_that_understate_their_errors_rarely_make_a_tilt() {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let unit = Normal::new(0.0, 1.0).unwrap();
+        let (mut median_tilts, mut tilts) = (0, 0);
+        let campaigns = 4000;
+        for _ in 0..campaigns {
+            let runs: Vec<(f64, f64)> = (0..9)
+                .map(|i| {
+                    let se = (0.05 + 0.35 * f64::from(i) / 8.0f64).to_radians();
+                    let own = 0.2f64.to_radians();
+                    (se * unit.sample(&mut rng) + own * unit.sample(&mut rng), se)
+                })
+                .collect();
+            let (median, se) = combine(&runs, usize::MAX).unwrap();
+            median_tilts += usize::from(median.abs() >= TILT_T_MIN * se);
+            tilts += usize::from(campaign_tilt(&runs) != 0.0);
+        }
+        let n = campaigns as f64;
+        assert!(
+            median_tilts as f64 / n > 0.1,
+            "{median_tilts} of {campaigns}"
+        );
+        assert!(tilts as f64 / n < 0.05, "{tilts} of {campaigns}");
     }
 
     #[test]
