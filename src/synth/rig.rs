@@ -19,7 +19,8 @@
 //! are U, 2 U and 4 U with U 20-150 mm/s, which sets zeta; the frame rate
 //! (25-500 fps) gives the slowest run 80-150 frames.
 //! The nozzle is tilted by up to 3 degrees toward each view.
-//! [`random_curved_rig`] is the same rig with a naturally curved wire.
+//! [`random_curved_rig`] is the same rig with a naturally curved wire
+//! (and next to no initial arc beyond it).
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -226,15 +227,24 @@ pub fn random_rig(seed: u64) -> SynthConfig {
 /// barely bent over the friction window to a curl of half a turn by 6 l.
 pub const NATURAL_CURVATURE_STAR: [f64; 2] = [0.1, 0.5];
 
-/// Random rig `seed` ([`random_rig`], every draw the same) with a naturally
-/// curved wire: its runs' natural curvatures within 20 % of one drawn
-/// log-uniformly in [`NATURAL_CURVATURE_STAR`], from a stream of its own.
+/// The initial arcs (1/l) beyond its natural curvature a curved rig's
+/// wire starts with: next to none. A naturally curved wire is its own
+/// imperfection, and what it shows shorter than its bending length is its
+/// natural arc; the straight rig's initial arc (up to 0.5 /l), which the
+/// simulator relaxes in its first step, would be drawn on top of it there.
+pub const CURVED_KAPPA0_STAR: [f64; 2] = [1e-4, 1e-3];
+
+/// Random rig `seed` ([`random_rig`], every other draw the same) with a
+/// naturally curved wire: its runs' natural curvatures within 20 % of one
+/// drawn log-uniformly in [`NATURAL_CURVATURE_STAR`], from a stream of its
+/// own, and initial arcs of [`CURVED_KAPPA0_STAR`] beyond them.
 pub fn random_curved_rig(seed: u64) -> SynthConfig {
     let mut cfg = random_rig(seed);
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x0000_c011_ed0f_a7c5);
     let [lo, hi] = NATURAL_CURVATURE_STAR;
     let k = log_uniform(&mut rng, lo, hi / 1.2);
     cfg.campaign.natural_curvature_range = [k, 1.2 * k];
+    cfg.campaign.kappa0_range = CURVED_KAPPA0_STAR;
     cfg
 }
 
@@ -244,13 +254,16 @@ mod tests {
 
     #[test]
     fn a_curved_rig_is_its_straight_rig_with_a_natural_curvature() {
+        // Its natural curvature and next to no initial arc beyond it.
         for seed in 1..=50 {
             let (straight, curved) = (random_rig(seed), random_curved_rig(seed));
             assert_eq!(straight.campaign.natural_curvature_range, [0.0, 0.0]);
             let [lo, hi] = curved.campaign.natural_curvature_range;
             assert!(lo >= 0.1 && hi <= 0.5 + 1e-12 && (hi / lo - 1.2).abs() < 1e-12);
+            assert_eq!(curved.campaign.kappa0_range, CURVED_KAPPA0_STAR);
             let mut back = curved.clone();
             back.campaign.natural_curvature_range = [0.0, 0.0];
+            back.campaign.kappa0_range = straight.campaign.kappa0_range;
             assert_eq!(back, straight);
         }
     }
