@@ -12,7 +12,7 @@
 //! as often as they should. Spurious energy before buckling is printed,
 //! not held to its target.
 
-use spaghetti::bench::robustness::{score_rig, RigScore};
+use spaghetti::bench::robustness::{score_config, score_rig, RigScore};
 use spaghetti::bench::table;
 use spaghetti::pipeline::{self, RunOutcome};
 use spaghetti::synth::truth::{FrameTruth, RunTruth, Truth};
@@ -395,6 +395,31 @@ fn a_full_period_exposure_keeps_the_energy_after_buckling() {
     );
     assert!(n >= 6 && rms < 0.05, "{:.1} %", 100.0 * rms);
     assert!(limited > 0);
+}
+
+#[test]
+fn a_curved_wires_sync_stays_within_its_limit() {
+    // Random rig 9 with a naturally curved wire (0.23 to 0.27 /l), its
+    // switch-ons in dark gaps: its force bends below its length, and the
+    // lines through them put one run's switch-on 0.53 frame off against a
+    // limit of 0.32 (docs/benchmarks.md, session 22). Every run measured,
+    // the sync within its limit and the lengths within 0.5 % RMS.
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = spaghetti::synth::rig::random_curved_rig(9);
+    let s = score_config(9, &cfg, dir.path()).unwrap();
+    eprintln!("{}\n{}", table::header::<RigScore>(), table::line(&s));
+    assert_eq!(s.runs_ok, s.runs, "runs lost: {:?}", s.problems);
+    assert!(
+        s.sync_err_frames <= s.sync_limit_frames + 0.05,
+        "sync off by {:.3} frames (limit {:.3})",
+        s.sync_err_frames,
+        s.sync_limit_frames
+    );
+    assert!(
+        s.length_err_rel < 0.005,
+        "length {:.2} % RMS",
+        100.0 * s.length_err_rel
+    );
 }
 
 #[test]
