@@ -401,23 +401,29 @@ fn a_full_period_exposure_keeps_the_energy_after_buckling() {
 fn a_curved_wires_sync_stays_within_its_limit() {
     // Random rig 9 with a naturally curved wire (0.23 to 0.27 /l), its
     // switch-ons in dark gaps: its force bends below its length, and the
-    // lines through them put one run's switch-on 0.53 frame off against a
-    // limit of 0.32 (docs/benchmarks.md, session 22). Every run measured,
-    // the sync within its limit and the lengths within 0.5 % RMS.
+    // lines through them had put a run's switch-on beyond its limit
+    // (docs/benchmarks.md, session 22). Every run measured, the sync
+    // within its limit and the lengths within 0.5 % RMS.
     let dir = tempfile::tempdir().unwrap();
     let cfg = spaghetti::synth::rig::random_curved_rig(9);
     let s = score_config(9, &cfg, dir.path()).unwrap();
     eprintln!("{}\n{}", table::header::<RigScore>(), table::line(&s));
-    assert_eq!(s.runs_ok, s.runs, "runs lost: {:?}", s.problems);
+    assert_measured(&s, 9);
+}
+
+/// Rig `seed`'s runs all measured, its sync within its physical limit +
+/// 0.05 frame and its lengths within 0.5 % RMS.
+fn assert_measured(s: &RigScore, seed: u64) {
+    assert_eq!(s.runs_ok, s.runs, "rig {seed}: runs lost: {:?}", s.problems);
     assert!(
         s.sync_err_frames <= s.sync_limit_frames + 0.05,
-        "sync off by {:.3} frames (limit {:.3})",
+        "rig {seed}: sync off by {:.3} frames (limit {:.3})",
         s.sync_err_frames,
         s.sync_limit_frames
     );
     assert!(
         s.length_err_rel < 0.005,
-        "length {:.2} % RMS",
+        "rig {seed}: length {:.2} % RMS",
         100.0 * s.length_err_rel
     );
 }
@@ -436,22 +442,11 @@ fn random_rigs_meet_the_targets() {
     for seed in 1..=rigs {
         let s = score_rig(seed, dir.path()).unwrap();
         eprintln!("{}", table::line(&s));
-        assert_eq!(s.runs_ok, s.runs, "rig {seed}: runs lost: {:?}", s.problems);
+        assert_measured(&s, seed);
         assert!(
             s.zeta_rel_err.abs() < 0.005,
             "rig {seed}: zeta off by {:.3} %",
             100.0 * s.zeta_rel_err
-        );
-        assert!(
-            s.sync_err_frames <= s.sync_limit_frames + 0.05,
-            "rig {seed}: sync off by {:.3} frames (limit {:.3})",
-            s.sync_err_frames,
-            s.sync_limit_frames
-        );
-        assert!(
-            s.length_err_rel < 0.005,
-            "rig {seed}: length {:.2} % RMS",
-            100.0 * s.length_err_rel
         );
         if s.samples_per_frame >= 10.0 {
             assert!(
